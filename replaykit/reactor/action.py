@@ -1,0 +1,111 @@
+"""Logical and physical actions.
+
+A logical action is scheduled by a reaction at ``now + min_delay + extra`` (a total of zero
+means the next microstep). A physical action is tagged from physical time, read through the
+environment's boundary, so a journal can record and replay the tag it was given. Both honour
+``min_spacing`` with the ``defer``, ``drop`` or ``replace`` policy, and an event scheduled
+onto a tag this action already occupies moves to the next free microstep.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any, Literal
+
+from ..errors import PhaseError, UndeclaredEffectError
+from .tag import Tag
+from .trigger import Trigger
+
+if TYPE_CHECKING:
+    from .reactor import Reactor
+    from .scheduler import Environment
+
+Policy = Literal["defer", "drop", "replace"]
+POLICIES = ("defer", "drop", "replace")
+
+
+class Action(Trigger):
+    """Common part of logical and physical actions."""
+
+    __slots__ = ("min_delay", "min_spacing", "policy", "_last", "_pending")
+
+    def __init__(
+        self,
+        name: str,
+        container: Reactor,
+        min_delay: int = 0,
+        min_spacing: int = 0,
+        policy: Policy = "defer",
+    ) -> None:
+        if policy not in POLICIES:
+            raise ValueError(f"action {name}: policy must be one of {POLICIES}, not {policy!r}")
+        if min_delay < 0 or min_spacing < 0:
+            raise ValueError(f"action {name}: min_delay and min_spacing must be >= 0")
+        super().__init__(name, container)
+        self.min_delay = min_delay
+        self.min_spacing = min_spacing
+        self.policy: Policy = policy
+        self._last: Tag | None = None
+        # Tags this action has pending events at, each with its queue entry (for replace).
+        self._pending: dict[Tag, list[Any]] = {}
+
+    def _place(self, env: Environment, tag: Tag, value: Any) -> Tag | None:
+        """Apply min_spacing and microstep bumping, queue the event; return its tag."""
+        last = self._last
+        if self.min_spacing and last is not None and tag.time < last.time + self.min_spacing:
+            if self.policy == "drop":
+                return None
+            if self.policy == "replace" and last in self._pending:
+                self._pending[last][4] = value
+                return last
+            tag = Tag(last.time + self.min_spacing, 0)
+        while tag in self._pending:
+            tag = Tag(tag.time, tag.microstep + 1)
+        self._last = tag
+        self._pending[tag] = env._push(tag, self, value)
+        return tag
+
+    def _fire(self, env: Environment, value: Any) -> None:
+        self._pending.pop(env.tag, None)
+        super()._fire(env, value)
+
+    def _check_effect(self) -> Environment:
+        env = self._env
+        if env is None:
+            raise PhaseError(f"{self.fqn} scheduled before the program was assembled")
+        reaction = env._current
+        if reaction is None or self not in reaction._effect_set:
+            raise UndeclaredEffectError(reaction.fqn if reaction else "<none>", self.fqn)
+        return env
+
+
+class LogicalAction(Action):
+    """An action scheduled in logical time by a reaction that declared it as an effect."""
+
+    __slots__ = ()
+    kind = "logical action"
+
+    def schedule(self, extra_delay: int = 0, value: Any = None) -> Tag | None:
+        """Schedule at now + min_delay + ``extra_delay``; return the tag (None if dropped)."""
+        if extra_delay < 0:
+            raise ValueError(f"{self.fqn}: negative delay {extra_delay}")
+        env = self._check_effect()
+        return self._place(env, env.tag.delay(self.min_delay + extra_delay), value)
+
+
+class PhysicalAction(Action):
+    """An action tagged from physical time; may be scheduled from any thread."""
+
+    __slots__ = ()
+    kind = "physical action"
+
+    def schedule(self, extra_delay: int = 0, value: Any = None) -> None:
+        """Schedule at physical now + min_delay + ``extra_delay`` (never before the current tag).
+
+        Safe to call from another thread, e.g. a sensor or a human-input callback.
+        """
+        if extra_delay < 0:
+            raise ValueError(f"{self.fqn}: negative delay {extra_delay}")
+        env = self._env
+        if env is None:
+            raise PhaseError(f"{self.fqn} scheduled before the program was assembled")
+        env._schedule_physical(self, extra_delay, value)

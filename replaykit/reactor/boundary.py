@@ -1,0 +1,61 @@
+"""The boundary through which every nondeterministic observation enters a run.
+
+Reading physical time, calling the outside world and drawing random numbers all go
+through one :class:`Boundary`. This module's class is the *direct* boundary: it asks the
+clock, performs the call and draws from a seeded generator. The journal layer subclasses it
+to record what crosses (live), to answer from a trace (replay), or to ask a model (fuzzing
+and what-if), without the scheduler knowing which.
+"""
+
+from __future__ import annotations
+
+import random as _random
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .action import PhysicalAction
+    from .scheduler import Environment
+    from .tag import Tag
+
+
+class Boundary:
+    """Direct boundary: the real world, unrecorded."""
+
+    def __init__(self, seed: int | None = None) -> None:
+        self._rng = _random.Random(seed)
+        self._env: Environment | None = None
+
+    @property
+    def env(self) -> Environment:
+        """The environment this boundary serves."""
+        assert self._env is not None, "boundary used before bind()"
+        return self._env
+
+    def bind(self, env: Environment) -> None:
+        """Attach to the environment about to run."""
+        self._env = env
+
+    def read_clock(self, reason: str) -> int:
+        """Physical time now, ns since start. ``reason`` says who asks (e.g. ``deadline``)."""
+        return self.env.clock.now()
+
+    def call(self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]) -> Any:
+        """Perform an external call; ``perform`` returns ``(reply, duration_ns)``.
+
+        On a simulated clock the call's duration advances virtual time, so a slow call makes
+        later tags late exactly as it would in real time.
+        """
+        reply, duration = perform()
+        self.env.clock.advance(duration)
+        return reply
+
+    def random(self, name: str) -> float:
+        """A random float in [0, 1)."""
+        return self._rng.random()
+
+    def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> None:
+        """A physical action was assigned ``tag`` (a journal records it here)."""
+
+    def finish(self) -> None:
+        """The run ended; a replaying boundary checks here that nothing was left unconsumed."""

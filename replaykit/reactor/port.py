@@ -1,0 +1,58 @@
+"""Input and output ports.
+
+Writing a port checks that the running reaction declared it as an effect, stores the value,
+and propagates it at once to every port connected without delay (resolved at assembly), so
+downstream reactions at the same tag see it. Delayed connections are scheduled when the tag
+ends, so that of several writes at one tag the last one wins, as in LF.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from ..errors import PhaseError, UndeclaredEffectError
+from .trigger import Trigger
+
+if TYPE_CHECKING:
+    from .scheduler import Environment
+
+
+class Port(Trigger):
+    """A port; see :class:`Input` and :class:`Output`."""
+
+    __slots__ = ("_fanout", "_fed_by")
+
+    def __init__(self, name: str, container: Any) -> None:
+        super().__init__(name, container)
+        # Every port reached from this one through zero-delay connections (assembly).
+        self._fanout: list[Port] = []
+        # The connection feeding this port, if any: (source, delay or None).
+        self._fed_by: tuple[Port, int | None] | None = None
+
+    def set(self, value: Any) -> None:
+        """Write ``value`` at the current tag. Only a reaction that declared it may."""
+        env = self._env
+        if env is None:
+            raise PhaseError(f"{self.fqn} written before the program was assembled")
+        reaction = env._current
+        if reaction is None or self not in reaction._effect_set:
+            raise UndeclaredEffectError(reaction.fqn if reaction else "<none>", self.fqn)
+        env._write(self, value, reaction)
+
+    def _fire(self, env: Environment, value: Any) -> None:
+        # A delayed connection delivering its value.
+        env._propagate(self, value)
+
+
+class Input(Port):
+    """An input port of a reactor."""
+
+    __slots__ = ()
+    kind = "input"
+
+
+class Output(Port):
+    """An output port of a reactor."""
+
+    __slots__ = ()
+    kind = "output"

@@ -1,0 +1,69 @@
+"""Reactions: a body with declared triggers, sources and effects, and an optional deadline."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .mode import Mode
+    from .reactor import Reactor
+
+Body = Callable[[], Any]
+
+
+class Reaction:
+    """One reaction of a reactor.
+
+    ``triggers`` make it run; ``sources`` are read without triggering; ``effects`` are the
+    ports it may write, the actions it may schedule and the modes it may switch to. With a
+    ``deadline`` (ns) the ``handler`` runs instead of the body when the lag at the reaction's
+    start exceeds it, or at once when a body's :meth:`Reactor.check_deadline` finds it late.
+    """
+
+    __slots__ = (
+        "reactor", "name", "body", "triggers", "sources", "effects", "deadline", "handler",
+        "position", "level", "_mode", "_modes", "_effect_set", "_index", "_queued",
+    )
+
+    def __init__(
+        self,
+        reactor: Reactor,
+        name: str,
+        body: Body,
+        triggers: Sequence[Any],
+        sources: Sequence[Any],
+        effects: Sequence[Any],
+        deadline: int | None,
+        handler: Body | None,
+        position: int,
+    ) -> None:
+        self.reactor = reactor
+        self.name = name
+        self.body = body
+        self.triggers = tuple(triggers)
+        self.sources = tuple(sources)
+        self.effects = tuple(effects)
+        self.deadline = deadline
+        self.handler = handler
+        self.position = position
+        self.level = 0
+        self._mode: Mode | None = reactor._declaring_mode
+        self._modes: tuple[Mode, ...] = ()
+        self._effect_set = frozenset(self.effects)
+        self._index = -1
+        self._queued = False
+
+    @property
+    def fqn(self) -> str:
+        """Fully qualified name, e.g. ``main.coach.llm.infer``."""
+        return f"{self.reactor.fqn}.{self.name}"
+
+    def _active(self) -> bool:
+        for mode in self._modes:
+            if not mode._active:
+                return False
+        return True
+
+    def __repr__(self) -> str:
+        return f"<reaction {self.fqn} level={self.level}>"

@@ -1,0 +1,417 @@
+"""The environment: the scheduler that executes a program with LF semantics.
+
+Each step processes one tag in three phases, as reactor-uc and reactor-cpp do:
+
+1. pop every event at the next tag and fire its trigger (timers, actions, delayed
+   connections, startup, shutdown);
+2. run the triggered reactions in order of their global index (level first), each once;
+   a port written at this tag wakes the reactions downstream of it;
+3. clean up: clear presence, schedule delayed connections with the tag's final values,
+   apply mode transitions.
+
+Physical time is never read here directly: the scheduler asks its :class:`Clock` to wait,
+and every reading made on the program's behalf goes through its :class:`Boundary`.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import threading
+from heapq import heapify, heappop, heappush
+from typing import Any
+
+from ..errors import PhaseError, ReplayKitError
+from .action import PhysicalAction
+from .assembly import assemble
+from .boundary import Boundary
+from .clock import Clock, RealClock
+from .mode import Mode
+from .observer import Observer
+from .port import Port
+from .reaction import Reaction
+from .reactor import Reactor
+from .tag import Tag, format_time
+from .trigger import Trigger
+
+
+class ReactionError(ReplayKitError):
+    """A reaction body raised; names the reaction and tag."""
+
+    def __init__(self, reaction: str, tag: Tag, error: BaseException) -> None:
+        self.reaction = reaction
+        self.tag = tag
+        self.error = error
+        super().__init__(f"reaction {reaction} at tag {tag} raised {type(error).__name__}: {error}")
+
+
+class Environment:
+    """Runs one program once.
+
+    ``timeout`` (ns) ends the run at tag (timeout, 0). ``fast`` skips waiting for physical
+    time. ``keepalive`` keeps a run with an empty event queue waiting for physical actions.
+    ``clock`` defaults to a :class:`RealClock`; ``boundary`` to the direct boundary.
+    """
+
+    def __init__(
+        self,
+        main: Reactor,
+        *,
+        timeout: int | None = None,
+        fast: bool = False,
+        keepalive: bool = False,
+        clock: Clock | None = None,
+        boundary: Boundary | None = None,
+        observer: Observer | None = None,
+    ) -> None:
+        self.main = main
+        self.timeout = timeout
+        self.fast = fast
+        self.keepalive = keepalive
+        self.clock: Clock = clock if clock is not None else RealClock()
+        self.boundary: Boundary = boundary if boundary is not None else Boundary()
+        self.observer = observer
+        #: The tag being processed (the start tag before the run).
+        self.tag = Tag(0, 0)
+        self._started = False
+        self._finished = False
+        self._events: list[list[Any]] = []
+        self._seq = itertools.count()
+        self._queue: list[int] = []
+        self._touched: list[Trigger] = []
+        self._current: Reaction | None = None
+        self._transitions: dict[Reactor, tuple[Mode, bool]] = {}
+        self._stop_tag: Tag | None = Tag(timeout, 0) if timeout is not None else None
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+        self._inbox: list[tuple[Tag, PhysicalAction, Any]] = []
+        self._assembly = assemble(main, self)
+        self._reactions = self._assembly.reactions
+        #: Tags processed so far.
+        self.tags_processed = 0
+        #: Reaction bodies and handlers executed so far.
+        self.reactions_executed = 0
+
+    # --------------------------------------------------------------- public
+
+    @property
+    def reactions(self) -> list[Reaction]:
+        """Every reaction, in execution order (level, reactor name, position)."""
+        return list(self._reactions)
+
+    def physical_time(self, reason: str = "read") -> int:
+        """Physical time now (ns since start), through the boundary, which may journal it."""
+        return self.boundary.read_clock(reason)
+
+    def request_stop(self) -> None:
+        """Stop at the next microstep of the current tag (safe from any thread)."""
+        with self._lock:
+            stop = self.tag.delay(0) if self._started else Tag(0, 0)
+            if self._stop_tag is None or stop < self._stop_tag:
+                self._stop_tag = stop
+            self._cond.notify_all()
+
+    def check_deadline(self) -> bool:
+        """Mid-reaction deadline check for the running reaction (LF ``lf_check_deadline``)."""
+        reaction = self._current
+        if reaction is None or reaction.deadline is None or reaction.handler is None:
+            raise PhaseError("check_deadline() called outside a reaction with a deadline")
+        lag = self.boundary.read_clock("check_deadline") - self.tag.time
+        if lag > reaction.deadline:
+            obs = self.observer
+            if obs is not None:
+                obs.deadline_missed(self.tag, reaction, lag, "check")
+                obs.reaction_started(self.tag, reaction, True)
+            reaction.handler()
+            return True
+        return False
+
+    def inject(self, trigger: Trigger, tag: Tag, value: Any = None) -> None:
+        """Queue an event for ``trigger`` at ``tag`` before or during a run.
+
+        This is how a replay delivers physical actions at the tags they were assigned live.
+        """
+        if tag < self.tag or (self._started and tag == self.tag):
+            raise PhaseError(f"cannot inject {trigger.fqn} at {tag}: it is not in the future")
+        self._push(tag, trigger, value)
+
+    def run(self) -> None:
+        """Execute the program to its end."""
+        if self._started:
+            raise PhaseError("an environment runs once; build a new one to run again")
+        self._started = True
+        obs = self.observer
+        self.clock.start()
+        self.boundary.bind(self)
+        start = Tag(0, 0)
+        for s in self._assembly.startups:
+            if _active(s):
+                self._push(start, s, None)
+        for t in self._assembly.timers:
+            if _active(t):
+                self._push(Tag(t.offset, 0), t, None)
+        if obs is not None:
+            obs.started(self)
+        error: BaseException | None = None
+        try:
+            while True:
+                step = self._next_tag()
+                self._step(*step)
+                if step[1]:
+                    break
+            self.boundary.finish()
+        except BaseException as e:
+            error = e
+            raise
+        finally:
+            self._finished = True
+            self._current = None
+            if obs is not None:
+                obs.stopped(self, error)
+
+    # ------------------------------------------------------------- the loop
+
+    def _next_tag(self) -> tuple[Tag, bool]:
+        """Decide the next tag to process, waiting for physical time unless fast."""
+        while True:
+            if self._inbox:
+                self._drain_inbox()
+            events = self._events
+            stop = self._stop_tag
+            if not events:
+                if self.keepalive and not self.clock.simulated and stop is None:
+                    with self._cond:
+                        if not self._inbox and self._stop_tag is None:
+                            self._cond.wait()
+                    continue
+                if self.keepalive and not self.clock.simulated and stop is not None:
+                    nxt, final = stop, True
+                else:
+                    # Starvation: the run ends one microstep after the last tag.
+                    nxt = self.tag.delay(0) if self.tags_processed else Tag(0, 0)
+                    if stop is not None and stop < nxt:
+                        nxt = stop
+                    final = True
+            else:
+                head = events[0]
+                nxt, final = Tag(head[0], head[1]), False
+                if stop is not None and nxt >= stop:
+                    nxt, final = stop, True
+            if self.fast:
+                return nxt, final
+            with self._cond:
+                reached = self.clock.wait_until(
+                    nxt.time, self._cond, lambda: bool(self._inbox) or self._stop_tag != stop
+                )
+            if reached:
+                if self._inbox:
+                    self._drain_inbox()
+                    if self._events and Tag(self._events[0][0], self._events[0][1]) < nxt:
+                        continue
+                return nxt, final
+
+    def _step(self, tag: Tag, final: bool) -> None:
+        self.tag = tag
+        self.tags_processed += 1
+        events = self._events
+        time, micro = tag
+        while events and events[0][0] == time and events[0][1] == micro:
+            event = heappop(events)
+            trigger = event[3]
+            if trigger._modes and not _active(trigger):
+                # Scheduled into a mode that is not active: hold it until the mode resumes.
+                _innermost_inactive(trigger)._suspended.append((0, trigger, event[4]))
+                continue
+            trigger._fire(self, event[4])
+        if final:
+            for s in self._assembly.shutdowns:
+                if _active(s):
+                    s._fire(self, None)
+        self._run_reactions(tag)
+        for t in self._touched:
+            t.is_present = False
+            if t._delayed:
+                for delay, dest in t._delayed:
+                    self._push(tag.delay(delay), dest, t.value)
+        self._touched.clear()
+        if self._transitions:
+            self._apply_transitions(tag)
+        if self.observer is not None:
+            self.observer.tag_ended(tag)
+
+    def _run_reactions(self, tag: Tag) -> None:
+        queue = self._queue
+        reactions = self._reactions
+        obs = self.observer
+        read_clock = self.boundary.read_clock
+        executed = 0
+        reaction: Reaction | None = None
+        try:
+            while queue:
+                reaction = reactions[heappop(queue)]
+                reaction._queued = False
+                self._current = reaction
+                executed += 1
+                deadline = reaction.deadline
+                if deadline is not None:
+                    lag = read_clock("deadline") - tag.time
+                    if lag > deadline:
+                        if obs is not None:
+                            obs.deadline_missed(tag, reaction, lag, "start")
+                            obs.reaction_started(tag, reaction, True)
+                        reaction.handler()  # type: ignore[misc]
+                        continue
+                if obs is not None:
+                    obs.reaction_started(tag, reaction, False)
+                reaction.body()
+        except ReplayKitError:
+            raise
+        except Exception as e:
+            assert reaction is not None
+            raise ReactionError(reaction.fqn, tag, e) from e
+        finally:
+            self._current = None
+            self.reactions_executed += executed
+
+    # ----------------------------------------------------- events and ports
+
+    def _push(self, tag: Tag, trigger: Trigger, value: Any) -> list[Any]:
+        event = [tag[0], tag[1], next(self._seq), trigger, value]
+        heappush(self._events, event)
+        return event
+
+    def _enqueue(self, reactions: list[Reaction]) -> None:
+        queue = self._queue
+        for r in reactions:
+            if not r._queued and (not r._modes or r._active()):
+                r._queued = True
+                heappush(queue, r._index)
+
+    def _write(self, port: Port, value: Any, reaction: Reaction) -> None:
+        self._propagate(port, value)
+        obs = self.observer
+        if obs is not None:
+            obs.port_set(self.tag, reaction, port, value)
+
+    def _propagate(self, port: Port, value: Any) -> None:
+        touched = self._touched
+        port.value = value
+        if not port.is_present:
+            port.is_present = True
+            touched.append(port)
+        for q in port._fanout:
+            q.value = value
+            if not q.is_present:
+                q.is_present = True
+                touched.append(q)
+        if port._downstream:
+            self._enqueue(port._downstream)
+
+    def _schedule_physical(self, action: PhysicalAction, extra: int, value: Any) -> None:
+        now = self.boundary.read_clock("physical_action")
+        with self._cond:
+            self._inbox.append((Tag(now + action.min_delay + extra, 0), action, value))
+            self._cond.notify_all()
+
+    def _drain_inbox(self) -> None:
+        """Tag physical actions on the scheduler's thread, so their order is the journal's."""
+        with self._lock:
+            inbox, self._inbox = self._inbox, []
+        for tag, action, value in inbox:
+            floor = self.tag.delay(0) if self.tags_processed else Tag(0, 0)
+            placed = action._place(self, max(tag, floor), value)
+            if placed is not None:
+                self.boundary.physical_action(action, placed, value)
+
+    # ---------------------------------------------------------------- modes
+
+    def _apply_transitions(self, tag: Tag) -> None:
+        pending = sorted(self._transitions.items(), key=lambda kv: kv[0].fqn)
+        self._transitions.clear()
+        for reactor, (target, history) in pending:
+            old = reactor._current_mode
+            if old is target and history:
+                continue
+            if old is not None:
+                self._suspend(old, tag)
+            reactor._current_mode = target
+            target._active = True
+            first = not target._entered
+            target._entered = True
+            if history and not first:
+                for remaining, trigger, value in target._suspended:
+                    self._push(tag.delay(remaining), trigger, value)
+                target._suspended.clear()
+            else:
+                self._reset(target, tag, first)
+            if self.observer is not None:
+                self.observer.mode_changed(tag, reactor, old, target, history)
+
+    def _suspend(self, mode: Mode, tag: Tag) -> None:
+        """Leave ``mode``: move its pending events aside with their remaining delay."""
+        mode._active = False
+        keep: list[list[Any]] = []
+        for event in self._events:
+            trigger = event[3]
+            if mode in trigger._modes:
+                mode._suspended.append((event[0] - tag.time, trigger, event[4]))
+                pending = getattr(trigger, "_pending", None)
+                if pending is not None:
+                    pending.pop(Tag(event[0], event[1]), None)
+            else:
+                keep.append(event)
+        if len(keep) != len(self._events):
+            heapify(keep)
+            self._events[:] = keep
+
+    def _reset(self, mode: Mode, tag: Tag, first: bool) -> None:
+        """Enter ``mode`` afresh: drop suspended events, reinitialise, restart timers."""
+        mode._suspended.clear()
+        for reactor, name, value in mode._states:
+            setattr(reactor, name, copy.deepcopy(value))
+        for child in mode._children:
+            for m in child._modes:
+                m._suspended.clear()
+                m._active = m.initial
+                if m.initial:
+                    child._current_mode = m
+        # Cancel events still queued for this mode's timers (a reset restarts them).
+        timers = set(mode._timers)
+        if timers:
+            keep = [e for e in self._events if e[3] not in timers]
+            if len(keep) != len(self._events):
+                heapify(keep)
+                self._events[:] = keep
+        for timer in mode._timers:
+            if _active(timer):
+                self._push(tag.delay(timer.offset), timer, None)
+        for trigger in mode._startups if first else mode._resets:
+            if _active(trigger):
+                self._push(tag.delay(0), trigger, None)
+        for child in mode._children:
+            initial = child._current_mode
+            if initial is not None:
+                child_first = not initial._entered
+                initial._entered = True
+                self._reset(initial, tag, child_first)
+
+    def __repr__(self) -> str:
+        state = "finished" if self._finished else "running" if self._started else "assembled"
+        return f"<Environment {self.main.fqn} {state} at {self.tag}>"
+
+
+def _active(element: Trigger) -> bool:
+    for mode in element._modes:
+        if not mode._active:
+            return False
+    return True
+
+
+def _innermost_inactive(element: Trigger) -> Mode:
+    for mode in reversed(element._modes):
+        if not mode._active:
+            return mode
+    raise AssertionError("element is active")
+
+
+__all__ = ["Environment", "ReactionError", "format_time"]

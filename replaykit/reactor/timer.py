@@ -1,0 +1,34 @@
+"""Timers: present at start + offset, then every period."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+from .tag import Tag
+from .trigger import Trigger
+
+if TYPE_CHECKING:
+    from .reactor import Reactor
+    from .scheduler import Environment
+
+
+class Timer(Trigger):
+    """A timer with an ``offset`` and a ``period`` in nanoseconds (period 0: fires once)."""
+
+    __slots__ = ("offset", "period")
+    kind = "timer"
+
+    def __init__(self, name: str, container: Reactor, offset: int = 0, period: int = 0) -> None:
+        if offset < 0 or period < 0:
+            raise ValueError(f"timer {name}: offset and period must be >= 0")
+        super().__init__(name, container)
+        self.offset = offset
+        self.period = period
+
+    def _fire(self, env: Environment, value: Any) -> None:
+        if not self.is_present:
+            self.is_present = True
+            env._touched.append(self)
+        env._enqueue(self._downstream)
+        if self.period:
+            env._push(Tag(env.tag.time + self.period, 0), self, None)
