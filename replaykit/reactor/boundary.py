@@ -22,6 +22,9 @@ if TYPE_CHECKING:
 class Boundary:
     """Direct boundary: the real world, unrecorded."""
 
+    #: False when physical actions come from a journal instead of the world (replay).
+    accepts_physical: bool = True
+
     def __init__(self, seed: int | None = None) -> None:
         self._rng = _random.Random(seed)
         self._env: Environment | None = None
@@ -54,8 +57,12 @@ class Boundary:
         """A random float in [0, 1)."""
         return self._rng.random()
 
-    def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> None:
-        """A physical action was assigned ``tag`` (a journal records it here)."""
+    def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> Any:
+        """A physical action was assigned ``tag``; return the value the program will see.
+
+        A journal records the entry here and may normalise the value (to its recorded form).
+        """
+        return value
 
     def finish(self) -> None:
         """The run ended; a replaying boundary checks here that nothing was left unconsumed."""

@@ -135,8 +135,12 @@ class Environment:
             raise PhaseError(f"cannot inject {trigger.fqn} at {tag}: it is not in the future")
         self._push(tag, trigger, value)
 
-    def run(self) -> None:
-        """Execute the program to its end."""
+    def run(self, until: Tag | None = None) -> None:
+        """Execute the program to its end.
+
+        With ``until``, halt after the last tag not later than it, without shutdown: this is
+        how a replay of a trace cut short (by a crash or Ctrl-C) stops where the trace does.
+        """
         if self._started:
             raise PhaseError("an environment runs once; build a new one to run again")
         self._started = True
@@ -156,6 +160,8 @@ class Environment:
         try:
             while True:
                 step = self._next_tag()
+                if until is not None and step[0] > until:
+                    break
                 self._step(*step)
                 if step[1]:
                     break
@@ -308,6 +314,9 @@ class Environment:
             self._enqueue(port._downstream)
 
     def _schedule_physical(self, action: PhysicalAction, extra: int, value: Any) -> None:
+        if not self.boundary.accepts_physical:
+            # Replay: physical actions arrive from the journal at their recorded tags.
+            return
         now = self.boundary.read_clock("physical_action")
         with self._cond:
             self._inbox.append((Tag(now + action.min_delay + extra, 0), action, value))
@@ -321,7 +330,7 @@ class Environment:
             floor = self.tag.delay(0) if self.tags_processed else Tag(0, 0)
             placed = action._place(self, max(tag, floor), value)
             if placed is not None:
-                self.boundary.physical_action(action, placed, value)
+                action._pending[placed][4] = self.boundary.physical_action(action, placed, value)
 
     # ---------------------------------------------------------------- modes
 

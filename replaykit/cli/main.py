@@ -1,0 +1,75 @@
+"""Entry point of the ``replay`` command.
+
+Exit codes (also in the README and docs/cli.md):
+
+- 0: success (identical, same outputs)
+- 1: divergence (verify), different outputs (diff), property failed (fuzz)
+- 2: unusable input: a bad trace, scenario or config, a bad option
+- 3: internal error (a bug in replaykit: please report it)
+- 130: interrupted (Ctrl-C); a recording in progress is still finished cleanly
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from ..errors import ReplayKitError
+from . import commands
+
+EXIT_OK, EXIT_DIFF, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 1, 2, 3, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        print(f"replay: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full command-line parser (also used to check docs/cli.md)."""
+    parser = _Parser(
+        prog="replay",
+        description="Record, replay and verify reactor programs with an LLM in the loop.",
+        epilog="Exit codes: 0 ok, 1 divergence/difference, 2 unusable input, 3 internal "
+               "error, 130 interrupted.",
+    )
+    from .. import __version__
+
+    parser.add_argument("--version", action="version", version=f"replaykit {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for register in commands.REGISTRARS:
+        register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; return the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.handler(args)
+        return code
+    except ReplayKitError as e:
+        print(f"replay: error: {e}", file=sys.stderr)
+        return e.exit_code
+    except KeyboardInterrupt:
+        print("replay: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPT
+    except BrokenPipeError:
+        return EXIT_OK
+    except Exception as e:  # never a traceback for users; the one line names the bug
+        print(f"replay: internal error: {type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
+
+
+if __name__ == "__main__":
+    entry()

@@ -1,0 +1,1 @@
+"""Small example programs, allow-listed for recording and replay."""

@@ -1,0 +1,85 @@
+"""Canonical encoding of values, and the per-tag digest chain.
+
+"Bit-identical" means identical canonical bytes. The encoding is JSON with sorted keys, no
+whitespace, floats in their shortest round-trip form, enums by name, tuples as lists, bytes
+and non-finite floats as tagged objects, and no object identity anywhere. Each tag's records
+are chained into a SHA-256 digest, so the final digest identifies a whole run.
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import json
+import math
+from typing import Any
+
+from ..errors import ReplayKitError
+
+#: Digest every chain starts from; changing the encoding must change this.
+GENESIS = hashlib.sha256(b"replaykit canonical v1").hexdigest()
+
+
+class CanonicalError(ReplayKitError):
+    """A value has no canonical encoding (e.g. an arbitrary object set on a port)."""
+
+
+def to_plain(value: Any) -> Any:
+    """Reduce ``value`` to JSON-compatible data in canonical form."""
+    if value is None or isinstance(value, bool | str):
+        return value
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        if math.isfinite(value):
+            return value
+        return {"$float": "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")}
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, list | tuple):
+        return [to_plain(v) for v in value]
+    if isinstance(value, dict):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise CanonicalError(f"dict key {k!r} is not a string")
+            out[k] = to_plain(v)
+        return out
+    if isinstance(value, bytes | bytearray):
+        return {"$bytes": bytes(value).hex()}
+    to_json = getattr(value, "to_json", None)
+    if callable(to_json):
+        return to_plain(to_json())
+    raise CanonicalError(f"{type(value).__name__} value has no canonical encoding: {value!r:.60}")
+
+
+def encode(value: Any) -> bytes:
+    """Canonical bytes of ``value``."""
+    return json.dumps(
+        to_plain(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False,
+        allow_nan=False,
+    ).encode()
+
+
+def digest(value: Any) -> str:
+    """SHA-256 of the canonical encoding, hex."""
+    return hashlib.sha256(encode(value)).hexdigest()
+
+
+def chain(previous: str, time: int, microstep: int, records: list[bytes]) -> str:
+    """The digest of one tag: previous digest, the tag, and its records in order."""
+    h = hashlib.sha256(previous.encode())
+    h.update(f"|{time}|{microstep}|{len(records)}|".encode())
+    for r in records:
+        h.update(len(r).to_bytes(8, "little"))
+        h.update(r)
+    return h.hexdigest()
+
+
+def roundtrip(value: Any) -> Any:
+    """``value`` as a replay will see it: canonical JSON decoded again.
+
+    A live run hands the program this form, not the original object, so that live and
+    replay cannot differ by a tuple that came back as a list.
+    """
+    return json.loads(encode(value))

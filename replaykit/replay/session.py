@@ -1,0 +1,143 @@
+"""Live recording and replay of an allow-listed program.
+
+:func:`record` runs a program live (or against a model source) through the journal
+boundary and writes everything to a trace. :func:`replay` rebuilds the program from a
+trace's manifest and runs it again from the recorded inputs, never touching a backend.
+"""
+
+from __future__ import annotations
+
+import datetime
+import platform
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from .. import __version__, programs
+from ..journal.boundary import JournalBoundary, LiveSource, ReplaySource, Source
+from ..journal.entries import Manifest, Program, Summary
+from ..reactor import Environment, Observer, Observers, RealClock, SimulatedClock, Tag
+from ..trace.format import FORMAT_VERSION
+from ..trace.reader import Trace
+from ..trace.recorder import Recorder
+
+
+def versions() -> dict[str, str]:
+    """Versions recorded in every manifest."""
+    import mcap
+    import pydantic
+
+    return {
+        "replaykit": __version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "mcap": getattr(mcap, "__version__", "?"),
+        "pydantic": pydantic.VERSION,
+    }
+
+
+@dataclass
+class RunResult:
+    """What a recorded run produced."""
+
+    path: str
+    summary: Summary
+    env: Environment
+    manifest: Manifest
+
+
+def make_manifest(
+    program_id: str,
+    config: Mapping[str, Any],
+    *,
+    backend: Mapping[str, Any] | None = None,
+    simulated: bool = True,
+    fast: bool = True,
+    timeout: int | None = None,
+    keepalive: bool = False,
+    command: str = "",
+    fuzz: Mapping[str, Any] | None = None,
+    edits: list[dict[str, Any]] | None = None,
+    origin: Mapping[str, Any] | None = None,
+) -> Manifest:
+    """A manifest for a new trace of ``program_id``."""
+    spec = programs.get(program_id)
+    return Manifest(
+        format_version=FORMAT_VERSION,
+        program=Program(id=program_id, source_digest=spec.source_digest()),
+        config=dict(config),
+        backend=dict(backend or {}),
+        clock="simulated" if simulated else "real",
+        fast=fast,
+        timeout_ns=timeout,
+        keepalive=keepalive,
+        versions=versions(),
+        wall_clock_start=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+        command=command or " ".join(["replay", *sys.argv[1:]]),
+        fuzz=dict(fuzz) if fuzz is not None else None,
+        edits=edits,
+        origin=dict(origin) if origin is not None else None,
+    )
+
+
+def record(
+    program_id: str,
+    config: Mapping[str, Any],
+    path: str,
+    *,
+    live: Any = True,
+    source: Source | None = None,
+    simulated: bool = True,
+    backend: Mapping[str, Any] | None = None,
+    observer: Observer | None = None,
+    seed: int | None = None,
+    **manifest_extra: Any,
+) -> RunResult:
+    """Run ``program_id`` with ``config`` and record it to ``path``.
+
+    ``live`` is handed to the program's builder (its backend). ``source`` answers the
+    boundary (default: live). ``simulated`` picks the simulated clock (virtual time, the
+    CLI's ``--fast``) over the real one (waits for physical time, LF's default).
+    """
+    spec = programs.get(program_id)
+    built = spec.build(config, live)
+    manifest = make_manifest(
+        program_id, config, backend=backend, simulated=simulated, fast=False,
+        timeout=built.timeout, keepalive=built.keepalive, **manifest_extra,
+    )
+    recorder = Recorder(path, manifest)
+    boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
+    obs: Observer = recorder if observer is None else Observers(recorder, observer)
+    clock = SimulatedClock() if simulated else RealClock()
+    env = Environment(
+        built.main, timeout=built.timeout, keepalive=built.keepalive, clock=clock,
+        boundary=boundary, observer=obs,
+    )
+    try:
+        env.run()
+    finally:
+        summary = recorder.finish()
+    assert summary is not None
+    return RunResult(path, summary, env, manifest)
+
+
+def replay(
+    trace: Trace,
+    *,
+    observer: Observer | None = None,
+    source: Source | None = None,
+    config: Mapping[str, Any] | None = None,
+    until: Tag | None = None,
+) -> Environment:
+    """Re-run the program of ``trace`` from its journal (or from ``source``)."""
+    m = trace.manifest
+    spec = programs.get(m.program.id)
+    built = spec.build(config if config is not None else m.config, None)
+    boundary = JournalBoundary(source or ReplaySource(trace.entries))
+    env = Environment(
+        built.main, timeout=m.timeout_ns, keepalive=m.keepalive, fast=False,
+        clock=SimulatedClock(), boundary=boundary, observer=observer,
+    )
+    env.run(until=trace.end_tag if until is None else until)
+    return env

@@ -1,0 +1,255 @@
+"""Reading traces, which are untrusted input.
+
+Every failure is a :class:`TraceError` with one line saying what is wrong (exit code 2):
+a missing or empty file, wrong magic, a cut or corrupt record, a record over the size limit,
+an unknown or newer format, a message that violates its channel's schema. Nothing in a
+trace is executed, imported or used as a path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+from mcap.exceptions import McapError
+from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from pydantic import BaseModel, ValidationError
+
+from ..errors import ReplayKitError
+from ..journal.entries import (
+    MAX_RECORD_BYTES,
+    DeadlineEvent,
+    Entry,
+    Manifest,
+    ModeEvent,
+    PortRecord,
+    Summary,
+    TagDigest,
+)
+from ..reactor import Tag
+from .format import FORMAT_VERSION, MANIFEST, PORT_PREFIX, SUMMARY, model_for
+
+#: Largest trace file replaykit opens (bytes).
+MAX_TRACE_BYTES = 2 * 1024**3
+MAGIC = b"\x89MCAP0\r\n"
+
+
+class TraceError(ReplayKitError):
+    """A trace cannot be used; the message says why in one line."""
+
+    exit_code = 2
+
+    def __init__(self, path: str, problem: str) -> None:
+        self.path = path
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+@dataclass
+class Port:
+    """One recorded output: the parsed record and its exact bytes."""
+
+    record: PortRecord
+    data: bytes
+
+
+@dataclass
+class Trace:
+    """A trace read into memory."""
+
+    path: str
+    manifest: Manifest
+    summary: Summary | None
+    entries: list[Entry] = field(default_factory=list)
+    ports: list[Port] = field(default_factory=list)
+    digests: list[TagDigest] = field(default_factory=list)
+    deadlines: list[DeadlineEvent] = field(default_factory=list)
+    modes: list[ModeEvent] = field(default_factory=list)
+    counts: Counter[str] = field(default_factory=Counter)
+    truncated: str | None = None
+
+    @property
+    def end_tag(self) -> Tag:
+        """The last complete tag."""
+        if self.summary is not None:
+            return Tag(self.summary.end_time, self.summary.end_microstep)
+        if self.digests:
+            d = self.digests[-1]
+            return Tag(d.time, d.microstep)
+        return Tag(0, 0)
+
+    @property
+    def final_digest(self) -> str:
+        """Digest of the last complete tag."""
+        return self.digests[-1].digest if self.digests else ""
+
+    def ports_by_tag(self) -> dict[tuple[int, int], list[Port]]:
+        """Output records grouped by tag, in recorded order."""
+        out: dict[tuple[int, int], list[Port]] = {}
+        for p in self.ports:
+            out.setdefault((p.record.time, p.record.microstep), []).append(p)
+        return out
+
+
+def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
+    """Read and validate a whole trace.
+
+    With ``tolerate_truncation`` (used by recovery), a file cut short yields what its
+    complete records hold, with :attr:`Trace.truncated` saying where it broke.
+    """
+    _check_file(path)
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC))
+        if head != MAGIC:
+            raise TraceError(path, "not an MCAP file (wrong magic bytes)")
+        f.seek(0)
+        reader = StreamReader(f, validate_crcs=True, record_size_limit=MAX_RECORD_BYTES * 4)
+        return _consume(path, reader, tolerate_truncation)
+
+
+def _check_file(path: str) -> None:
+    if not os.path.exists(path):
+        raise TraceError(path, "no such file")
+    if os.path.isdir(path):
+        raise TraceError(path, "is a directory, not a trace")
+    size = os.path.getsize(path)
+    if size == 0:
+        raise TraceError(path, "empty file")
+    if size > MAX_TRACE_BYTES:
+        raise TraceError(path, f"{size} bytes is over the {MAX_TRACE_BYTES} byte limit")
+
+
+def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, tuple[str, type[BaseModel]]] = {}
+    manifest: Manifest | None = None
+    summary: Summary | None = None
+    found_footer = False
+    collected: dict[str, list[Any]] = {"entries": [], "ports": [], "digests": [],
+                                       "deadlines": [], "modes": []}
+    counts: Counter[str] = Counter()
+    truncated: str | None = None
+    it = reader.records
+    while True:
+        try:
+            record = next(it)
+        except StopIteration:
+            break
+        except (McapError, EOFError, ValueError, OSError, MemoryError, OverflowError,
+                UnicodeDecodeError, KeyError, IndexError, TypeError) as e:
+            # The mcap reader raises many shapes of error on damaged input; all mean the
+            # same to a user: this record is unreadable.
+            problem = _describe_break(e)
+            if tolerate:
+                truncated = problem
+                break
+            raise TraceError(path, f"{problem} (if the recording was cut short, try "
+                             "`replay recover`)") from None
+        if isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Channel):
+            model = model_for(record.topic)
+            if model is None:
+                raise TraceError(path, f"unknown channel {record.topic!r}: not a replaykit trace")
+            if record.message_encoding != "json":
+                raise TraceError(path, f"channel {record.topic} is not JSON-encoded")
+            channels[record.id] = (record.topic, model)
+        elif isinstance(record, Message):
+            if record.channel_id not in channels:
+                raise TraceError(path, f"message on undeclared channel id {record.channel_id}")
+            topic, model = channels[record.channel_id]
+            if len(record.data) > MAX_RECORD_BYTES:
+                raise TraceError(path, f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
+            try:
+                parsed = model.model_validate_json(record.data)
+            except ValidationError as e:
+                err = e.errors()[0]
+                loc = ".".join(str(x) for x in err["loc"]) or "message"
+                raise TraceError(path, f"message on {topic} violates its schema: {loc}: "
+                                 f"{err['msg']}") from None
+            counts[topic] += 1
+            if topic.startswith(PORT_PREFIX):
+                assert isinstance(parsed, PortRecord)
+                collected["ports"].append(Port(parsed, bytes(record.data)))
+            elif topic.startswith("/journal/"):
+                collected["entries"].append(parsed)
+            elif topic == "/digest":
+                collected["digests"].append(parsed)
+            elif topic == "/events/deadline":
+                collected["deadlines"].append(parsed)
+            elif topic == "/events/mode":
+                collected["modes"].append(parsed)
+        elif isinstance(record, Metadata):
+            if record.name == MANIFEST:
+                manifest = _parse_manifest(path, record.metadata)
+            elif record.name == SUMMARY:
+                summary = _parse_json_model(path, record.metadata, "summary", Summary)
+        elif isinstance(record, Footer):
+            found_footer = True
+        elif isinstance(record, Chunk | DataEnd):
+            pass
+    if manifest is None:
+        raise TraceError(path, "no replaykit manifest: not a replaykit trace, or cut before it")
+    if not found_footer and truncated is None:
+        truncated = "file ends without a footer"
+        if not tolerate:
+            raise TraceError(path, "trace is cut short (no footer); try `replay recover`")
+    return Trace(
+        path=path, manifest=manifest, summary=summary, entries=collected["entries"],
+        ports=collected["ports"], digests=collected["digests"],
+        deadlines=collected["deadlines"], modes=collected["modes"], counts=counts,
+        truncated=truncated,
+    )
+
+
+def _describe_break(e: BaseException) -> str:
+    name = type(e).__name__
+    text = str(e).splitlines()[0] if str(e) else ""
+    if isinstance(e, EOFError) or "EndOfFile" in name:
+        return "trace is cut short (truncated record)"
+    if "CRC" in name:
+        return "a chunk fails its CRC check (corrupt data)"
+    if "RecordLength" in name:
+        return "a record claims an impossible length (corrupt data)"
+    return f"corrupt record ({name}{': ' + text[:80] if text else ''})"
+
+
+def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
+    raw = metadata.get("manifest")
+    if raw is None:
+        raise TraceError(path, "manifest metadata has no 'manifest' field")
+    try:
+        data = json.loads(raw)
+    except (ValueError, RecursionError):
+        raise TraceError(path, "manifest is not valid JSON") from None
+    if not isinstance(data, dict):
+        raise TraceError(path, "manifest is not a JSON object")
+    version = data.get("format_version")
+    if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION:
+        raise TraceError(path, f"trace format version {version} is newer than this replaykit "
+                         f"reads (up to {FORMAT_VERSION}); upgrade replaykit")
+    return _validate(path, data, "manifest", Manifest)
+
+
+def _parse_json_model(path: str, metadata: dict[str, str], key: str, model: type[Any]) -> Any:
+    raw = metadata.get(key)
+    if raw is None:
+        raise TraceError(path, f"{key} metadata has no '{key}' field")
+    try:
+        data = json.loads(raw)
+    except (ValueError, RecursionError):
+        raise TraceError(path, f"{key} is not valid JSON") from None
+    return _validate(path, data, key, model)
+
+
+def _validate(path: str, data: Any, what: str, model: type[Any]) -> Any:
+    try:
+        return model.model_validate(data)
+    except ValidationError as e:
+        err = e.errors()[0]
+        loc = ".".join(str(x) for x in err["loc"]) or what
+        raise TraceError(path, f"{what}.{loc}: {err['msg']}") from None
