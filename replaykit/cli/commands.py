@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -42,7 +43,6 @@ def cmd_verify(args: argparse.Namespace) -> int:
     from ..replay.verify import verify
 
     con = render.console()
-    err = render.console(stderr=True)
     worst = 0
     reports = []
     for path in args.trace:
@@ -52,13 +52,13 @@ def cmd_verify(args: argparse.Namespace) -> int:
             if args.json:
                 reports.append({"path": path, "error": str(e), "exit_code": e.exit_code})
             else:
-                err.print(f"replay: error: {e}", markup=False)
+                print(f"replay: error: {e}", file=sys.stderr)
             worst = max(worst, e.exit_code)
             continue
         reports.append(rep.to_json())
         if rep.source_changed and not args.json:
-            err.print(f"warning: {path}: the program's source differs from the one that "
-                      "recorded it (use --strict to refuse)", style="yellow")
+            print(f"replay: warning: {path}: the program's source differs from the one "
+                  "that recorded it (use --strict to refuse)", file=sys.stderr)
         if rep.identical:
             if not args.json:
                 prefix = " (recovered prefix)" if rep.truncated else ""
@@ -208,4 +208,10 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-REGISTRARS: list[Callable[[Sub], None]] = [add_verify, add_diff, add_info, add_recover]
+def _add_run(sub: Sub) -> None:
+    from .run import add_run
+
+    add_run(sub)
+
+
+REGISTRARS: list[Callable[[Sub], None]] = [_add_run, add_verify, add_diff, add_info, add_recover]

@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import os
 import time
-from collections.abc import Iterator
 from importlib import metadata
 from typing import Any
 
@@ -156,17 +155,16 @@ class OllamaBackend:
             error = failure(FailureKind.EMPTY, "the server replied with no text")
         return Reply(text, tuple(tokens), latency, error)
 
-    def _chat(self, request: ChatRequest, stream: bool) -> Any:
-        return self._client.chat(
-            model=self.model or request.model,
-            messages=[
+    def _chat_args(self, request: ChatRequest) -> dict[str, Any]:
+        return {
+            "model": self.model or request.model,
+            "messages": [
                 {"role": "system", "content": request.system},
                 {"role": "user", "content": request.user},
             ],
-            stream=stream,
-            options=self.options(request),
-            keep_alive=self.keep_alive,
-        )
+            "options": self.options(request),
+            "keep_alive": self.keep_alive,
+        }
 
     def _accept(self, piece: str, size: int, start: int, now: int, tokens: list[Token]) -> int:
         """Record a reply fragment that arrived at ``now``, enforcing this backend's limits.
@@ -191,7 +189,7 @@ class OllamaBackend:
         return size + len(piece)
 
     def _stream_into(self, request: ChatRequest, start: int, tokens: list[Token]) -> None:
-        chunks: Iterator[ollama.ChatResponse] = self._chat(request, stream=True)
+        chunks = self._client.chat(**self._chat_args(request), stream=True)
         size = 0
         done = False
         try:
@@ -208,7 +206,7 @@ class OllamaBackend:
             raise _Budget(failure(FailureKind.RESET, "stream ended before its done record"))
 
     def _call_into(self, request: ChatRequest, start: int, tokens: list[Token]) -> None:
-        response: ollama.ChatResponse = self._chat(request, stream=False)
+        response = self._client.chat(**self._chat_args(request), stream=False)
         now = time.perf_counter_ns()
         self._accept(response.message.content or "", 0, start, now, tokens)
 

@@ -112,10 +112,15 @@ class Environment:
             self._cond.notify_all()
 
     def check_deadline(self) -> bool:
-        """Mid-reaction deadline check for the running reaction (LF ``lf_check_deadline``)."""
+        """Mid-reaction deadline check for the running reaction (LF ``lf_check_deadline``).
+
+        A reaction without a deadline can never miss one: False, without reading the clock.
+        """
         reaction = self._current
-        if reaction is None or reaction.deadline is None or reaction.handler is None:
-            raise PhaseError("check_deadline() called outside a reaction with a deadline")
+        if reaction is None:
+            raise PhaseError("check_deadline() called outside a reaction")
+        if reaction.deadline is None or reaction.handler is None:
+            return False
         lag = self.boundary.read_clock("check_deadline") - self.tag.time
         if lag > reaction.deadline:
             obs = self.observer

@@ -129,6 +129,9 @@ class Recorder(Observer):
             for topic, model in CHANNELS.items()
         }
         port_schema = schemas[PortRecord]
+        # The header, manifest and channels reach the disk at once: a crash at any later
+        # moment leaves a file that identifies its program.
+        w.flush()
         digester = Digester()
         pending: list[tuple[str, int, bytes]] = []
         seq_in_tag = 0

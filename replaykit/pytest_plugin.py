@@ -1,0 +1,3 @@
+"""pytest plugin: recorded traces as regression tests (filled in by the fuzzing work)."""
+
+from __future__ import annotations

@@ -1,0 +1,90 @@
+"""Test tools that edit MCAP traces through the raw mcap record stream.
+
+This is the "second path" into a trace: it never uses replaykit's reader, so tests built
+on it check what an independent MCAP consumer sees, and tamper with traces the way an
+attacker or a disk fault would.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from typing import Any
+
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+
+Transform = Callable[[str, dict[str, Any]], dict[str, Any] | None]
+
+
+def raw_messages(path: str) -> list[tuple[str, Message, bytes]]:
+    """(topic, message, schema text) for every message, via the raw record stream."""
+    schemas: dict[int, bytes] = {}
+    channels: dict[int, Channel] = {}
+    out = []
+    with open(path, "rb") as f:
+        for r in StreamReader(f, validate_crcs=True).records:
+            if isinstance(r, Schema):
+                schemas[r.id] = r.data
+            elif isinstance(r, Channel):
+                channels[r.id] = r
+            elif isinstance(r, Message):
+                ch = channels[r.channel_id]
+                out.append((ch.topic, r, schemas[ch.schema_id]))
+    return out
+
+
+def metadata(path: str) -> dict[str, dict[str, str]]:
+    """Every metadata record, by name."""
+    with open(path, "rb") as f:
+        return {r.name: dict(r.metadata) for r in StreamReader(f).records
+                if isinstance(r, Metadata)}
+
+
+def rewrite(
+    src: str, dst: str, transform: Transform | None = None,
+    meta: Callable[[str, dict[str, str]], dict[str, str]] | None = None,
+) -> int:
+    """Copy ``src`` to ``dst`` applying ``transform(topic, message_json)`` to each message.
+
+    Returning None drops the message. Returns how many messages the transform changed.
+    """
+    changed = 0
+    with open(src, "rb") as f:
+        records = list(StreamReader(f).records)
+    with open(dst, "wb") as out:
+        w = Writer(out, compression=CompressionType.NONE)
+        w.start(profile="replaykit", library="test")
+        schema_ids: dict[int, int] = {}
+        channel_ids: dict[int, int] = {}
+        topics: dict[int, str] = {}
+        for r in records:
+            if isinstance(r, Schema):
+                schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
+            elif isinstance(r, Channel):
+                channel_ids[r.id] = w.register_channel(
+                    r.topic, r.message_encoding, schema_ids[r.schema_id], dict(r.metadata))
+                topics[r.id] = r.topic
+            elif isinstance(r, Message):
+                data = r.data
+                if transform is not None:
+                    msg = json.loads(data)
+                    new = transform(topics[r.channel_id], msg)
+                    if new is None:
+                        changed += 1
+                        continue
+                    encoded = json.dumps(new, sort_keys=True, separators=(",", ":"),
+                                         ensure_ascii=False).encode()
+                    if encoded != data:
+                        changed += 1
+                        data = encoded
+                w.add_message(channel_ids[r.channel_id], r.log_time, data, r.publish_time,
+                              r.sequence)
+            elif isinstance(r, Metadata):
+                md = dict(r.metadata)
+                if meta is not None:
+                    md = meta(r.name, md)
+                w.add_metadata(r.name, md)
+        w.finish()
+    return changed

@@ -1,0 +1,60 @@
+"""Canonical encoding: one byte string per value, whatever its Python spelling."""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import pytest
+
+from replaykit.journal.canonical import GENESIS, CanonicalError, chain, encode, roundtrip
+
+
+class Color(enum.Enum):
+    RED = 1
+
+
+def test_keys_sorted_and_no_whitespace() -> None:
+    assert encode({"b": 1, "a": [1, 2]}) == b'{"a":[1,2],"b":1}'
+
+
+def test_floats_shortest_round_trip() -> None:
+    assert encode(0.1 + 0.2) == b"0.30000000000000004"
+    assert encode(10.2) == b"10.2"
+    assert encode(1.0) == b"1.0"
+    assert encode(1) == b"1"
+
+
+def test_non_finite_floats_are_tagged() -> None:
+    assert encode(math.nan) == b'{"$float":"nan"}'
+    assert encode(-math.inf) == b'{"$float":"-inf"}'
+
+
+def test_enums_by_name_tuples_as_lists_bytes_as_hex() -> None:
+    assert encode(Color.RED) == b'"RED"'
+    assert encode((1, "x")) == encode([1, "x"]) == b'[1,"x"]'
+    assert encode(b"\x00\xff") == b'{"$bytes":"00ff"}'
+
+
+def test_unicode_is_kept_not_escaped() -> None:
+    assert encode("Stop ✋") == '"Stop ✋"'.encode()
+
+
+def test_objects_without_canonical_form_are_refused() -> None:
+    with pytest.raises(CanonicalError, match="object value has no canonical encoding"):
+        encode(object())
+    with pytest.raises(CanonicalError, match="dict key 1 is not a string"):
+        encode({1: 2})
+
+
+def test_roundtrip_turns_tuples_into_lists() -> None:
+    assert roundtrip({"t": (1, 2)}) == {"t": [1, 2]}
+
+
+def test_chain_depends_on_tag_order_and_records() -> None:
+    a = chain(GENESIS, 0, 0, [b"x", b"y"])
+    assert a == chain(GENESIS, 0, 0, [b"x", b"y"])
+    assert a != chain(GENESIS, 0, 0, [b"y", b"x"])
+    assert a != chain(GENESIS, 0, 1, [b"x", b"y"])
+    assert a != chain(GENESIS, 0, 0, [b"xy"])
+    assert len(a) == 64

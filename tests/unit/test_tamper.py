@@ -1,0 +1,107 @@
+"""Tampering: one changed input or output, and verify names the tag and the cause."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from replaykit.cli.main import main
+from replaykit.replay.session import RunResult
+from replaykit.replay.verify import verify
+from replaykit.trace.reader import read_trace
+from tests.support.mcaptools import rewrite
+
+
+def _tamper(src: RunResult, tmp_path: Path, topic: str, pick: Any, edit: Any) -> tuple[str, dict]:
+    """Edit the first message on ``topic`` for which ``pick`` holds; return path and it."""
+    dst = str(tmp_path / "tampered.mcap")
+    hit: dict[str, Any] = {}
+
+    def transform(t: str, msg: dict[str, Any]) -> dict[str, Any] | None:
+        if t == topic and not hit and pick(msg):
+            hit.update(msg)
+            return edit(msg)
+        return msg
+
+    assert rewrite(src.path, dst, transform) == 1
+    return dst, hit
+
+
+def test_changed_reply(oracle_trace: RunResult, tmp_path: Path) -> None:
+    # An on-time call whose advice flips from hold to brake.
+    def pick(m: dict[str, Any]) -> bool:
+        return m["reply"]["advice"] == "hold" and m["duration_ns"] < 100_000_000
+
+    path, hit = _tamper(oracle_trace, tmp_path, "/journal/call", pick,
+                        lambda m: {**m, "reply": {**m["reply"], "advice": "brake"}})
+    rep = verify(path)
+    assert not rep.identical
+    d = rep.divergence
+    assert d is not None and d.kind == "output"
+    assert d.tag == (hit["time"], hit["microstep"])
+    assert d.port == "main.controller.command"
+    assert (d.expected, d.actual) == ("hold", "brake")
+    assert any(e["kind"] == "call" and e["reply"]["advice"] == "brake" for e in d.inputs)
+
+
+def test_changed_clock_reading_flips_deadline(oracle_trace: RunResult, tmp_path: Path) -> None:
+    trace = read_trace(oracle_trace.path)
+    first = trace.deadlines[0]
+    reason = "deadline" if first.where == "start" else "check_deadline"
+    path, hit = _tamper(
+        oracle_trace, tmp_path, "/journal/clock",
+        lambda m: m["reason"] == reason and (m["time"], m["microstep"]) == (first.time,
+                                                                           first.microstep),
+        lambda m: {**m, "value": m["time"]},  # lag 0: on time after all
+    )
+    d = verify(path).divergence
+    assert d is not None and d.kind == "output"
+    assert d.tag == (hit["time"], hit["microstep"]) == (first.time, first.microstep)
+    # The handler no longer runs: where the trace has its 'late' output, the body writes.
+    assert d.port == "main.controller.command"
+    assert d.message == "replay wrote main.controller.command where the trace has " \
+        "main.controller.late"
+
+
+def test_changed_output_value(oracle_trace: RunResult, tmp_path: Path) -> None:
+    path, hit = _tamper(oracle_trace, tmp_path, "/port/main.sensor.reading",
+                        lambda m: m["value"] == 7, lambda m: {**m, "value": 8})
+    d = verify(path).divergence
+    assert d is not None and d.kind == "output"
+    assert d.tag == (hit["time"], hit["microstep"]) == (600_000_000, 0)
+    assert (d.port, d.reaction) == ("main.sensor.reading", "main.sensor.on_tick")
+    assert (d.expected, d.actual) == (8, 7)
+
+
+def test_dropped_input(oracle_trace: RunResult, tmp_path: Path) -> None:
+    path, hit = _tamper(oracle_trace, tmp_path, "/journal/call",
+                        lambda m: m["time"] == 1_000_000_000, lambda m: None)
+    d = verify(path).divergence
+    assert d is not None and d.kind == "journal"
+    assert d.tag == (1_000_000_000, 0)
+    assert "extra call oracle" in d.message
+    assert d.reaction == "main.controller.decide"
+
+
+def test_cli_exit_1_and_report(oracle_trace: RunResult, tmp_path: Path,
+                               capsys: pytest.CaptureFixture[str]) -> None:
+    path, _ = _tamper(oracle_trace, tmp_path, "/port/main.sensor.reading",
+                      lambda m: m["value"] == 7, lambda m: {**m, "value": 8})
+    assert main(["verify", path]) == 1
+    out = capsys.readouterr().out
+    assert "diverges at tag (600 ms, 0)" in out
+    assert "main.sensor.reading" in out
+    assert main(["verify", "--json", path]) == 1
+    data = json.loads(capsys.readouterr().out)
+    assert data["identical"] is False
+    assert data["divergence"]["tag"] == [600_000_000, 0]
+    assert data["divergence"]["expected"] == 8
+
+
+def test_verify_identical_exit_0(oracle_trace: RunResult,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["verify", oracle_trace.path]) == 0
+    assert "identical" in capsys.readouterr().out
