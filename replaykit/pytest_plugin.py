@@ -1,3 +1,75 @@
-"""pytest plugin: recorded traces as regression tests (filled in by the fuzzing work)."""
+"""pytest plugin: every recorded trace is a regression test.
+
+Installed with replaykit (entry point ``pytest11``). pytest collects each ``*.mcap`` file
+under the paths it collects as one test item, which verifies the trace bit-identically and,
+if the trace records a property (a saved fuzzing failure or a shrunk trace), re-checks it:
+a saved failure stays a permanent regression test with no code. Disable with
+``-p no:replaykit``; choose the files with the ``replaykit_traces`` ini option (a glob, by
+default ``*.mcap``).
+"""
 
 from __future__ import annotations
+
+import fnmatch
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addini("replaykit_traces", "glob of trace files to collect as tests", default="*.mcap")
+
+
+def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:
+    pattern = parent.config.getini("replaykit_traces")
+    if file_path.suffix == ".mcap" and fnmatch.fnmatch(file_path.name, pattern):
+        return TraceFile.from_parent(parent, path=file_path)
+    return None
+
+
+class TraceFile(pytest.File):
+    """A trace file: one item."""
+
+    def collect(self) -> list[pytest.Item]:
+        return [TraceItem.from_parent(self, name=self.path.name)]
+
+
+class TraceFailure(Exception):
+    """A trace no longer replays identically, or its property check changed."""
+
+
+class TraceItem(pytest.Item):
+    """Verify one trace and re-check its recorded property."""
+
+    def runtest(self) -> None:
+        from .replay.verify import verify
+        from .trace.reader import read_trace
+
+        trace = read_trace(str(self.path))
+        report = verify(str(self.path), trace=trace)
+        if not report.identical:
+            d = report.divergence
+            assert d is not None
+            raise TraceFailure(f"diverges at tag {d.tag}: {d.message} "
+                               f"(expected {d.expected!r}, got {d.actual!r})")
+        fuzz = trace.manifest.fuzz or {}
+        if fuzz.get("property"):
+            from .fuzz.recheck import recheck
+
+            problem = recheck(trace)
+            if problem is not None:
+                raise TraceFailure(problem)
+
+    def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException],
+                     style: Any = None) -> str:
+        if isinstance(excinfo.value, TraceFailure | AssertionError):
+            return f"{self.path}: {excinfo.value}"
+        from .errors import ReplayKitError
+
+        if isinstance(excinfo.value, ReplayKitError):
+            return f"{self.path}: {excinfo.value}"
+        return str(super().repr_failure(excinfo))
+
+    def reportinfo(self) -> tuple[Path, int, str]:
+        return self.path, 0, f"trace {self.path.name}"

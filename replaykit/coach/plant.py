@@ -69,7 +69,7 @@ class Road:
     paper, which uses the old one).
     """
 
-    __slots__ = ("remaining", "passed")
+    __slots__ = ("passed", "remaining")
 
     def __init__(self, distance: float) -> None:
         self.remaining = distance

@@ -130,9 +130,7 @@ class Car(Reactor):
         brake = self.brake.value
         steer = self.steer.value
         if self.actuate.is_present:
-            accelerator, brake, steer = apply_command(
-                self.actuate.value, accelerator, brake, steer
-            )
+            accelerator, brake, steer = apply_command(self.actuate.value, accelerator, brake, steer)
         self.v = next_velocity(self.v, acceleration(accelerator, brake), self.dt)
         self.velocity.set(self.v)
         if self.reports_pose:

@@ -10,8 +10,8 @@ is ever evaluated as code), and the safety envelope used to judge a run.
 
 A file may start from another with ``extends = "stop_sign"`` (a built-in name or a path
 relative to the file) and override only what differs: tables merge key by key, everything
-else (strings, numbers, arrays such as the rule lists) is replaced. That is how a user adds
-a driver profile or a variant without touching Python.
+else (strings, numbers, arrays such as the rule lists, a table with a different ``kind``)
+is replaced. That is how a user adds a driver profile or a variant without touching Python.
 
 Any problem is a :class:`ScenarioError` with one line naming the file and the key, e.g.
 ``scenarios/x.toml: drivers.beginner.script: column 7: expected ...``.
@@ -446,8 +446,14 @@ def _read(path: Path, shown: str) -> dict[str, Any]:
 def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     out = dict(base)
     for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
+        old = out.get(key)
+        # A table of another kind (an envelope) replaces the base's instead of merging.
+        if (
+            isinstance(value, dict)
+            and isinstance(old, dict)
+            and value.get("kind", old.get("kind")) == old.get("kind")
+        ):
+            out[key] = _merge(old, value)
         else:
             out[key] = value
     return out

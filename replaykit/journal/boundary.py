@@ -18,11 +18,17 @@ from typing import Any
 from ..errors import ReplayKitError
 from ..reactor import Boundary, PhysicalAction, Tag
 from ..reactor.tag import format_time
-from .canonical import digest, roundtrip
-from .entries import CallEntry, ClockEntry, Entry, PhysicalEntry, RandomEntry
+import hashlib
+
+from .canonical import encode, roundtrip, string
+from .entries import Entry
+from .records import call_entry, clock_entry, random_entry
 
 Key = tuple[int, int, str, int]
-Sink = Callable[[Entry], None]
+#: Receives each journal entry as (topic, logical time, canonical bytes).
+Sink = Callable[[str, int, bytes], None]
+#: A journal entry as plain data (the JSON of one of the models in ``entries``).
+Plain = dict[str, Any]
 
 
 class JournalDivergence(ReplayKitError):
@@ -70,7 +76,7 @@ class Source:
         """A random draw for ``key``."""
         raise NotImplementedError
 
-    def physical_entries(self) -> Iterable[PhysicalEntry]:
+    def physical_entries(self) -> Iterable[Plain]:
         """Physical actions to inject before the run (replay); none for live sources."""
         return ()
 
@@ -131,99 +137,94 @@ class ModelSource(LiveSource):
 
 
 class ReplaySource(Source):
-    """Serves a recorded journal; any mismatch is a :class:`JournalDivergence`."""
+    """Serves a recorded journal; any mismatch is a :class:`JournalDivergence`.
+
+    ``entries`` are pydantic entries (from a trace) or their plain-data form.
+    """
 
     name = "replay"
 
-    def __init__(self, entries: Iterable[Entry]) -> None:
-        self._by_key: dict[Key, Entry] = {}
-        self._physical: list[PhysicalEntry] = []
+    def __init__(self, entries: Iterable[Entry | Plain]) -> None:
+        self._by_key: dict[Key, Plain] = {}
+        self._physical: list[Plain] = []
         for e in entries:
-            if isinstance(e, PhysicalEntry):
-                self._physical.append(e)
+            d = e if isinstance(e, dict) else e.model_dump()
+            if d["kind"] == "physical":
+                self._physical.append(d)
             else:
-                self._by_key[e.key] = e
+                self._by_key[(d["time"], d["microstep"], d["reaction"], d["index"])] = d
         self._used: set[Key] = set()
 
-    def _take(self, key: Key, what: str) -> Entry:
+    def _take(self, key: Key, kind: str, what: str, detail: str, label: str) -> Plain:
         entry = self._by_key.get(key)
         if entry is None:
             raise JournalDivergence(
-                f"extra {what}: the journal has no entry {describe_key(key)}",
-                Tag(key[0], key[1]), key[2], "nothing", what,
+                f"extra {label}: the journal has no entry {describe_key(key)}",
+                Tag(key[0], key[1]), key[2], "nothing", label,
+            )
+        if entry["kind"] != kind or entry[what] != detail:
+            raise JournalDivergence(
+                "different question", Tag(key[0], key[1]), key[2], _describe(entry), label,
             )
         self._used.add(key)
         return entry
 
     def clock(self, key: Key, reason: str) -> int:
-        entry = self._take(key, f"clock read ({reason})")
-        if not isinstance(entry, ClockEntry) or entry.reason != reason:
-            raise JournalDivergence(
-                "different question", Tag(key[0], key[1]), key[2],
-                _describe(entry), f"clock read ({reason})",
-            )
-        return entry.value
+        entry = self._take(key, "clock", "reason", reason, f"clock read ({reason})")
+        value: int = entry["value"]
+        return value
 
     def call(
         self, key: Key, name: str, request: Any, request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
-        entry = self._take(key, f"call {name}")
-        if not isinstance(entry, CallEntry) or entry.name != name:
-            raise JournalDivergence(
-                "different question", Tag(key[0], key[1]), key[2],
-                _describe(entry), f"call {name}",
-            )
-        if entry.request_digest != request_digest:
+        entry = self._take(key, "call", "name", name, f"call {name}")
+        if entry["request_digest"] != request_digest:
             raise JournalDivergence(
                 f"call {name} with a different request", Tag(key[0], key[1]), key[2],
-                f"digest {entry.request_digest[:12]}", f"digest {request_digest[:12]}",
+                f"digest {entry['request_digest'][:12]}", f"digest {request_digest[:12]}",
             )
-        return entry.reply, entry.duration_ns, entry.source
+        return entry["reply"], entry["duration_ns"], entry.get("source", "live")
 
     def random(self, key: Key, name: str) -> float:
-        entry = self._take(key, f"random draw {name}")
-        if not isinstance(entry, RandomEntry) or entry.name != name:
-            raise JournalDivergence(
-                "different question", Tag(key[0], key[1]), key[2],
-                _describe(entry), f"random draw {name}",
-            )
-        return entry.value
+        entry = self._take(key, "random", "name", name, f"random draw {name}")
+        value: float = entry["value"]
+        return value
 
-    def physical_entries(self) -> Iterable[PhysicalEntry]:
+    def physical_entries(self) -> Iterable[Plain]:
         return list(self._physical)
 
     @property
     def accepts_physical(self) -> bool:
         return False
 
-    def unconsumed(self, until: Tag | None = None) -> list[Entry]:
+    def unconsumed(self, until: Tag | None = None) -> list[Plain]:
         """Entries the run never asked for (up to ``until`` if given)."""
         left = [e for k, e in self._by_key.items() if k not in self._used]
         if until is not None:
-            left = [e for e in left if (e.time, e.microstep) <= until]
-        return sorted(left, key=lambda e: (e.time, e.microstep, e.reaction, e.index))  # type: ignore[union-attr]
+            left = [e for e in left if (e["time"], e["microstep"]) <= until]
+        return sorted(left, key=lambda e: (e["time"], e["microstep"], e["reaction"], e["index"]))
 
     def finish(self) -> None:
-        env_tag = self.boundary.env.tag
-        left = self.unconsumed(env_tag)
+        left = self.unconsumed(self.boundary.env.tag)
         if left:
             first = left[0]
             raise JournalDivergence(
                 f"{len(left)} journal entries left unconsumed; first",
-                Tag(first.time, first.microstep), getattr(first, "reaction", ""),
+                Tag(first["time"], first["microstep"]), first.get("reaction", ""),
                 _describe(first), "no such question",
             )
 
 
-def _describe(entry: Entry) -> str:
-    if isinstance(entry, ClockEntry):
-        return f"clock read ({entry.reason}) = {entry.value}"
-    if isinstance(entry, CallEntry):
-        return f"call {entry.name}"
-    if isinstance(entry, RandomEntry):
-        return f"random draw {entry.name}"
-    return f"physical action {entry.action}"
+def _describe(entry: Plain) -> str:
+    kind = entry["kind"]
+    if kind == "clock":
+        return f"clock read ({entry['reason']}) = {entry['value']}"
+    if kind == "call":
+        return f"call {entry['name']}"
+    if kind == "random":
+        return f"random draw {entry['name']}"
+    return f"physical action {entry['action']}"
 
 
 class JournalBoundary(Boundary):
@@ -234,6 +235,7 @@ class JournalBoundary(Boundary):
         self.source = source
         self.sink = sink
         self._prefix: tuple[int, int, str] | None = None
+        self._reaction_json = string("")
         self._count = 0
         source.bind(self)
 
@@ -244,18 +246,21 @@ class JournalBoundary(Boundary):
     def bind(self, env: Any) -> None:
         super().bind(env)
         for p in self.source.physical_entries():
-            env.inject(env_trigger(env, p.action), Tag(p.time, p.microstep), p.value)
+            env.inject(env_trigger(env, p["action"]), Tag(p["time"], p["microstep"]), p["value"])
 
     def _key(self) -> Key:
         env = self.env
         r = env._current
-        prefix = (env.tag.time, env.tag.microstep, r.fqn if r is not None else "")
+        tag = env.tag
+        name = r.fqn if r is not None else ""
+        prefix = (tag.time, tag.microstep, name)
         if prefix != self._prefix:
             self._prefix = prefix
+            self._reaction_json = string(name)
             self._count = 0
         index = self._count
         self._count += 1
-        return (*prefix, index)
+        return (tag.time, tag.microstep, name, index)
 
     def read_clock(self, reason: str) -> int:
         if reason == "physical_action":
@@ -264,42 +269,39 @@ class JournalBoundary(Boundary):
         key = self._key()
         value = self.source.clock(key, reason)
         if self.sink is not None:
-            self.sink(ClockEntry(
-                time=key[0], microstep=key[1], reaction=key[2], index=key[3],
-                reason=reason, value=value,
-            ))
+            self.sink("/journal/clock", key[0], clock_entry(
+                key[0], key[1], self._reaction_json, key[3], string(reason), value))
         return value
 
     def call(self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]) -> Any:
         key = self._key()
-        request = roundtrip(request)
-        request_digest = digest(request)
+        request, request_bytes = roundtrip(request)
+        request_digest = hashlib.sha256(request_bytes).hexdigest()
         reply, duration, origin = self.source.call(key, name, request, request_digest, perform)
-        reply = roundtrip(reply)
+        reply, reply_bytes = roundtrip(reply)
         if self.sink is not None:
-            self.sink(CallEntry(
-                time=key[0], microstep=key[1], reaction=key[2], index=key[3], name=name,
-                request_digest=request_digest, request=request, reply=reply,
-                duration_ns=duration, source=origin,
-            ))
+            self.sink("/journal/call", key[0], call_entry(
+                key[0], key[1], self._reaction_json, key[3], string(name), request_digest,
+                request_bytes, reply_bytes, duration, string(origin)))
         self.env.clock.advance(duration)
         return reply
 
     def random(self, name: str) -> float:
         key = self._key()
-        value = self.source.random(key, name)
+        value = float(self.source.random(key, name))
         if self.sink is not None:
-            self.sink(RandomEntry(
-                time=key[0], microstep=key[1], reaction=key[2], index=key[3], name=name,
-                value=value,
-            ))
+            self.sink("/journal/random", key[0], random_entry(
+                key[0], key[1], self._reaction_json, key[3], string(name), value))
         return value
 
-    def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> None:
+    def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> Any:
+        plain, data = roundtrip(value)
         if self.sink is not None:
-            self.sink(PhysicalEntry(
-                time=tag.time, microstep=tag.microstep, action=action.fqn, value=roundtrip(value),
-            ))
+            self.sink("/journal/physical", tag.time, encode({
+                "action": action.fqn, "kind": "physical", "microstep": tag.microstep,
+                "time": tag.time, "value": plain,
+            }))
+        return plain
 
     def finish(self) -> None:
         self.source.finish()

@@ -24,27 +24,38 @@ class CanonicalError(ReplayKitError):
     """A value has no canonical encoding (e.g. an arbitrary object set on a port)."""
 
 
+_SCALARS = frozenset({str, int, bool, type(None)})
+
+
 def to_plain(value: Any) -> Any:
     """Reduce ``value`` to JSON-compatible data in canonical form."""
-    if value is None or isinstance(value, bool | str):
+    t = type(value)
+    if t in _SCALARS:
         return value
-    if isinstance(value, int):
-        return value
-    if isinstance(value, float):
+    if t is float:
         if math.isfinite(value):
             return value
         return {"$float": "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")}
-    if isinstance(value, enum.Enum):
-        return value.name
-    if isinstance(value, list | tuple):
+    if t is list or t is tuple:
         return [to_plain(v) for v in value]
-    if isinstance(value, dict):
+    if t is dict:
         out = {}
         for k, v in value.items():
-            if not isinstance(k, str):
+            if type(k) is not str:
                 raise CanonicalError(f"dict key {k!r} is not a string")
             out[k] = to_plain(v)
         return out
+    if isinstance(value, enum.Enum):
+        return value.name
+    if isinstance(value, bool | int | str):  # subclasses of the scalars
+        return bool(value) if isinstance(value, bool) else (
+            int(value) if isinstance(value, int) else str(value))
+    if isinstance(value, float):
+        return to_plain(float(value))
+    if isinstance(value, list | tuple):
+        return [to_plain(v) for v in value]
+    if isinstance(value, dict):
+        return to_plain(dict(value))
     if isinstance(value, bytes | bytearray):
         return {"$bytes": bytes(value).hex()}
     to_json = getattr(value, "to_json", None)
@@ -53,12 +64,24 @@ def to_plain(value: Any) -> Any:
     raise CanonicalError(f"{type(value).__name__} value has no canonical encoding: {value!r:.60}")
 
 
+_dumps = json.JSONEncoder(
+    sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+).encode
+
+
+def encode_plain(value: Any) -> bytes:
+    """Canonical bytes of data already in canonical form (see :func:`to_plain`)."""
+    return _dumps(value).encode()
+
+
+def string(text: str) -> str:
+    """A JSON string literal, as the canonical encoding writes it."""
+    return _dumps(text)
+
+
 def encode(value: Any) -> bytes:
     """Canonical bytes of ``value``."""
-    return json.dumps(
-        to_plain(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False,
-        allow_nan=False,
-    ).encode()
+    return _dumps(to_plain(value)).encode()
 
 
 def digest(value: Any) -> str:
@@ -76,10 +99,11 @@ def chain(previous: str, time: int, microstep: int, records: list[bytes]) -> str
     return h.hexdigest()
 
 
-def roundtrip(value: Any) -> Any:
-    """``value`` as a replay will see it: canonical JSON decoded again.
+def roundtrip(value: Any) -> tuple[Any, bytes]:
+    """``value`` as a replay will see it (canonical JSON decoded again), and its bytes.
 
     A live run hands the program this form, not the original object, so that live and
     replay cannot differ by a tuple that came back as a list.
     """
-    return json.loads(encode(value))
+    data = encode(value)
+    return json.loads(data), data

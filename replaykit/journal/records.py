@@ -36,3 +36,37 @@ class Digester:
         self.records = []
         self.tags += 1
         return self.digest, records
+
+
+# Journal entries, spliced from pre-encoded parts in sorted key order: byte-for-byte the
+# canonical encoding of the entry's dict (a test checks), at a fraction of the cost, since a
+# call's request and reply are encoded once, for their digest, and reused here.
+
+def clock_entry(time: int, microstep: int, reaction: str, index: int, reason: str,
+                value: int) -> bytes:
+    """Canonical bytes of a ClockEntry (``reaction`` and ``reason`` as JSON literals)."""
+    return (
+        f'{{"index":{index},"kind":"clock","microstep":{microstep},"reaction":{reaction},'
+        f'"reason":{reason},"time":{time},"value":{value}}}'
+    ).encode()
+
+
+def call_entry(time: int, microstep: int, reaction: str, index: int, name: str,
+               request_digest: str, request: bytes, reply: bytes, duration: int,
+               source: str) -> bytes:
+    """Canonical bytes of a CallEntry (strings as JSON literals, request/reply encoded)."""
+    return b"".join((
+        f'{{"duration_ns":{duration},"index":{index},"kind":"call","microstep":{microstep},'
+        f'"name":{name},"reaction":{reaction},"reply":'.encode(), reply, b',"request":',
+        request, f',"request_digest":"{request_digest}","source":{source},"time":{time}}}'
+        .encode(),
+    ))
+
+
+def random_entry(time: int, microstep: int, reaction: str, index: int, name: str,
+                 value: float) -> bytes:
+    """Canonical bytes of a RandomEntry."""
+    return (
+        f'{{"index":{index},"kind":"random","microstep":{microstep},"name":{name},'
+        f'"reaction":{reaction},"time":{time},"value":{value!r}}}'
+    ).encode()

@@ -235,6 +235,8 @@ def _order(asm: Assembly, succ: dict[Port, list[tuple[Port, int | None]]]) -> No
                 continue
             for q in (e, *e._fanout):
                 for r2 in readers.get(q, ()):
+                    if _exclusive(reaction, r2):
+                        continue
                     if r2 is not reaction:
                         path = [e.fqn] if q is e else [e.fqn, q.fqn]
                         edges[reaction].setdefault(r2, path)
@@ -266,6 +268,19 @@ def _order(asm: Assembly, succ: dict[Port, list[tuple[Port, int | None]]]) -> No
             for q in t._fanout:
                 wake.update(q._reactions)
         t._downstream = sorted(wake, key=lambda r: r._index)
+
+
+def _exclusive(a: Reaction, b: Reaction) -> bool:
+    """Reactions in two different modes of one reactor never run at the same tag.
+
+    So, as in LF, a port dependency between them is no ordering edge: modes break cycles.
+    """
+    return (
+        a.reactor is b.reactor
+        and a._mode is not None
+        and b._mode is not None
+        and a._mode is not b._mode
+    )
 
 
 def _find_cycle(edges: dict[Reaction, dict[Reaction, list[str]]], left: set[Reaction]) -> list[str]:

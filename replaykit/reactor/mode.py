@@ -21,12 +21,14 @@ class Mode:
     """A mode of a reactor; also a context manager that collects what is declared in it."""
 
     __slots__ = (
-        "name", "reactor", "initial", "_active", "_entered", "_suspended", "_timers",
+        "name", "fqn", "reactor", "initial", "_active", "_entered", "_suspended", "_timers",
         "_states", "_children", "_startups", "_resets",
     )
 
     def __init__(self, name: str, reactor: Reactor, initial: bool) -> None:
         self.name = name
+        #: Fully qualified name, e.g. ``main.coach.planner.warning``.
+        self.fqn = f"{reactor.fqn}.{name}"
         self.reactor = reactor
         self.initial = initial
         self._active = initial
@@ -39,11 +41,6 @@ class Mode:
         self._children: list[Reactor] = []
         self._startups: list[Trigger] = []
         self._resets: list[Trigger] = []
-
-    @property
-    def fqn(self) -> str:
-        """Fully qualified name, e.g. ``main.coach.planner.warning``."""
-        return f"{self.reactor.fqn}.{self.name}"
 
     def __enter__(self) -> Mode:
         if self.reactor._declaring_mode is not None:

@@ -22,7 +22,7 @@ class Reaction:
     """
 
     __slots__ = (
-        "reactor", "name", "body", "triggers", "sources", "effects", "deadline", "handler",
+        "reactor", "name", "fqn", "body", "triggers", "sources", "effects", "deadline", "handler",
         "position", "level", "_mode", "_modes", "_effect_set", "_index", "_queued",
     )
 
@@ -40,6 +40,8 @@ class Reaction:
     ) -> None:
         self.reactor = reactor
         self.name = name
+        #: Fully qualified name, e.g. ``main.coach.llm.infer``.
+        self.fqn = f"{reactor.fqn}.{name}"
         self.body = body
         self.triggers = tuple(triggers)
         self.sources = tuple(sources)
@@ -53,11 +55,6 @@ class Reaction:
         self._effect_set = frozenset(self.effects)
         self._index = -1
         self._queued = False
-
-    @property
-    def fqn(self) -> str:
-        """Fully qualified name, e.g. ``main.coach.llm.infer``."""
-        return f"{self.reactor.fqn}.{self.name}"
 
     def _active(self) -> bool:
         for mode in self._modes:

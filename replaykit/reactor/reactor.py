@@ -54,6 +54,8 @@ class Reactor:
             raise ValidationError(f"reactor name {name!r} is not an identifier")
         self.name = name
         self.parent = parent
+        #: Fully qualified name: the names from the top-level reactor down, dot-separated.
+        self.fqn: str = name if parent is None else f"{parent.fqn}.{name}"
         self._env: Environment | None = None
         self._declaring_mode: Mode | None = None
         self._enclosing_mode: Mode | None = parent._declaring_mode if parent else None
@@ -75,11 +77,6 @@ class Reactor:
         self.reset = Reset("reset", self)
 
     # ---------------------------------------------------------------- identity
-
-    @property
-    def fqn(self) -> str:
-        """Fully qualified name: the names from the top-level reactor down, dot-separated."""
-        return self.name if self.parent is None else f"{self.parent.fqn}.{self.name}"
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.fqn}>"

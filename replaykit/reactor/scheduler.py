@@ -236,7 +236,7 @@ class Environment:
             trigger._fire(self, event[4])
         if final:
             for s in self._assembly.shutdowns:
-                if _active(s):
+                if all(m._entered for m in s._modes):
                     s._fire(self, None)
         self._run_reactions(tag)
         for t in self._touched:
@@ -291,10 +291,10 @@ class Environment:
         heappush(self._events, event)
         return event
 
-    def _enqueue(self, reactions: list[Reaction]) -> None:
+    def _enqueue(self, reactions: list[Reaction], any_mode: bool = False) -> None:
         queue = self._queue
         for r in reactions:
-            if not r._queued and (not r._modes or r._active()):
+            if not r._queued and (any_mode or not r._modes or r._active()):
                 r._queued = True
                 heappush(queue, r._index)
 
@@ -357,7 +357,7 @@ class Environment:
                     self._push(tag.delay(remaining), trigger, value)
                 target._suspended.clear()
             else:
-                self._reset(target, tag, first)
+                self._reset(target, tag, first, not history)
             if self.observer is not None:
                 self.observer.mode_changed(tag, reactor, old, target, history)
 
@@ -378,8 +378,13 @@ class Environment:
             heapify(keep)
             self._events[:] = keep
 
-    def _reset(self, mode: Mode, tag: Tag, first: bool) -> None:
-        """Enter ``mode`` afresh: drop suspended events, reinitialise, restart timers."""
+    def _reset(self, mode: Mode, tag: Tag, first: bool, reset: bool = True) -> None:
+        """Enter ``mode`` afresh: drop suspended events, reinitialise, restart timers.
+
+        One microstep later, a first entry triggers the mode's startup reactions and a reset
+        entry (the first one too, as in LF) its reset reactions; a first entry by history
+        triggers startup only.
+        """
         mode._suspended.clear()
         for reactor, name, value in mode._states:
             setattr(reactor, name, copy.deepcopy(value))
@@ -399,15 +404,23 @@ class Environment:
         for timer in mode._timers:
             if _active(timer):
                 self._push(tag.delay(timer.offset), timer, None)
-        for trigger in mode._startups if first else mode._resets:
+        owner = mode.reactor
+        entries: list[tuple[Trigger, Mode | None]] = []
+        if first:
+            entries += [(t, None) for t in mode._startups]
+            entries.append((owner.startup, mode))
+        if reset:
+            entries += [(t, None) for t in mode._resets]
+            entries.append((owner.reset, mode))
+        for trigger, only in entries:
             if _active(trigger):
-                self._push(tag.delay(0), trigger, None)
+                self._push(tag.delay(0), trigger, only)
         for child in mode._children:
             initial = child._current_mode
             if initial is not None:
                 child_first = not initial._entered
                 initial._entered = True
-                self._reset(initial, tag, child_first)
+                self._reset(initial, tag, child_first, reset)
 
     def __repr__(self) -> str:
         state = "finished" if self._finished else "running" if self._started else "assembled"

@@ -20,7 +20,7 @@ class Trigger:
     """Base of every element that can be present at a tag."""
 
     __slots__ = (
-        "name", "container", "is_present", "value", "_mode", "_modes", "_reactions",
+        "name", "fqn", "container", "is_present", "value", "_mode", "_modes", "_reactions",
         "_downstream", "_delayed", "_env",
     )
 
@@ -29,6 +29,8 @@ class Trigger:
 
     def __init__(self, name: str, container: Reactor) -> None:
         self.name = name
+        #: Fully qualified name, e.g. ``main.coach.planner.act``.
+        self.fqn = f"{container.fqn}.{name}"
         self.container = container
         self.is_present = False
         self.value: Any = None
@@ -43,11 +45,6 @@ class Trigger:
         self._env: Environment | None = None
         container._register(self)
 
-    @property
-    def fqn(self) -> str:
-        """Fully qualified name, e.g. ``main.coach.planner.act``."""
-        return f"{self.container.fqn}.{self.name}"
-
     def _fire(self, env: Environment, value: Any) -> None:
         """An event for this trigger reached its tag."""
         self.value = value
@@ -60,22 +57,50 @@ class Trigger:
         return f"<{self.kind} {self.fqn}>"
 
 
-class Startup(Trigger):
-    """Present at the start tag (0, 0), and on the first entry of the mode it lives in."""
+class _ModeEntry(Trigger):
+    """Startup and reset: also fired for one mode of their own reactor when it is entered."""
+
+    __slots__ = ()
+
+    def _fire(self, env: Environment, value: Any) -> None:
+        # ``value`` is None, or the mode of this reactor being entered: then only that mode's
+        # reactions run, not the reactor's mode-less ones (they saw this trigger already).
+        if not self.is_present:
+            self.is_present = True
+            env._touched.append(self)
+        if value is None:
+            env._enqueue(self._downstream)
+        else:
+            env._enqueue([r for r in self._downstream if r._mode is value])
+
+
+class Startup(_ModeEntry):
+    """Present at the start tag (0, 0), and one microstep after the first entry of a mode
+    (for the reactions in that mode, and in everything nested in it)."""
 
     __slots__ = ()
     kind = "startup"
 
 
 class Shutdown(Trigger):
-    """Present at the final tag of a run."""
+    """Present at the final tag of a run.
+
+    As in LF, its reactions in modes that were ever entered run even if the mode is inactive.
+    """
 
     __slots__ = ()
     kind = "shutdown"
 
+    def _fire(self, env: Environment, value: Any) -> None:
+        if not self.is_present:
+            self.is_present = True
+            env._touched.append(self)
+        env._enqueue([r for r in self._downstream if all(m._entered for m in r._modes)], True)
 
-class Reset(Trigger):
-    """Present one microstep after the mode it lives in is re-entered by a reset transition."""
+
+class Reset(_ModeEntry):
+    """Present one microstep after a mode is entered by a reset transition (the first entry
+    too), for the reactions in that mode and in everything nested in it."""
 
     __slots__ = ()
     kind = "reset"

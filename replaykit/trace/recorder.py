@@ -19,13 +19,12 @@ from mcap.writer import CompressionType, Writer
 
 from ..errors import ReplayKitError
 from ..journal.canonical import encode
-from ..journal.entries import Entry, Manifest, PortRecord, Summary
+from ..journal.entries import Manifest, PortRecord, Summary
 from ..journal.records import Digester, port_record
 from ..reactor import Environment, Mode, Observer, Port, Reaction, Reactor, Tag
 from ..reactor.tag import SEC
 from .format import (
     CHANNELS,
-    ENTRY_TOPICS,
     MANIFEST,
     PORT_PREFIX,
     PROFILE,
@@ -65,9 +64,9 @@ class Recorder(Observer):
 
     # ------------------------------------------- reaction-thread side: enqueue only
 
-    def entry(self, entry: Entry) -> None:
-        """Journal sink: one nondeterministic input."""
-        self._q.put(("entry", entry))
+    def entry(self, topic: str, time: int, data: bytes) -> None:
+        """Journal sink: one nondeterministic input, already in canonical form."""
+        self._q.put(("entry", topic, time, data))
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         self._q.put(("port", tag, reaction.fqn, port.fqn, value))
@@ -149,8 +148,7 @@ class Recorder(Observer):
                 digester.add(data)
                 pending.append((PORT_PREFIX + port, tag.time, data))
             elif kind == "entry":
-                e = item[1]
-                pending.append((ENTRY_TOPICS[e.kind], e.time, encode(e.model_dump())))
+                pending.append(item[1:])
             elif kind == "deadline":
                 _, tag, reaction, deadline, lag, where = item
                 misses += 1

@@ -48,7 +48,7 @@ def test_objects_without_canonical_form_are_refused() -> None:
 
 
 def test_roundtrip_turns_tuples_into_lists() -> None:
-    assert roundtrip({"t": (1, 2)}) == {"t": [1, 2]}
+    assert roundtrip({"t": (1, 2)}) == ({"t": [1, 2]}, b'{"t":[1,2]}')
 
 
 def test_chain_depends_on_tag_order_and_records() -> None:

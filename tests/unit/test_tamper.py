@@ -35,8 +35,13 @@ def test_changed_reply(oracle_trace: RunResult, tmp_path: Path) -> None:
     def pick(m: dict[str, Any]) -> bool:
         return m["reply"]["advice"] == "hold" and m["duration_ns"] < 100_000_000
 
-    path, hit = _tamper(oracle_trace, tmp_path, "/journal/call", pick,
-                        lambda m: {**m, "reply": {**m["reply"], "advice": "brake"}})
+    path, hit = _tamper(
+        oracle_trace,
+        tmp_path,
+        "/journal/call",
+        pick,
+        lambda m: {**m, "reply": {**m["reply"], "advice": "brake"}},
+    )
     rep = verify(path)
     assert not rep.identical
     d = rep.divergence
@@ -52,9 +57,12 @@ def test_changed_clock_reading_flips_deadline(oracle_trace: RunResult, tmp_path:
     first = trace.deadlines[0]
     reason = "deadline" if first.where == "start" else "check_deadline"
     path, hit = _tamper(
-        oracle_trace, tmp_path, "/journal/clock",
-        lambda m: m["reason"] == reason and (m["time"], m["microstep"]) == (first.time,
-                                                                           first.microstep),
+        oracle_trace,
+        tmp_path,
+        "/journal/clock",
+        lambda m: (
+            m["reason"] == reason and (m["time"], m["microstep"]) == (first.time, first.microstep)
+        ),
         lambda m: {**m, "value": m["time"]},  # lag 0: on time after all
     )
     d = verify(path).divergence
@@ -62,13 +70,19 @@ def test_changed_clock_reading_flips_deadline(oracle_trace: RunResult, tmp_path:
     assert d.tag == (hit["time"], hit["microstep"]) == (first.time, first.microstep)
     # The handler no longer runs: where the trace has its 'late' output, the body writes.
     assert d.port == "main.controller.command"
-    assert d.message == "replay wrote main.controller.command where the trace has " \
-        "main.controller.late"
+    assert (
+        d.message == "replay wrote main.controller.command where the trace has main.controller.late"
+    )
 
 
 def test_changed_output_value(oracle_trace: RunResult, tmp_path: Path) -> None:
-    path, hit = _tamper(oracle_trace, tmp_path, "/port/main.sensor.reading",
-                        lambda m: m["value"] == 7, lambda m: {**m, "value": 8})
+    path, hit = _tamper(
+        oracle_trace,
+        tmp_path,
+        "/port/main.sensor.reading",
+        lambda m: m["value"] == 7,
+        lambda m: {**m, "value": 8},
+    )
     d = verify(path).divergence
     assert d is not None and d.kind == "output"
     assert d.tag == (hit["time"], hit["microstep"]) == (600_000_000, 0)
@@ -77,8 +91,13 @@ def test_changed_output_value(oracle_trace: RunResult, tmp_path: Path) -> None:
 
 
 def test_dropped_input(oracle_trace: RunResult, tmp_path: Path) -> None:
-    path, hit = _tamper(oracle_trace, tmp_path, "/journal/call",
-                        lambda m: m["time"] == 1_000_000_000, lambda m: None)
+    path, hit = _tamper(
+        oracle_trace,
+        tmp_path,
+        "/journal/call",
+        lambda m: m["time"] == 1_000_000_000,
+        lambda m: None,
+    )
     d = verify(path).divergence
     assert d is not None and d.kind == "journal"
     assert d.tag == (1_000_000_000, 0)
@@ -86,10 +105,16 @@ def test_dropped_input(oracle_trace: RunResult, tmp_path: Path) -> None:
     assert d.reaction == "main.controller.decide"
 
 
-def test_cli_exit_1_and_report(oracle_trace: RunResult, tmp_path: Path,
-                               capsys: pytest.CaptureFixture[str]) -> None:
-    path, _ = _tamper(oracle_trace, tmp_path, "/port/main.sensor.reading",
-                      lambda m: m["value"] == 7, lambda m: {**m, "value": 8})
+def test_cli_exit_1_and_report(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path, _ = _tamper(
+        oracle_trace,
+        tmp_path,
+        "/port/main.sensor.reading",
+        lambda m: m["value"] == 7,
+        lambda m: {**m, "value": 8},
+    )
     assert main(["verify", path]) == 1
     out = capsys.readouterr().out
     assert "diverges at tag (600 ms, 0)" in out
@@ -101,7 +126,8 @@ def test_cli_exit_1_and_report(oracle_trace: RunResult, tmp_path: Path,
     assert data["divergence"]["expected"] == 8
 
 
-def test_verify_identical_exit_0(oracle_trace: RunResult,
-                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_verify_identical_exit_0(
+    oracle_trace: RunResult, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["verify", oracle_trace.path]) == 0
     assert "identical" in capsys.readouterr().out

@@ -85,8 +85,11 @@ def test_manifest_and_summary_metadata(oracle_trace: RunResult) -> None:
 
 def test_deadline_events_match_handler_outputs(oracle_trace: RunResult) -> None:
     trace = read_trace(oracle_trace.path)
-    late_tags = [(p.record.time, p.record.microstep) for p in trace.ports
-                 if p.record.port == "main.controller.late"]
+    late_tags = [
+        (p.record.time, p.record.microstep)
+        for p in trace.ports
+        if p.record.port == "main.controller.late"
+    ]
     miss_tags = [(d.time, d.microstep) for d in trace.deadlines]
     assert late_tags == miss_tags
     assert all(d.lag_ns > d.deadline_ns for d in trace.deadlines)
