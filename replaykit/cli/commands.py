@@ -214,4 +214,12 @@ def _add_run(sub: Sub) -> None:
     add_run(sub)
 
 
-REGISTRARS: list[Callable[[Sub], None]] = [_add_run, add_verify, add_diff, add_info, add_recover]
+def _add_explain(sub: Sub) -> None:
+    from .forensics import add_explain
+
+    add_explain(sub)
+
+
+REGISTRARS: list[Callable[[Sub], None]] = [
+    _add_run, add_verify, add_diff, add_info, add_recover, _add_explain,
+]

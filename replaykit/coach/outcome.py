@@ -123,8 +123,7 @@ class CoachOutcome(Observer):
     """Collects car states, instructions, actuations, deadline misses, planner modes and
     LLM latencies from a run of a :class:`~replaykit.coach.program.CoachProgram`."""
 
-    def __init__(self, program: CoachProgram) -> None:
-        self.program = program
+    def __init__(self, program: CoachProgram | None = None) -> None:
         self.samples: list[CarSample] = []
         self.instructions: list[Instruction] = []
         self.actuations: list[Actuation] = []
@@ -132,6 +131,11 @@ class CoachOutcome(Observer):
         self.modes: list[ModeChange] = []
         #: (tag, latency ns) of every LLM call.
         self.latencies: list[tuple[Tag, int]] = []
+        if program is not None:
+            self._bind(program)
+
+    def _bind(self, program: CoachProgram) -> None:
+        self.program = program
         car, coach = program.car, program.coach
         self._velocity = car.velocity
         self._steer = car.steer_pos
@@ -148,6 +152,14 @@ class CoachOutcome(Observer):
     # ------------------------------------------------------------- observer
 
     def started(self, env: Environment) -> None:
+        # Without a program at construction (e.g. when the run is built elsewhere, as
+        # replaykit.replay.session.record does), bind to the one being run.
+        if not hasattr(self, "program"):
+            from .program import CoachProgram
+
+            if not isinstance(env.main, CoachProgram):
+                raise TypeError(f"CoachOutcome observes a coach program, not {env.main!r}")
+            self._bind(env.main)
         self._now = _TagState()
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:

@@ -173,7 +173,7 @@ class LLMInference(Reactor):
         name: str,
         parent: Reactor,
         scenario: Scenario,
-        backend: Backend,
+        backend: Backend | None,
         model: str,
         deadline: int,
     ) -> None:
@@ -233,6 +233,8 @@ class LLMInference(Reactor):
         def perform() -> tuple[Any, int]:
             # The reply crosses the boundary as JSON: that is what a journal records and
             # what a replay serves back.
+            if backend is None:
+                raise ValidationError("the coach was built without a backend (replay only)")
             reply = backend.complete(request)
             return reply.to_json(), reply.latency_ns
 
@@ -373,7 +375,7 @@ class Coach(Reactor):
         name: str,
         parent: Reactor,
         scenario: Scenario,
-        backend: Backend,
+        backend: Backend | None,
         model: str,
         deadline: int,
     ) -> None:
@@ -405,7 +407,7 @@ class CoachProgram(Reactor):
         self,
         scenario: Scenario,
         driver: str,
-        backend: Backend,
+        backend: Backend | None,
         model: str,
         model_tag: str,
         deadline: int,
@@ -440,7 +442,7 @@ class CoachProgram(Reactor):
 def build_program(
     scenario: Scenario | str,
     driver: str,
-    backend: Backend,
+    backend: Backend | None,
     deadline_ns: int | None = None,
     model: str | None = None,
 ) -> CoachProgram:
@@ -449,7 +451,8 @@ def build_program(
     ``driver`` names a profile of the scenario. ``model`` is a key of its deadline table
     (default: the scenario's ``default_model``); its Ollama tag goes into every request and
     its deadline is LLMInference's, unless ``deadline_ns`` overrides it (then ``model`` may
-    also be a tag the table does not know). Run it with
+    also be a tag the table does not know). ``backend`` may be None only for a replay,
+    whose boundary answers every call from the journal. Run it with
     ``Environment(program, timeout=program.timeout, ...)``.
     """
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario

@@ -27,6 +27,9 @@ class Observer:
     def reaction_started(self, tag: Tag, reaction: Reaction, handler: bool) -> None:
         """A reaction's body (or, if ``handler``, its deadline handler) starts."""
 
+    def reaction_resumed(self, tag: Tag, reaction: Reaction) -> None:
+        """A body continues after its mid-reaction deadline handler returned."""
+
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         """A reaction wrote ``value`` to ``port`` at ``tag``."""
 
@@ -58,6 +61,10 @@ class Observers(Observer):
     def reaction_started(self, tag: Tag, reaction: Reaction, handler: bool) -> None:
         for o in self.observers:
             o.reaction_started(tag, reaction, handler)
+
+    def reaction_resumed(self, tag: Tag, reaction: Reaction) -> None:
+        for o in self.observers:
+            o.reaction_resumed(tag, reaction)
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         for o in self.observers:

@@ -128,6 +128,8 @@ class Environment:
                 obs.deadline_missed(self.tag, reaction, lag, "check")
                 obs.reaction_started(self.tag, reaction, True)
             reaction.handler()
+            if obs is not None:
+                obs.reaction_resumed(self.tag, reaction)
             return True
         return False
 

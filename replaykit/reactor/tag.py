@@ -69,6 +69,14 @@ def format_time(ns: int) -> str:
     return "0 s" if ns == 0 else f"{ns} ns"
 
 
+def format_duration(ns: int, digits: int = 4) -> str:
+    """A measured duration for people: ``175.1 ms`` (``digits`` significant digits)."""
+    for unit, name in ((SEC, "s"), (MSEC, "ms"), (USEC, "us")):
+        if abs(ns) >= unit:
+            return f"{ns / unit:.{digits}g} {name}"
+    return f"{ns} ns"
+
+
 def parse_time(text: str) -> int:
     """Parse ``"250ms"``, ``"0.5 s"``, ``"100 msec"`` or a bare nanosecond count."""
     units = {

@@ -72,7 +72,8 @@ def test_fault_becomes_an_error_reply(
     assert time.perf_counter() - closing < 2.0  # a stalled handler does not hold close()
     assert threading.active_count() == before
 
-    prefix = EXPECTED[fault][0 if stream else 1]
+    stream_prefix, whole_prefix, keeps_partial = EXPECTED[fault]
+    prefix = stream_prefix if stream else whole_prefix
     assert reply.error is not None and reply.error.startswith(prefix), reply.error
     assert "\n" not in reply.error
     assert failure_kind(reply.error) is not None
@@ -80,7 +81,7 @@ def test_fault_becomes_an_error_reply(
     assert reply.latency_ns > 0
     if fault is Fault.LONG:
         assert len(reply.text) == MAX_CHARS
-    elif stream and EXPECTED[fault][2]:
+    elif stream and keeps_partial:
         assert reply.text and TEXT.startswith(reply.text) and reply.text != TEXT
     elif fault is Fault.NON_UTF8 and stream:
         assert reply.text == "caf"  # what arrived before the bad bytes

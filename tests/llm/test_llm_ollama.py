@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from importlib import metadata
 
 import httpx
 import ollama
@@ -140,7 +141,7 @@ def test_describe() -> None:
     assert info["kind"] == "ollama"
     assert info["host"] == "http://127.0.0.1:1"
     assert info["model"] == "llama3.2:1b"
-    assert info["client_version"] == client_version() == ollama.__version__
+    assert info["client_version"] == client_version() == metadata.version("ollama")
     assert set(info["options"]) >= {"timeout_s", "stream", "max_reply_chars"}
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import types
 from pathlib import Path
 
 import pytest
@@ -26,19 +27,15 @@ def test_all_is_exactly_the_public_names() -> None:
     assert sorted(llm.__all__) == sorted(set(llm.__all__))
     for name in llm.__all__:
         assert getattr(llm, name) is not None
-    public = {n for n in vars(llm) if not n.startswith("_")}
-    modules = {
-        "embedded",
-        "errors",
-        "latency",
-        "ollama",
-        "ollama_server",
-        "policy",
-        "protocol",
-        "annotations",
-        "Path",
+    public = {
+        name
+        for name, value in vars(llm).items()
+        if name.isidentifier()
+        and not name.startswith("_")
+        and not isinstance(value, types.ModuleType)
+        and name not in ("annotations", "Path")
     }
-    assert public - modules == set(llm.__all__)
+    assert public == set(llm.__all__)
 
 
 def test_every_backend_satisfies_the_protocol() -> None:

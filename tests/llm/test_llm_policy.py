@@ -67,7 +67,7 @@ def test_cold_start_and_realtime(make_request: Callable[..., ChatRequest]) -> No
 
 def test_failing_rule_is_an_error_reply(make_request: Callable[..., ChatRequest]) -> None:
     def broken(_req: ChatRequest) -> str:
-        return {}["missing"]  # type: ignore[no-any-return]
+        raise KeyError("missing")
 
     reply = PolicyBackend(broken, LatencyModel.fixed(10), seed=0).complete(make_request())
     assert failure_kind(reply.error) is FailureKind.BACKEND
