@@ -97,7 +97,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     path = args.record or default_trace_path(os.path.splitext(os.path.basename(args.scenario))[0])
     con = render.console(stderr=True)
     started = time.perf_counter()
-    outcome: Observer | None = summarize() if summarize else None
+    outcome: Any = summarize() if summarize else None
     show_bar = not args.json and not args.echo_tags and con.is_terminal
     from rich.progress import BarColumn, Progress as Bar, TextColumn, TimeElapsedColumn
 
@@ -126,7 +126,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "reactions": env.reactions_executed,
     }
     if outcome is not None and hasattr(outcome, "summary"):
-        data["outcome"] = outcome.summary()
+        data["outcome"] = outcome.summary().as_dict()
     if args.json:
         render.print_json(data)
     else:

@@ -52,6 +52,8 @@ PROGRAM_ID = "replaykit.coach.program:build_program"
 
 #: Name of the external call LLMInference makes through the boundary.
 LLM_CALL = "llm"
+#: Name of the boundary crossing through which the Driver's actions enter the program.
+DRIVER_CALL = "driver"
 
 
 class Driver(Reactor):
@@ -77,10 +79,18 @@ class Driver(Reactor):
         )
 
     def drive(self) -> None:
-        """Emit the next scripted action (on timer ticks only)."""
+        """Emit the next scripted action (on timer ticks only).
+
+        The human is outside the program: each action crosses the journal boundary like an
+        LLM reply, so a trace records what the driver did, a replay serves it back, and a
+        what-if can change it. Live, the answer is the profile's script.
+        """
         if not self.tick.is_present or self.index >= len(self.script):
             return
-        action = self.script[self.index]
+        scripted = self.script[self.index]
+        action = tuple(self.call(
+            DRIVER_CALL, {"tick": self.index}, lambda: (list(scripted), 0)
+        ))
         self.index += 1
         pedal = action[0]
         if pedal in ACCELERATOR:
@@ -162,10 +172,10 @@ class LLMInference(Reactor):
     (:meth:`~replaykit.reactor.Reactor.check_deadline`); in that case the body goes on and its
     outputs overwrite the handler's at the same tag.
 
-    A reply with ``error`` set is no usable reply: the body then writes no control or
-    instruction, so whatever the handler wrote at this tag (if it ran) stands, and otherwise
-    the planner sees the previous values, which LF inputs keep. ``latency`` (ns) reports each
-    call's measured latency, as the original programs print it.
+    A reply with ``error`` set (refused connection, timeout, server error) is no usable
+    reply: the body treats it as a missed reply and runs the deadline handler's fallback
+    (which stays silent if it would repeat itself). ``latency`` (ns) reports each call's
+    measured latency, as the original programs print it.
     """
 
     def __init__(
@@ -220,8 +230,11 @@ class LLMInference(Reactor):
         request = build_request(self.scenario, self.model, rd, v, head, steer)
         reply = Reply.from_json(self.call(LLM_CALL, request.to_json(), self._perform(request)))
         self.latency.set(reply.latency_ns)
-        self.check_deadline()
+        missed = self.check_deadline()
         if reply.error is not None:
+            if not missed:
+                # A failed call is a missed reply: the safe rules answer instead.
+                self.fallback()
             return
         token, message = parse_reply(reply.text, self.scenario.parsing)
         self.control.set(token)

@@ -57,10 +57,14 @@ def classify(exc: BaseException) -> str:
         return failure(FailureKind.HTTP, f"{exc.status_code} {exc.error}")
     if isinstance(exc, httpx.TimeoutException):
         return failure(FailureKind.TIMEOUT, f"{type(exc).__name__}: {exc}")
-    if isinstance(exc, (httpx.ConnectError, ConnectionError)):
-        # the client maps ConnectError to ConnectionError, but only when not streaming
+    # The client turns httpx.ConnectError into a bare ConnectionError, but only when not
+    # streaming; the OS errors are for a transport that lets them through unwrapped.
+    if (
+        isinstance(exc, (httpx.ConnectError, ConnectionRefusedError))
+        or type(exc) is ConnectionError
+    ):
         return failure(FailureKind.CONNECT, f"{type(exc).__name__}: {exc}")
-    if isinstance(exc, (httpx.RemoteProtocolError, httpx.ReadError, httpx.WriteError)):
+    if isinstance(exc, (httpx.RemoteProtocolError, httpx.ReadError, httpx.WriteError, OSError)):
         return failure(FailureKind.RESET, f"{type(exc).__name__}: {exc}")
     if isinstance(exc, UnicodeDecodeError):
         return failure(FailureKind.MALFORMED, f"invalid UTF-8 in response: {exc.reason}")
@@ -69,8 +73,10 @@ def classify(exc: BaseException) -> str:
     if isinstance(exc, (ValueError, TypeError, AttributeError, KeyError)):
         # pydantic's ValidationError is a ValueError: JSON, but not a chat response
         return failure(FailureKind.MALFORMED, f"{type(exc).__name__}: {exc}")
-    if isinstance(exc, httpx.HTTPError):
-        return failure(FailureKind.RESET, f"{type(exc).__name__}: {exc}")
+    if isinstance(exc, httpx.DecodingError):
+        return failure(FailureKind.MALFORMED, f"{type(exc).__name__}: {exc}")
+    if isinstance(exc, httpx.HTTPError):  # bad scheme, proxy trouble: the server is unreached
+        return failure(FailureKind.CONNECT, f"{type(exc).__name__}: {exc}")
     return failure(FailureKind.BACKEND, f"{type(exc).__name__}: {exc}")
 
 

@@ -26,6 +26,7 @@ import hashlib
 import json
 import socket
 import struct
+import sys
 import threading
 import time
 from collections.abc import Generator, Iterator, Sequence
@@ -281,6 +282,12 @@ class _HTTPServer(ThreadingHTTPServer):
     def __init__(self, owner: OllamaServer) -> None:
         self.owner = owner
         super().__init__(("127.0.0.1", 0), _Handler)
+
+    def handle_error(self, request: Any, client_address: Any) -> None:
+        """A client that went away (or a connection shut at close) is not worth a traceback."""
+        if isinstance(sys.exc_info()[1], OSError):
+            return
+        super().handle_error(request, client_address)
 
 
 class OllamaServer:

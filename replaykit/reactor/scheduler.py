@@ -293,10 +293,18 @@ class Environment:
         heappush(self._events, event)
         return event
 
-    def _enqueue(self, reactions: list[Reaction], any_mode: bool = False) -> None:
+    def _enqueue(self, reactions: list[Reaction]) -> None:
         queue = self._queue
         for r in reactions:
-            if not r._queued and (any_mode or not r._modes or r._active()):
+            if not r._queued and (not r._modes or r._active()):
+                r._queued = True
+                heappush(queue, r._index)
+
+    def _enqueue_in_any_mode(self, reactions: list[Reaction]) -> None:
+        """Queue reactions even in inactive modes (shutdown reactions of modes once entered)."""
+        queue = self._queue
+        for r in reactions:
+            if not r._queued:
                 r._queued = True
                 heappush(queue, r._index)
 

@@ -60,7 +60,7 @@ def policy() -> PolicyBackend:
 def test_fault_becomes_an_error_reply(
     fault: Fault, stream: bool, policy: PolicyBackend, make_request: Callable[..., ChatRequest]
 ) -> None:
-    before = threading.active_count()
+    before = set(threading.enumerate())
     server = OllamaServer(policy, fault=fault, stall_s=30.0)
     with server as url:
         backend = OllamaBackend(
@@ -70,7 +70,7 @@ def test_fault_becomes_an_error_reply(
         backend.close()
         closing = time.perf_counter()
     assert time.perf_counter() - closing < 2.0  # a stalled handler does not hold close()
-    assert threading.active_count() == before
+    assert set(threading.enumerate()) <= before  # every thread it started is joined
 
     stream_prefix, whole_prefix, keeps_partial = EXPECTED[fault]
     prefix = stream_prefix if stream else whole_prefix

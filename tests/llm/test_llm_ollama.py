@@ -5,6 +5,7 @@ from __future__ import annotations
 import threading
 from collections.abc import Callable
 from importlib import metadata
+from typing import Any
 
 import httpx
 import ollama
@@ -22,7 +23,7 @@ from replaykit.llm import (
     Reply,
     failure_kind,
 )
-from replaykit.llm.ollama import DEFAULT_HOST, client_version
+from replaykit.llm.ollama import DEFAULT_HOST, classify, client_version
 
 MODEL = "smollm2:135m"
 
@@ -153,13 +154,13 @@ def test_version_of_a_dead_server_is_none() -> None:
 def test_server_shuts_down_cleanly_with_open_connections(
     make_request: Callable[..., ChatRequest],
 ) -> None:
-    before = threading.active_count()
+    before = set(threading.enumerate())
     server = OllamaServer(_policy(), models=[MODEL])
     url = server.start()
     backend = OllamaBackend(host=url)  # keeps its keep-alive connection open
     assert backend.complete(make_request()).ok
     server.close()
-    assert threading.active_count() == before
+    assert set(threading.enumerate()) <= before  # every thread it started is joined
     backend.close()
     assert failure_kind(OllamaBackend(host=url, timeout=1).complete(make_request()).error) in (
         FailureKind.CONNECT,
@@ -175,3 +176,40 @@ def test_server_owns_a_default_embedded_backend() -> None:
         pytest.skip(str(exc))
     assert isinstance(server.backend, EmbeddedBackend)
     server.close()  # never started: closing is still fine
+
+
+@pytest.mark.parametrize(
+    ("exc", "expected"),
+    [
+        (ollama.ResponseError('{"error": "no such model"}', 404), "not-found: no such model"),
+        (ollama.ResponseError("overloaded", 503), "http: 503 overloaded"),
+        (ollama.ResponseError("oom"), "server: oom"),
+        (httpx.ReadTimeout("timed out"), "timeout: ReadTimeout: timed out"),
+        (httpx.ConnectError("refused"), "connect: ConnectError: refused"),
+        (ConnectionError("Failed to connect"), "connect: ConnectionError: Failed to connect"),
+        (ConnectionRefusedError(111, "refused"), "connect: ConnectionRefusedError: "),
+        (ConnectionResetError(104, "reset"), "reset: ConnectionResetError: "),
+        (httpx.RemoteProtocolError("incomplete chunked read"), "reset: RemoteProtocolError: "),
+        (httpx.UnsupportedProtocol("no scheme"), "connect: UnsupportedProtocol: no scheme"),
+        (httpx.DecodingError("bad gzip"), "malformed: DecodingError: bad gzip"),
+        (
+            UnicodeDecodeError("utf-8", b"\xff", 0, 1, "bad"),
+            "malformed: invalid UTF-8 in response: bad",
+        ),
+        (TypeError("ChatResponse() argument after ** must be a mapping"), "malformed: TypeError: "),
+        (RuntimeError("surprise"), "backend: RuntimeError: surprise"),
+    ],
+)
+def test_classify(exc: BaseException, expected: str) -> None:
+    assert classify(exc).startswith(expected)
+
+
+def test_malformed_json_record_is_malformed(make_request: Callable[..., ChatRequest]) -> None:
+    # valid JSON, but not a chat record: pydantic rejects it
+    class Odd(OllamaServer):
+        def record(self, model: str, content: str, **kw: Any) -> bytes:
+            return b'{"message": 5, "done": true}\n'
+
+    with Odd(_policy()) as url:
+        reply = OllamaBackend(host=url).complete(make_request())
+    assert reply.error is not None and reply.error.startswith("malformed: ValidationError: ")

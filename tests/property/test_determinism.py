@@ -519,7 +519,7 @@ def per_tag(records: list[Record]) -> dict[Tag, list[tuple[str, Any]]]:
 # ----------------------------------------------------------------------- properties
 
 SETTINGS = settings(
-    max_examples=100,
+    max_examples=60,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )

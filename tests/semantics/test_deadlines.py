@@ -158,7 +158,10 @@ class Anytime(Reactor):
         self.spins = 0
         self.a = self.logical_action("a")
         self.reaction(
-            self.spin, triggers=[self.startup], effects=[self.a], deadline=10 * MSEC,
+            self.spin,
+            triggers=[self.startup],
+            effects=[self.a],
+            deadline=10 * MSEC,
             handler=self.late,
         )
         self.reaction(self.react, triggers=[self.a])
@@ -205,7 +208,10 @@ class Overwrite(Reactor):
         self.out = self.output("out")
         self.t = self.timer("t", 0, 100 * MSEC)
         self.reaction(
-            self.body, triggers=[self.t], effects=[self.out], deadline=20 * MSEC,
+            self.body,
+            triggers=[self.t],
+            effects=[self.out],
+            deadline=20 * MSEC,
             handler=self.late,
         )
 
@@ -256,7 +262,9 @@ class Lazy(Reactor):
         self.t = self.timer("t")
         for name in ("first", "slow", "third"):
             self.reaction(
-                getattr(self, name), triggers=[self.t], deadline=5 * MSEC,
+                getattr(self, name),
+                triggers=[self.t],
+                deadline=5 * MSEC,
                 handler=lambda name=name: self.log.append((name, "handler", self.lag())),
             )
 

@@ -169,7 +169,9 @@ class Destination(Reactor):
         self.reaction(self.sum, triggers=[self.x, self.y])
 
     def sum(self) -> None:
-        self.log.append((self.tag, self.x.is_present, self.y.is_present, self.x.value + self.y.value))
+        self.log.append(
+            (self.tag, self.x.is_present, self.y.is_present, self.x.value + self.y.value)
+        )
 
 
 class Determinism(Reactor):

@@ -31,6 +31,7 @@ class Traced(Reactor):
         self.log = log
         self.stepper = self.timer("stepper", first, period)
         self.modal = modal("modal", self)
+        # Every output the modal reactor declared, in declaration order.
         self.watched: list[Output] = [p for p in self.modal._triggers if isinstance(p, Output)]
         self.reaction(self.step, triggers=[self.stepper], effects=[self.modal.next])
         self.reaction(self.trace, triggers=self.watched)
@@ -120,7 +121,8 @@ class ModalStateReset(Reactor):
             self.reaction(self.reset_one, triggers=[self.reset])
             self.reaction(self.tick1, triggers=[t1], effects=[self.count1])
             self.reaction(
-                lambda: self.switch(two, False), triggers=[self.next],
+                lambda: self.switch(two, False),
+                triggers=[self.next],
                 effects=[two, self.mode_switch],
             )
         with two:
@@ -132,7 +134,8 @@ class ModalStateReset(Reactor):
             t2 = self.timer("T2", 0, 250 * MSEC)
             self.reaction(self.tick2, triggers=[t2], effects=[self.count2])
             self.reaction(
-                lambda: self.switch(one, True), triggers=[self.next],
+                lambda: self.switch(one, True),
+                triggers=[self.next],
                 effects=[one, self.mode_switch],
             )
 
@@ -332,8 +335,9 @@ class CycleBreaker(Reactor):
             self.reaction(lambda: None, triggers=[self.in2])
             self.reaction(lambda: self.set_mode(one), triggers=[wait], effects=[one])
         with one:
-            self.reaction(lambda: self.out.set(self.in1.value), triggers=[self.in1],
-                          effects=[self.out])
+            self.reaction(
+                lambda: self.out.set(self.in1.value), triggers=[self.in1], effects=[self.out]
+            )
             self.reaction(self.maybe_leave, triggers=[self.in1], effects=[two])
         self.two = two
 
@@ -385,11 +389,22 @@ class StartupShutdown(Reactor):
         super().__init__(name, parent)
         self.next = self.input("next")
         self.mode_switch = self.output("mode_switch")
-        for name in (
-            "startup1", "startup2", "shutdown2", "shutdown3", "startup4", "reset4",
-            "shutdown4", "startup5", "reset5", "shutdown5",
-        ):
-            self.output(name)
+        # The outputs LF's test declares: which mode reacts to which special trigger.
+        outs = {
+            name: self.output(name)
+            for name in [
+                "startup1",
+                "startup2",
+                "shutdown2",
+                "shutdown3",
+                "startup4",
+                "reset4",
+                "shutdown4",
+                "startup5",
+                "reset5",
+                "shutdown5",
+            ]
+        }
         names = ("One", "Two", "Three", "Four", "Five")
         modes = [self.mode(name, initial=name == "One") for name in names]
         # Each mode's successor on ``next`` (Five is never entered).
@@ -397,10 +412,12 @@ class StartupShutdown(Reactor):
         for n, mode in enumerate(modes, start=1):
             with mode:
                 for kind, trigger in (
-                    ("startup", self.startup), ("reset", self.reset), ("shutdown", self.shutdown),
+                    ("startup", self.startup),
+                    ("reset", self.reset),
+                    ("shutdown", self.shutdown),
                 ):
-                    port = self._names.get(f"{kind}{n}")
-                    if isinstance(port, Output):
+                    port = outs.get(f"{kind}{n}")
+                    if port is not None:
                         self.reaction(lambda p=port: p.set(1), triggers=[trigger], effects=[port])
                 if mode.name in successor:
                     k = successor[mode.name]
@@ -440,8 +457,7 @@ class Forward(Reactor):
         super().__init__(name, parent)
         self.inp = self.input("inp")
         self.out = self.output("out")
-        self.reaction(lambda: self.out.set(self.inp.value), triggers=[self.inp],
-                      effects=[self.out])
+        self.reaction(lambda: self.out.set(self.inp.value), triggers=[self.inp], effects=[self.out])
 
 
 class CounterCycle(Reactor):
@@ -467,8 +483,7 @@ class CounterCycle(Reactor):
                     self.connect(self.next, self.fwd.inp)
                     self.connect(self.fwd.out, self.only_in_two)
         with self.mode("Unreachable"):
-            self.reaction(lambda: self.never.set(True), triggers=[self.next],
-                          effects=[self.never])
+            self.reaction(lambda: self.never.set(True), triggers=[self.next], effects=[self.never])
 
 
 class CycleMain(Reactor):

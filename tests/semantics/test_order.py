@@ -20,7 +20,9 @@ class Three(Reactor):
         super().__init__(name, parent)
         self.log = log
         for label in "cab":
-            self.reaction(lambda label=label: self.log.append(f"{name}.{label}"), triggers=[self.startup])
+            self.reaction(
+                lambda label=label: self.log.append(f"{name}.{label}"), triggers=[self.startup]
+            )
 
 
 def test_declaration_order_within_a_reactor(run):

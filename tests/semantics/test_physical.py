@@ -15,8 +15,8 @@ from replaykit.reactor import (
     MSEC,
     Boundary,
     PhysicalAction,
-    RealClock,
     Reactor,
+    RealClock,
     SimulatedClock,
     Tag,
 )
@@ -131,9 +131,7 @@ def test_assigned_tags_reach_the_boundary(run):
 
     log: list[Any] = []
     journal = Journal()
-    env = Environment(
-        Sensor(log), timeout=200 * MSEC, clock=SimulatedClock(), boundary=journal
-    )
+    env = Environment(Sensor(log), timeout=200 * MSEC, clock=SimulatedClock(), boundary=journal)
     env.run()
     assert journal.assigned == [
         ("main.pa", (7 * MSEC, 0), "reading@0"),

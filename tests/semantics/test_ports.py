@@ -220,7 +220,7 @@ def test_last_write_wins_and_fans_out(run, recorder):
 
 
 class Once(Reactor):
-    """Writes its output once, at startup, and schedules a zero-delay action."""
+    """Writes its output once, at startup."""
 
     def __init__(self, name: str, parent: Reactor) -> None:
         super().__init__(name, parent)

@@ -96,7 +96,9 @@ class WithStartup(Reactor):
         self.reaction(self.both, triggers=[self.startup, self.t, self.once])
 
     def both(self) -> None:
-        self.log.append((self.tag, self.startup.is_present, self.t.is_present, self.once.is_present))
+        self.log.append(
+            (self.tag, self.startup.is_present, self.t.is_present, self.once.is_present)
+        )
 
 
 def test_offset_zero_is_simultaneous_with_startup_and_period_zero_fires_once(run):

@@ -202,12 +202,22 @@ def test_handler_speaks_only_when_its_answer_changes() -> None:
     assert len(emitted) >= 4 and all(m.where == "check" for m in outcome.misses)
 
 
-def test_error_reply_outputs_nothing_from_the_body() -> None:
+def test_error_reply_takes_the_fallback() -> None:
+    from replaykit.coach.fallback import fallback_policy
+
     backend = ScriptedBackend(then=Reply("", latency_ns=msec(5), error="connection refused"))
-    _, outcome, writes, _ = run("stop_sign", "advanced", backend)
-    assert writes.of("main.coach.llm.control") == []
-    assert outcome.instructions == [] and outcome.actuations == []
-    assert len(outcome.samples) == 102 and outcome.latencies[0] == (T(500), msec(5))
+    program, outcome, writes, _ = run("stop_sign", "advanced", backend)
+    controls = writes.of("main.coach.llm.control")
+    # Every call failed, so every output is the fallback's, and it never repeats itself.
+    assert controls[0] == (T(500), "NONE")
+    assert all(a[1] != b[1] for a, b in zip(controls, controls[1:]))
+    velocity = dict(writes.of("main.car.velocity"))
+    remaining = dict(writes.of("main.environment.displacement"))
+    for tag, token in controls:
+        expected = fallback_policy(program.scenario.fallback, remaining[tag], velocity[tag])
+        assert token == expected[0], tag
+    assert outcome.latencies[0] == (T(500), msec(5))
+    assert len(outcome.samples) == 102
 
 
 # --------------------------------------------------------------------- complete runs

@@ -23,8 +23,8 @@ Script = Iterable[Reply | str | tuple[str, int]]
 
 class ScriptedBackend:
     """Replies from a list; ``(text, latency_ns)``, a bare text (``latency`` default), or a
-    :class:`Reply`. When the list runs out it answers ``then`` (default: an error reply,
-    which the coach treats as no usable reply)."""
+    :class:`Reply`. When the list runs out it answers ``then`` (default: ``NONE|``, nothing
+    to say)."""
 
     kind = "scripted"
 
@@ -32,7 +32,7 @@ class ScriptedBackend:
         self, replies: Script = (), latency: int = msec(100), then: Reply | None = None
     ) -> None:
         self.replies: list[Reply] = [self._reply(r, latency) for r in replies]
-        self.then = then if then is not None else Reply("", latency_ns=0, error="script over")
+        self.then = then if then is not None else Reply("NONE|", latency_ns=latency)
         self.requests: list[ChatRequest] = []
 
     @staticmethod
@@ -99,11 +99,11 @@ def run(
     return program, outcome, writes, env
 
 
-def test_scripted_backend_serves_in_order_then_errors() -> None:
+def test_scripted_backend_serves_in_order_then_none() -> None:
     b = ScriptedBackend(["NONE|", ("WARNING|x", 7)], latency=5)
     req = ChatRequest(model="m", system="s", user="u")
     assert isinstance(b, Backend)
     assert b.complete(req) == Reply("NONE|", latency_ns=5)
     assert b.complete(req) == Reply("WARNING|x", latency_ns=7)
-    assert b.complete(req).error == "script over"
+    assert b.complete(req) == Reply("NONE|", latency_ns=5)
     assert len(b.requests) == 3

@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import functools
 import gc
 import heapq
 import importlib
@@ -133,7 +134,7 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
             self.source = Source("source", self)
             stages = [Stage(f"stage{i}", self) for i in range(3)]
             self.sink = Sink("sink", self)
-            links = [self.source, *stages, self.sink]
+            links: list[Any] = [self.source, *stages, self.sink]
             for a, b in itertools.pairwise(links):
                 self.connect(a.out, b.inp)
 
@@ -240,8 +241,9 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
     """The four workloads on xronos (a reaction returns its handler; see its docs)."""
     td = datetime.timedelta
     counter = {"reactions": 0}
+    Reactor: Any = xronos.Reactor
 
-    class Source(xronos.Reactor):  # type: ignore[misc, name-defined]
+    class Source(Reactor):
         tick = xronos.PeriodicTimerDeclaration(period=td(milliseconds=100))
         out = xronos.OutputPortDeclaration()
 
@@ -260,7 +262,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
             return handler
 
-    class Stage(xronos.Reactor):  # type: ignore[misc, name-defined]
+    class Stage(Reactor):
         inp = xronos.InputPortDeclaration()
         out = xronos.OutputPortDeclaration()
 
@@ -274,7 +276,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
             return handler
 
-    class Sink(xronos.Reactor):  # type: ignore[misc, name-defined]
+    class Sink(Reactor):
         inp = xronos.InputPortDeclaration()
 
         def __init__(self) -> None:
@@ -292,7 +294,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
     def make_chain(ticks: int) -> tuple[Any, Any]:
         env = xronos.Environment(fast=True, timeout=td(milliseconds=100 * (ticks - 1)))
-        links = [env.create_reactor("source", Source)]
+        links: list[Any] = [env.create_reactor("source", Source)]
         links += [env.create_reactor(f"stage{i}", Stage) for i in range(3)]
         links.append(env.create_reactor("sink", Sink))
         for a, b in itertools.pairwise(links):
@@ -306,7 +308,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
         dt = time.perf_counter() - t0
         return 5 * ticks, dt, sink.last == ticks + 3
 
-    class Ping(xronos.Reactor):  # type: ignore[misc, name-defined]
+    class Ping(Reactor):
         serve = xronos.ProgrammableTimerDeclaration()
         send = xronos.OutputPortDeclaration()
         receive = xronos.InputPortDeclaration()
@@ -351,7 +353,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
             return handler
 
-    class Pong(xronos.Reactor):  # type: ignore[misc, name-defined]
+    class Pong(Reactor):
         receive = xronos.InputPortDeclaration()
         send = xronos.OutputPortDeclaration()
 
@@ -382,7 +384,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
         dt = time.perf_counter() - t0
         return 3 * pings + counter["reactions"], dt, pong.count == pings
 
-    class Leaf(xronos.Reactor):  # type: ignore[misc, name-defined]
+    class Leaf(Reactor):
         tick = xronos.PeriodicTimerDeclaration(period=td(milliseconds=100))
 
         def __init__(self) -> None:
@@ -610,7 +612,7 @@ def run_all(sizes: dict[str, int], rk: ModuleType, log: Callable[[str], None]) -
                 results.append(Result(workload, backend, None, "", 0, 0.0, False, impl))
                 continue
             log(f"{workload} on {backend} ...")
-            work, dt, ok = best_of(sizes["repeats"], lambda f=impl[workload], a=wargs: f(*a))
+            work, dt, ok = best_of(sizes["repeats"], functools.partial(impl[workload], *wargs))
             if workload == "build":
                 results.append(
                     Result(workload, backend, 1000 * dt / work, "ms/program", work, dt, ok)
@@ -618,7 +620,7 @@ def run_all(sizes: dict[str, int], rk: ModuleType, log: Callable[[str], None]) -
             else:
                 results.append(Result(workload, backend, work / dt, "reactions/s", work, dt, ok))
     log("heapq floor ...")
-    work, dt, ok = best_of(sizes["repeats"], lambda: heapq_floor(sizes["floor"]))
+    work, dt, ok = best_of(sizes["repeats"], functools.partial(heapq_floor, sizes["floor"]))
     results.append(Result("floor", "python heapq", work / dt, "events/s", work, dt, ok))
     return results
 
@@ -735,7 +737,7 @@ def main(argv: list[str] | None = None) -> int:
     tgts = targets()
     by_key = {f"{r.workload}/{r.backend}": r for r in results}
     header = (
-        f"replaykit executor ({Path(rk.__file__).parent}) vs peers; "
+        f"replaykit executor ({Path(str(rk.__file__)).parent}) vs peers; "
         f"{'quick' if args.quick else 'full'} run, best of {sizes['repeats']}; "
         f"Python {platform.python_version()} on {platform.machine()}"
     )
