@@ -49,6 +49,8 @@ class ProgramSpec:
     id: str
     build: Builder
     modules: tuple[str, ...]
+    #: Ports whose string values are also written as ``foxglove.Log`` messages.
+    log_ports: frozenset[str] = frozenset()
 
     def source_digest(self) -> str:
         """SHA-256 over the source files of the program's modules."""

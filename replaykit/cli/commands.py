@@ -208,18 +208,28 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_run(sub: Sub) -> None:
-    from .run import add_run
+def _lazy(module: str, function: str) -> Callable[[Sub], None]:
+    """Register a command whose module is imported only when the parser is built."""
+    def register(sub: Sub) -> None:
+        import importlib
 
-    add_run(sub)
+        getattr(importlib.import_module(module, __package__), function)(sub)
 
-
-def _add_explain(sub: Sub) -> None:
-    from .forensics import add_explain
-
-    add_explain(sub)
+    return register
 
 
 REGISTRARS: list[Callable[[Sub], None]] = [
-    _add_run, add_verify, add_diff, add_info, add_recover, _add_explain,
+    _lazy(".run", "add_run"),
+    add_verify,
+    add_diff,
+    add_info,
+    add_recover,
+    _lazy(".forensics", "add_explain"),
+    _lazy(".forensics", "add_whatif"),
+    _lazy(".forensics", "add_sweep"),
+    _lazy(".forensics", "add_timeline"),
+    _lazy(".plot", "add_plot"),
+    _lazy(".plot", "add_calibrate"),
+    _lazy(".fuzz", "add_fuzz"),
+    _lazy(".fuzz", "add_shrink"),
 ]

@@ -111,3 +111,15 @@ def _outputs(outputs: list[tuple[str, Any]]) -> str:
     if not outputs:
         return "nothing"
     return ", ".join(f"{p.rsplit('.', 1)[-1]}={render.short(v, 40)}" for p, v in outputs)
+
+
+def add_whatif(sub: Sub) -> None:
+    """Placeholder until what-if lands."""
+
+
+def add_sweep(sub: Sub) -> None:
+    """Placeholder until sweep lands."""
+
+
+def add_timeline(sub: Sub) -> None:
+    """Placeholder until timeline lands."""

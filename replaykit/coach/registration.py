@@ -49,4 +49,7 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     return Built(program, timeout=program.timeout)
 
 
-SPEC = register(ProgramSpec(PROGRAM_ID, build, ("replaykit.coach",)))
+SPEC = register(ProgramSpec(
+    PROGRAM_ID, build, ("replaykit.coach",),
+    log_ports=frozenset({"main.coach.planner.planned_instr"}),
+))

@@ -43,6 +43,7 @@ class ClockEntry(Keyed):
     kind: Literal["clock"] = "clock"
     reason: str = Field(description="deadline, check_deadline, read, lag")
     value: int = Field(description="physical time, ns since start")
+    lag_ns: int = Field(description="value minus the tag's logical time (for plotting)")
 
 
 class CallEntry(Keyed):
@@ -74,6 +75,31 @@ class PhysicalEntry(Record):
 
 
 Entry = ClockEntry | CallEntry | RandomEntry | PhysicalEntry
+
+
+class FoxgloveTime(BaseModel):
+    """Foxglove's time type."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    sec: int = Field(ge=0)
+    nsec: int = Field(ge=0, lt=1_000_000_000)
+
+
+class FoxgloveLog(BaseModel):
+    """A ``foxglove.Log`` message: what a program says to people (the coach's instructions).
+
+    Derived from port records (not part of any digest), so Foxglove's Log panel can show it.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True, title="foxglove.Log")
+
+    timestamp: FoxgloveTime
+    level: int = Field(ge=0, le=5)
+    message: str
+    name: str
+    file: str
+    line: int = Field(ge=0)
 
 
 class PortRecord(Record):

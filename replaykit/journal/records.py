@@ -46,8 +46,8 @@ def clock_entry(time: int, microstep: int, reaction: str, index: int, reason: st
                 value: int) -> bytes:
     """Canonical bytes of a ClockEntry (``reaction`` and ``reason`` as JSON literals)."""
     return (
-        f'{{"index":{index},"kind":"clock","microstep":{microstep},"reaction":{reaction},'
-        f'"reason":{reason},"time":{time},"value":{value}}}'
+        f'{{"index":{index},"kind":"clock","lag_ns":{value - time},"microstep":{microstep},'
+        f'"reaction":{reaction},"reason":{reason},"time":{time},"value":{value}}}'
     ).encode()
 
 

@@ -112,3 +112,7 @@ class SimulatedClock(Clock):
     def advance(self, duration: int) -> None:
         if duration > 0:
             self._now += duration
+
+    def set(self, now: int) -> None:
+        """Jump to ``now`` (a counterfactual replay re-synchronises with recorded readings)."""
+        self._now = now

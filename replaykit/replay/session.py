@@ -106,7 +106,7 @@ def record(
         program_id, config, backend=backend, simulated=simulated, fast=False,
         timeout=built.timeout, keepalive=built.keepalive, **manifest_extra,
     )
-    recorder = Recorder(path, manifest)
+    recorder = Recorder(path, manifest, log_ports=spec.log_ports)
     boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
     obs: Observer = recorder if observer is None else Observers(recorder, observer)
     clock = SimulatedClock() if simulated else RealClock()

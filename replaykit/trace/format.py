@@ -13,6 +13,7 @@ from ..journal.entries import (
     CallEntry,
     ClockEntry,
     DeadlineEvent,
+    FoxgloveLog,
     ModeEvent,
     PhysicalEntry,
     PortRecord,
@@ -35,6 +36,7 @@ CHANNELS: dict[str, type[BaseModel]] = {
     "/digest": TagDigest,
     "/events/deadline": DeadlineEvent,
     "/events/mode": ModeEvent,
+    "/foxglove/log": FoxgloveLog,
 }
 #: Output channels are one per port: ``/port/<fully qualified port name>``.
 PORT_PREFIX = "/port/"
@@ -46,7 +48,9 @@ ENTRY_TOPICS = {
 
 
 def schema_name(model: type[BaseModel]) -> str:
-    """The MCAP schema name of a model."""
+    """The MCAP schema name of a model (Foxglove's own for its types)."""
+    if model is FoxgloveLog:
+        return "foxglove.Log"
     return f"replaykit.{model.__name__}"
 
 

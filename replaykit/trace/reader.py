@@ -24,6 +24,7 @@ from ..journal.entries import (
     MAX_RECORD_BYTES,
     DeadlineEvent,
     Entry,
+    FoxgloveLog,
     Manifest,
     ModeEvent,
     PortRecord,
@@ -69,6 +70,7 @@ class Trace:
     digests: list[TagDigest] = field(default_factory=list)
     deadlines: list[DeadlineEvent] = field(default_factory=list)
     modes: list[ModeEvent] = field(default_factory=list)
+    logs: list[FoxgloveLog] = field(default_factory=list)
     counts: Counter[str] = field(default_factory=Counter)
     truncated: str | None = None
 
@@ -130,7 +132,7 @@ def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
     summary: Summary | None = None
     found_footer = False
     collected: dict[str, list[Any]] = {"entries": [], "ports": [], "digests": [],
-                                       "deadlines": [], "modes": []}
+                                       "deadlines": [], "modes": [], "logs": []}
     counts: Counter[str] = Counter()
     truncated: str | None = None
     it = reader.records
@@ -183,6 +185,8 @@ def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
                 collected["deadlines"].append(parsed)
             elif topic == "/events/mode":
                 collected["modes"].append(parsed)
+            elif topic == "/foxglove/log":
+                collected["logs"].append(parsed)
         elif isinstance(record, Metadata):
             if record.name == MANIFEST:
                 manifest = _parse_manifest(path, record.metadata)
@@ -201,7 +205,8 @@ def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
     return Trace(
         path=path, manifest=manifest, summary=summary, entries=collected["entries"],
         ports=collected["ports"], digests=collected["digests"],
-        deadlines=collected["deadlines"], modes=collected["modes"], counts=counts,
+        deadlines=collected["deadlines"], modes=collected["modes"], logs=collected["logs"],
+        counts=counts,
         truncated=truncated,
     )
 

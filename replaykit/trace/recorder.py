@@ -42,7 +42,8 @@ class RecordingError(ReplayKitError):
 class TagEncoder:
     """Turns a run's events into trace messages, one ended tag at a time."""
 
-    def __init__(self) -> None:
+    def __init__(self, log_ports: frozenset[str] = frozenset()) -> None:
+        self.log_ports = log_ports
         self.digester = Digester()
         self.pending: list[Message] = []
         self.seq = 0
@@ -56,6 +57,11 @@ class TagEncoder:
         self.seq += 1
         self.digester.add(data)
         self.pending.append((PORT_PREFIX + port, tag.time, data))
+        if port in self.log_ports and isinstance(value, str) and value:
+            self.pending.append(("/foxglove/log", tag.time, encode({
+                "timestamp": {"sec": tag.time // 1_000_000_000, "nsec": tag.time % 1_000_000_000},
+                "level": 2, "message": value, "name": port, "file": "", "line": 0,
+            })))
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
         self.pending.append((topic, time, data))
@@ -151,8 +157,10 @@ _STOP = object()
 class Recorder(Observer):
     """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink."""
 
-    def __init__(self, path: str, manifest: Manifest, flush_every: int = SEC) -> None:
+    def __init__(self, path: str, manifest: Manifest, flush_every: int = SEC,
+                 log_ports: frozenset[str] = frozenset()) -> None:
         self.path = path
+        self.log_ports = log_ports
         self.manifest = manifest
         self.flush_every = flush_every
         try:
@@ -221,7 +229,7 @@ class Recorder(Observer):
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
         out.flush()
-        enc = TagEncoder()
+        enc = TagEncoder(self.log_ports)
         next_flush = self.flush_every
         get = self._q.get
         while True:
@@ -251,8 +259,8 @@ class Recorder(Observer):
 class MemoryRecorder(Observer):
     """Records a run in memory; :meth:`save` writes it as a trace file."""
 
-    def __init__(self) -> None:
-        self.enc = TagEncoder()
+    def __init__(self, log_ports: frozenset[str] = frozenset()) -> None:
+        self.enc = TagEncoder(log_ports)
         self.messages: list[Message] = []
         self.summary: Summary | None = None
 

@@ -39,6 +39,8 @@ def recover(src: str, dst: str) -> Trace:
     digests = [d for d in trace.digests if keep(d.time, d.microstep)]
     deadlines = [d for d in trace.deadlines if keep(d.time, d.microstep)]
     modes = [m for m in trace.modes if keep(m.time, m.microstep)]
+    logs = [lg for lg in trace.logs
+            if (lg.timestamp.sec * 1_000_000_000 + lg.timestamp.nsec) <= end[0]]
     summary = Summary(
         complete=False, end_time=end[0], end_microstep=end[1], tags=len(digests),
         final_digest=digests[-1].digest, outputs=len(ports), entries=len(entries),
@@ -81,6 +83,9 @@ def recover(src: str, dst: str) -> Trace:
         for mv in modes:
             by_tag.setdefault((mv.time, mv.microstep), []).append(
                 ("/events/mode", mv.time, encode(mv.model_dump())))
+        for lg in logs:
+            t = lg.timestamp.sec * 1_000_000_000 + lg.timestamp.nsec
+            by_tag.setdefault((t, 0), []).append(("/foxglove/log", t, encode(lg.model_dump())))
         for d in digests:
             by_tag.setdefault((d.time, d.microstep), []).append(
                 ("/digest", d.time, encode(d.model_dump())))

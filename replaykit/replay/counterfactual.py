@@ -1,0 +1,180 @@
+"""A journal source for counterfactual runs: reuse what still applies, model the rest.
+
+A what-if run, a sweep point or a shrinking step re-executes a recorded trace with some of
+its inputs changed. :class:`CounterfactualSource` answers the program's questions so that:
+
+- a call is matched to the recorded call of the same name *in the same position* (the
+  k-th ``llm`` call answers with the k-th recorded reply), not by tag, because an earlier
+  change moves later calls to other tags; the recorded answer is reused when the question
+  (request digest) is the same;
+- an :class:`Edit` replaces the latency and/or reply of a call;
+- where the program asks something the trace cannot answer (a new request, or more calls
+  than were recorded), a declared *fill* model answers, and the answer is logged;
+- clock readings come from the journal for as long as the run is still in step with the
+  recording (same key, same question, nothing changed yet), so a run with no edits
+  reproduces the original bit for bit; from the first change on, physical time is
+  simulated from the last recorded reading, advanced by the (edited) call durations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..journal.boundary import Key, LiveSource, Plain
+from ..journal.entries import Entry
+from ..reactor import SimulatedClock
+
+#: ``fill(name, request, recorded_duration or None) -> (reply, duration_ns)``.
+Fill = Callable[[str, Any, int | None], tuple[Any, int]]
+
+
+@dataclass(frozen=True)
+class Edit:
+    """A change to the k-th call named ``name`` (``index``), or to all of them (None).
+
+    ``latency_ns`` replaces its duration, ``scale`` multiplies it, ``reply`` replaces its
+    answer (for the LLM, the reply text goes into the reply's ``text``).
+    """
+
+    name: str
+    index: int | None = None
+    latency_ns: int | None = None
+    scale: float | None = None
+    reply: Any = None
+    label: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data, for the manifest."""
+        return {"name": self.name, "index": self.index, "latency_ns": self.latency_ns,
+                "scale": self.scale, "reply": self.reply, "label": self.label}
+
+
+@dataclass
+class Filled:
+    """An answer the trace did not have, given by the fill model."""
+
+    key: Key
+    name: str
+    index: int
+    reason: str
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data, for the manifest."""
+        return {"tag": [self.key[0], self.key[1]], "reaction": self.key[2], "name": self.name,
+                "call_index": self.index, "reason": self.reason}
+
+
+@dataclass
+class _Calls:
+    recorded: list[Plain] = field(default_factory=list)
+    asked: int = 0
+
+
+class CounterfactualSource(LiveSource):
+    """Answers from a recorded journal, changed by ``edits``, filled in by ``fill``."""
+
+    name = "counterfactual"
+
+    def __init__(
+        self,
+        entries: Iterable[Entry | Plain],
+        edits: Iterable[Edit] = (),
+        fill: Fill | None = None,
+        fill_name: str = "none",
+    ) -> None:
+        super().__init__(0)
+        self.clock_reads: dict[Key, Plain] = {}
+        self.calls: dict[str, _Calls] = {}
+        self.randoms: dict[Key, Plain] = {}
+        for e in entries:
+            d = e if isinstance(e, dict) else e.model_dump()
+            if d["kind"] == "clock":
+                self.clock_reads[(d["time"], d["microstep"], d["reaction"], d["index"])] = d
+            elif d["kind"] == "call":
+                self.calls.setdefault(d["name"], _Calls()).recorded.append(d)
+            elif d["kind"] == "random":
+                self.randoms[(d["time"], d["microstep"], d["reaction"], d["index"])] = d
+        for c in self.calls.values():
+            c.recorded.sort(key=lambda d: (d["time"], d["microstep"], d["reaction"], d["index"]))
+        self.edits = list(edits)
+        self.fill = fill
+        self.fill_name = fill_name
+        self.filled: list[Filled] = []
+        #: True while the run is still in step with the recording.
+        self.in_step = True
+        self.first_change: Key | None = None
+
+    def _leave_step(self, key: Key) -> None:
+        if self.in_step:
+            self.in_step = False
+            self.first_change = key
+
+    def clock(self, key: Key, reason: str) -> int:
+        clock = self.boundary.env.clock
+        if self.in_step:
+            rec = self.clock_reads.get(key)
+            if rec is not None and rec["reason"] == reason:
+                if isinstance(clock, SimulatedClock):
+                    clock.set(rec["value"])
+                value: int = rec["value"]
+                return value
+            self._leave_step(key)
+        now: int = clock.now()
+        return now
+
+    def random(self, key: Key, name: str) -> float:
+        rec = self.randoms.get(key)
+        if self.in_step and rec is not None and rec["name"] == name:
+            value: float = rec["value"]
+            return value
+        self._leave_step(key)
+        return super().random(key, name)
+
+    def call(
+        self, key: Key, name: str, request: Any, request_digest: str,
+        perform: Callable[[], tuple[Any, int]],
+    ) -> tuple[Any, int, str]:
+        calls = self.calls.setdefault(name, _Calls())
+        k = calls.asked
+        calls.asked += 1
+        rec = calls.recorded[k] if k < len(calls.recorded) else None
+        origin = "replay"
+        if rec is not None and rec["request_digest"] == request_digest:
+            reply, duration = rec["reply"], int(rec["duration_ns"])
+            if (rec["time"], rec["microstep"], rec["reaction"], rec["index"]) != key:
+                self._leave_step(key)
+        else:
+            if self.fill is None:
+                from ..journal.boundary import JournalDivergence
+                from ..reactor import Tag
+
+                raise JournalDivergence(
+                    f"call {name} #{k} needs an answer the trace does not have and no model "
+                    "is declared", Tag(key[0], key[1]), key[2], "a recorded answer",
+                    "a new question")
+            recorded = int(rec["duration_ns"]) if rec is not None else None
+            reply, duration = self.fill(name, request, recorded)
+            reason = "new request" if rec is not None else "more calls than recorded"
+            self.filled.append(Filled(key, name, k, reason))
+            origin = f"model:{self.fill_name}"
+            self._leave_step(key)
+        for edit in self.edits:
+            if edit.name == name and (edit.index is None or edit.index == k):
+                if edit.latency_ns is not None:
+                    duration = edit.latency_ns
+                if edit.scale is not None:
+                    duration = round(duration * edit.scale)
+                if edit.reply is not None:
+                    reply = _apply_reply(reply, edit.reply)
+                origin = "edit"
+                self._leave_step(key)
+        return reply, duration, origin
+
+
+def _apply_reply(recorded: Any, new: Any) -> Any:
+    """An LLM reply object gets its text replaced; any other answer is replaced whole."""
+    if isinstance(recorded, dict) and "text" in recorded and isinstance(new, str):
+        return {**recorded, "text": new, "error": None}
+    return new
