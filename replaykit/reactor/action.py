@@ -9,6 +9,7 @@ onto a tag this action already occupies moves to the next free microstep.
 
 from __future__ import annotations
 
+from heapq import heappush
 from typing import TYPE_CHECKING, Any, Literal
 
 from ..errors import PhaseError, UndeclaredEffectError
@@ -21,6 +22,8 @@ if TYPE_CHECKING:
 
 Policy = Literal["defer", "drop", "replace"]
 POLICIES = ("defer", "drop", "replace")
+
+_new_tag = tuple.__new__
 
 
 class Action(Trigger):
@@ -58,15 +61,23 @@ class Action(Trigger):
                 self._pending[last][4] = value
                 return last
             tag = Tag(last.time + self.min_spacing, 0)
-        while tag in self._pending:
-            tag = Tag(tag.time, tag.microstep + 1)
+        pending = self._pending
+        while tag in pending:
+            tag = _new_tag(Tag, (tag[0], tag[1] + 1))
         self._last = tag
-        self._pending[tag] = env._push(tag, self, value)
+        event = [tag[0], tag[1], next(env._seq), self, value]
+        heappush(env._events, event)
+        pending[tag] = event
         return tag
 
     def _fire(self, env: Environment, value: Any) -> None:
         self._pending.pop(env.tag, None)
-        super()._fire(env, value)
+        # Trigger._fire, inlined (one frame and a super() lookup less per action event).
+        self.value = value
+        if not self.is_present:
+            self.is_present = True
+            env._touched.append(self)
+        env._enqueue(self._downstream)
 
     def _check_effect(self) -> Environment:
         env = self._env
@@ -89,7 +100,11 @@ class LogicalAction(Action):
         if extra_delay < 0:
             raise ValueError(f"{self.fqn}: negative delay {extra_delay}")
         env = self._check_effect()
-        return self._place(env, env.tag.delay(self.min_delay + extra_delay), value)
+        delay = self.min_delay + extra_delay
+        time, micro = env.tag
+        # Tag.delay without the Python-level NamedTuple __new__ (same values).
+        tag = _new_tag(Tag, (time + delay, 0) if delay > 0 else (time, micro + 1))
+        return self._place(env, tag, value)
 
 
 class PhysicalAction(Action):

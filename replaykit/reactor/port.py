@@ -8,6 +8,7 @@ ends, so that of several writes at one tag the last one wins, as in LF.
 
 from __future__ import annotations
 
+from heapq import heappush
 from typing import TYPE_CHECKING, Any
 
 from ..errors import PhaseError, UndeclaredEffectError
@@ -37,7 +38,29 @@ class Port(Trigger):
         reaction = env._current
         if reaction is None or self not in reaction._effect_set:
             raise UndeclaredEffectError(reaction.fqn if reaction else "<none>", self.fqn)
-        env._write(self, value, reaction)
+        # Inlined Environment._write/_propagate/_enqueue: this is the hottest path of a run.
+        self.value = value
+        if not self.is_present:
+            self.is_present = True
+            env._touched.append(self)
+        fanout = self._fanout
+        if fanout:
+            touched = env._touched
+            for q in fanout:
+                q.value = value
+                if not q.is_present:
+                    q.is_present = True
+                    touched.append(q)
+        downstream = self._downstream
+        if downstream:
+            queue = env._queue
+            for r in downstream:
+                if not r._queued and (not r._modes or r._active()):
+                    r._queued = True
+                    heappush(queue, r._index)
+        obs = env.observer
+        if obs is not None:
+            obs.port_set(env.tag, reaction, self, value)
 
     def _fire(self, env: Environment, value: Any) -> None:
         # A delayed connection delivering its value.

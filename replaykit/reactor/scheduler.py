@@ -34,6 +34,8 @@ from .reactor import Reactor
 from .tag import Tag, format_time
 from .trigger import Trigger
 
+_new_tag = tuple.__new__
+
 
 class ReactionError(ReplayKitError):
     """A reaction body raised; names the reaction and tag."""
@@ -165,12 +167,13 @@ class Environment:
             obs.started(self)
         error: BaseException | None = None
         try:
+            next_tag, step = self._next_tag, self._step
             while True:
-                step = self._next_tag()
-                if until is not None and step[0] > until:
+                tag, final = next_tag()
+                if until is not None and tag > until:
                     break
-                self._step(*step)
-                if step[1]:
+                step(tag, final)
+                if final:
                     break
             self.boundary.finish()
         except BaseException as e:
@@ -186,6 +189,15 @@ class Environment:
 
     def _next_tag(self) -> tuple[Tag, bool]:
         """Decide the next tag to process, waiting for physical time unless fast."""
+        if self.fast and not self._inbox:
+            # The common case, without waiting: the head event's tag, if before the stop tag.
+            events = self._events
+            if events:
+                head = events[0]
+                nxt = _new_tag(Tag, (head[0], head[1]))
+                stop = self._stop_tag
+                if stop is None or nxt < stop:
+                    return nxt, False
         while True:
             if self._inbox:
                 self._drain_inbox()
@@ -240,13 +252,15 @@ class Environment:
             for s in self._assembly.shutdowns:
                 if all(m._entered for m in s._modes):
                     s._fire(self, None)
-        self._run_reactions(tag)
-        for t in self._touched:
+        if self._queue:
+            self._run_reactions(tag)
+        touched = self._touched
+        for t in touched:
             t.is_present = False
             if t._delayed:
                 for delay, dest in t._delayed:
                     self._push(tag.delay(delay), dest, t.value)
-        self._touched.clear()
+        touched.clear()
         if self._transitions:
             self._apply_transitions(tag)
         if self.observer is not None:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+from heapq import heappush
 from typing import TYPE_CHECKING, Any
 
-from .tag import Tag
 from .trigger import Trigger
 
 if TYPE_CHECKING:
@@ -31,4 +31,5 @@ class Timer(Trigger):
             env._touched.append(self)
         env._enqueue(self._downstream)
         if self.period:
-            env._push(Tag(env.tag.time + self.period, 0), self, None)
+            # A plain [time, microstep, seq, trigger, value] event: no Tag, no method call.
+            heappush(env._events, [env.tag[0] + self.period, 0, next(env._seq), self, None])
