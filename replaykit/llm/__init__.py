@@ -8,29 +8,39 @@ llama.cpp lazily, so importing this package needs neither.
 
 from __future__ import annotations
 
+import importlib as _importlib
+import typing as _typing
 from pathlib import Path
 
-from .embedded import COACH_GRAMMAR, EmbeddedBackend, default_model_path
-from .errors import (
-    BackendConfigError,
-    BackendUnavailableError,
-    FailureKind,
-    UnknownBackendError,
-    failure,
-    failure_kind,
-)
-from .latency import (
-    COLD_START_MS,
-    DEADLINES_MS,
-    LATENCY_MODELS,
-    LatencyModel,
-    deadline_ns,
-    latency_model,
-)
-from .ollama import OllamaBackend
-from .ollama_server import Fault, OllamaServer
-from .policy import PolicyBackend, Rule
 from .protocol import Backend, ChatRequest, Reply, Token
+
+if _typing.TYPE_CHECKING:
+    from .latency import LatencyModel
+    from .policy import Rule
+
+# Backends pull in heavy clients (ollama -> httpx, llama.cpp); a replay needs none of them,
+# so names are resolved on first use.
+_LAZY = {
+    "COACH_GRAMMAR": ".embedded", "EmbeddedBackend": ".embedded",
+    "default_model_path": ".embedded",
+    "BackendConfigError": ".errors", "BackendUnavailableError": ".errors",
+    "FailureKind": ".errors", "UnknownBackendError": ".errors", "failure": ".errors",
+    "failure_kind": ".errors",
+    "COLD_START_MS": ".latency", "DEADLINES_MS": ".latency", "LATENCY_MODELS": ".latency",
+    "LatencyModel": ".latency", "deadline_ns": ".latency", "latency_model": ".latency",
+    "OllamaBackend": ".ollama", "Fault": ".ollama_server", "OllamaServer": ".ollama_server",
+    "PolicyBackend": ".policy", "Rule": ".policy",
+}
+
+
+def __getattr__(name: str) -> _typing.Any:
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'replaykit.llm' has no attribute {name!r}")
+    value = getattr(_importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
 
 #: The kinds :func:`make_backend` builds.
 BACKEND_KINDS = ("ollama", "embedded", "policy")
@@ -62,11 +72,20 @@ def make_backend(
     :class:`BackendConfigError` for a policy without a rule and
     :class:`BackendUnavailableError` when the embedded backend's extras are missing.
     """
+    from .errors import BackendConfigError, UnknownBackendError
+
     if kind == "ollama":
+        from .ollama import OllamaBackend
+
         return OllamaBackend(model=model, host=host)
     if kind == "embedded":
+        from .embedded import EmbeddedBackend
+
         return EmbeddedBackend(Path(model) if model else None, seed=seed, grammar=grammar)
     if kind == "policy":
+        from .latency import LatencyModel, latency_model
+        from .policy import PolicyBackend
+
         if rule is None:
             raise BackendConfigError("policy", "a rule is required")
         if not isinstance(latency, LatencyModel):
