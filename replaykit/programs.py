@@ -51,6 +51,19 @@ class ProgramSpec:
     modules: tuple[str, ...]
     #: Ports whose string values are also written as ``foxglove.Log`` messages.
     log_ports: frozenset[str] = frozenset()
+    #: The external call counterfactual edits address by default (e.g. ``llm``).
+    primary_call: str = ""
+    #: ``with_deadline(config, ns) -> config`` for a what-if or sweep on the deadline.
+    with_deadline: Callable[[Mapping[str, Any], int], dict[str, Any]] | None = None
+    #: ``fill(config) -> fill(name, request, recorded_duration) -> (reply, duration)``: the
+    #: declared model that answers questions a recorded trace cannot.
+    fill: Callable[[Mapping[str, Any]], Callable[[str, Any, int | None], tuple[Any, int]]] | None = None
+    #: How that model is named in outputs and manifests.
+    fill_name: str = "declared model"
+    #: A fresh observer with ``summary() -> dict``: the outcome a what-if compares.
+    outcome: Callable[[], Any] | None = None
+    #: ``verdict(summary) -> str``: the outcome class a sweep bisects on.
+    verdict: Callable[[dict[str, Any]], str] | None = None
 
     def source_digest(self) -> str:
         """SHA-256 over the source files of the program's modules."""

@@ -114,12 +114,201 @@ def _outputs(outputs: list[tuple[str, Any]]) -> str:
 
 
 def add_whatif(sub: Sub) -> None:
-    """Placeholder until what-if lands."""
+    p = sub.add_parser(
+        "whatif", help="counterfactual replay: change a latency, reply, driver action or deadline",
+        description="Re-execute TRACE with edits. Recorded inputs are reused wherever the "
+        "program asks the same question; where it asks something new, the program's declared "
+        "model answers (named in the output). Writes a new trace whose manifest records every "
+        "edit and filled-in answer, and compares it with the original.",
+        epilog="Edits (repeat --set): deadline=300ms | latency-scale=1.5 | "
+        "latency-model=llama3-70b[:seed] | [CALL.]latency@T=DUR | [CALL.]reply@T=TEXT | "
+        "driver@T=CODES. T is the logical time of a recorded call (e.g. 2.4s); CALL defaults "
+        "to the program's LLM call.")
+    p.add_argument("trace", metavar="TRACE")
+    p.add_argument("--set", dest="edits", action="append", default=[], metavar="EDIT",
+                   help="an edit (repeatable); none reproduces the original bit for bit")
+    p.add_argument("-o", "--output", metavar="OUT.mcap",
+                   help="trace to write (default: TRACE-whatif.mcap beside TRACE)")
+    p.add_argument("--reuse", choices=["request", "position"], default="request",
+                   help="reuse a recorded answer for the same question only (default), or the "
+                   "k-th answer for the k-th call whatever it asks")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(handler=cmd_whatif)
+
+
+def cmd_whatif(args: argparse.Namespace) -> int:
+    from ..replay.whatif import whatif
+    from ..trace.reader import read_trace
+
+    trace = read_trace(args.trace)
+    out = args.output or args.trace.removesuffix(".mcap") + "-whatif.mcap"
+    w = whatif(trace, args.edits, out, command="replay whatif " + " ".join(
+        f"--set {e}" for e in args.edits), match=args.reuse)
+    if args.json:
+        render.print_json(w.to_json())
+        return 0
+    con = render.console()
+    con.print(f"what-if of {args.trace}: " + (", ".join(args.edits) or "no edits"))
+    if w.filled:
+        con.print(f"  {len(w.filled)} answers filled in by the declared model "
+                  f"[bold]{w.fill_model}[/] (first at {render.tag_text(w.filled[0].key[:2])}: "
+                  f"{w.filled[0].reason})")
+    else:
+        con.print("  every answer came from the trace" + (" or an edit" if args.edits else ""))
+    d = w.diff
+    if d.same_outputs:
+        con.print("[green]outputs identical to the original[/]")
+    else:
+        con.print(f"[yellow]outputs first differ at {render.tag_text(d.first_output)}[/]: "
+                  f"{d.first_output_detail}; {d.differing_tags} tags differ", markup=True)
+    if w.changes:
+        table = Table(title="outcome change")
+        for col in ("", "original", "what-if"):
+            table.add_column(col)
+        for key, (a, b) in w.changes.items():
+            table.add_row(key, _fmt(a), _fmt(b))
+        con.print(table)
+    elif w.before:
+        con.print("outcome unchanged")
+    con.print(f"-> {out}")
+    return 0
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, float):
+        return f"{v:.3f}"
+    return str(v)
+
+
+def _range(text: str, time: bool) -> tuple[float, float]:
+    lo, sep, hi = text.partition("..")
+    if not sep:
+        raise ValueError(f"{text!r} is not a range A..B")
+    if time:
+        return float(parse_time(lo)), float(parse_time(hi))
+    return float(lo), float(hi)
 
 
 def add_sweep(sub: Sub) -> None:
-    """Placeholder until sweep lands."""
+    p = sub.add_parser(
+        "sweep", help="bisect the latency scale or deadline at which the outcome changes",
+        description="Re-execute TRACE over a range of latency scales (every LLM latency times "
+        "the factor) or deadlines, bisecting for the value at which the outcome class changes "
+        "(e.g. the car no longer stops before the sign); saves the runs on either side, which "
+        "verify, and reports the tag where they first diverge.")
+    p.add_argument("trace", metavar="TRACE")
+    group = p.add_mutually_exclusive_group(required=True)
+    group.add_argument("--latency-scale", metavar="A..B", help="e.g. 0.1..5")
+    group.add_argument("--deadline", metavar="A..B", help="e.g. 50ms..2s")
+    p.add_argument("--tolerance", help="stop bisecting at this width (default 0.01, or 1ms)")
+    p.add_argument("--reuse", choices=["request", "position"], default="position",
+                   help="answers reused by position (default: the same replies arriving at "
+                   "other times) or only for the same question")
+    p.add_argument("--save", metavar="DIR", help="where the two boundary traces go "
+                   "(default: beside TRACE)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(handler=cmd_sweep)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import os
+
+    from ..replay.whatif import EditError, sweep
+    from ..trace.reader import read_trace
+
+    trace = read_trace(args.trace)
+    try:
+        if args.latency_scale:
+            param, (lo, hi) = "latency-scale", _range(args.latency_scale, False)
+            tol = float(args.tolerance) if args.tolerance else 0.01
+        else:
+            param, (lo, hi) = "deadline", _range(args.deadline, True)
+            tol = float(parse_time(args.tolerance)) if args.tolerance else 1e6
+    except ValueError as e:
+        raise EditError(str(e)) from None
+    save = args.save or os.path.dirname(os.path.abspath(args.trace))
+    con = render.console(stderr=True)
+    with con.status(f"bisecting {param} over {lo:g}..{hi:g}") as status:
+        res = sweep(trace, param, lo, hi, tolerance=tol, save_dir=save, match=args.reuse,
+                    progress=lambda n: status.update(f"bisecting {param}: {n} runs"))
+    if args.json:
+        render.print_json(res.to_json())
+        return 0
+    out = render.console()
+
+    def show(v: float) -> str:
+        return f"{v:.4g}x" if param == "latency-scale" else _t(round(v))
+
+    table = Table(title=f"{param} sweep of {args.trace}")
+    table.add_column(param)
+    table.add_column("outcome")
+    for pt in res.points:
+        table.add_row(show(pt.value), pt.verdict)
+    out.print(table)
+    if res.critical is None:
+        out.print(f"no change of outcome between {show(lo)} and {show(hi)}: {res.below}")
+        return 0
+    a, b = res.critical
+    out.print(f"[bold]critical {param}: between {show(a)} ({res.below}) and {show(b)} "
+              f"({res.above})[/]")
+    if res.first_divergence:
+        out.print(f"the two runs first diverge at {render.tag_text(res.first_divergence)}")
+    for path in res.saved:
+        out.print(f"  saved {path}")
+    return 0
 
 
 def add_timeline(sub: Sub) -> None:
-    """Placeholder until timeline lands."""
+    p = sub.add_parser(
+        "timeline", help="the tags around a moment: inputs, reactions, outputs, modes, checks",
+        description="Replay TRACE and render the tags around logical time T: the journal "
+        "entries each consumed, the reactions that ran (body, deadline handler, resumed body), "
+        "their outputs, mode changes and deadline checks.")
+    p.add_argument("trace", metavar="TRACE")
+    p.add_argument("--around", required=True, metavar="T", help="logical time, e.g. 2.4s")
+    p.add_argument("--window", type=int, default=3, help="tags on either side (default 3)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(handler=cmd_timeline)
+
+
+def cmd_timeline(args: argparse.Namespace) -> int:
+    from rich.tree import Tree
+
+    from ..replay.timeline import timeline
+    from ..trace.reader import read_trace
+
+    views = timeline(read_trace(args.trace), parse_time(args.around), args.window)
+    if args.json:
+        render.print_json([v.to_json() for v in views])
+        return 0
+    con = render.console()
+    for v in views:
+        title = f"[bold]{Tag(*v.tag)}[/]"
+        if v.active_modes:
+            title += "  " + ", ".join(f"{r.rsplit('.', 1)[-1]}:{m}"
+                                      for r, m in sorted(v.active_modes.items()))
+        if v.misses:
+            title += "  [red]deadline miss[/]"
+        tree = Tree(title)
+        for e in v.inputs:
+            kind = e["kind"]
+            if kind == "clock":
+                tree.add(f"[cyan]clock[/] {e['reaction']} {e['reason']}: lag {_t(e['lag_ns'])}")
+            elif kind == "call":
+                reply = e["reply"]
+                text = reply.get("text", reply) if isinstance(reply, dict) else reply
+                tree.add(f"[cyan]call[/] {e['name']} by {e['reaction']}: "
+                         f"{render.short(text, 50)} in {_t(e['duration_ns'])}")
+            else:
+                tree.add(f"[cyan]{kind}[/] {render.short(e.get('value'), 50)}")
+        for m in v.misses:
+            tree.add(f"[red]missed[/] {m['reaction']} at {m['where']}: lag {_t(m['lag_ns'])} > "
+                     f"{_t(m['deadline_ns'])}")
+        for reaction, kind, outputs in v.steps:
+            node = tree.add(f"[green]{kind}[/] {reaction}")
+            for port, value in outputs:
+                node.add(f"{port.rsplit('.', 1)[-1]} = {render.short(value, 50)}")
+        for reactor, a, b in v.modes:
+            tree.add(f"[magenta]mode[/] {reactor}: {a} -> {b} (from the next microstep)")
+        con.print(tree)
+    return 0

@@ -49,7 +49,66 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     return Built(program, timeout=program.timeout)
 
 
+def _with_deadline(cfg: Mapping[str, Any], ns: int) -> dict[str, Any]:
+    return {**cfg, "deadline_ns": ns}
+
+
+def _fill(cfg: Mapping[str, Any]) -> Any:
+    """The declared model of a counterfactual coach run.
+
+    An LLM question the trace cannot answer gets the scenario's rules (the policy model),
+    with the recorded latency of the call it stands in for, or the model's median. A driver
+    tick the trace has not recorded gets the profile's scripted action.
+    """
+    from ..llm.latency import latency_model
+    from ..llm.protocol import ChatRequest, Reply
+    from .policy import policy_rule
+
+    scenario = _scenario(cfg)
+    rule = policy_rule(scenario)
+    script = scenario.driver(str(cfg.get("driver"))).actions
+    model = str(cfg.get("model") or scenario.default_model)
+    median = round(latency_model(model).quantile_ms(0.5) * 1e6)
+
+    def fill(name: str, request: Any, recorded: int | None) -> tuple[Any, int]:
+        if name == "driver":
+            tick = int(request["tick"])
+            return list(script[tick]) if tick < len(script) else [1], 0
+        req = ChatRequest(**{k: v for k, v in request.items()})
+        latency = recorded if recorded is not None else median
+        return Reply(rule(req), latency_ns=latency).to_json(), latency
+
+    return fill
+
+
+def _outcome() -> Any:
+    from .outcome import CoachOutcome
+
+    class Outcome(CoachOutcome):
+        def summary(self) -> Any:  # type: ignore[override]
+            return super().summary().as_dict()
+
+    return Outcome()
+
+
+def _verdict(s: Mapping[str, Any]) -> str:
+    if s["scenario"].startswith("stop"):
+        ok = s["stopped"] and s["stop_offset"] >= 0
+        return "stops before the sign" if ok else "does not stop before the sign"
+    return "inside the envelope" if s["time_outside"] == 0 else "leaves the envelope"
+
+
+def _scenario(cfg: Mapping[str, Any]) -> Scenario:
+    raw = cfg.get("scenario")
+    if isinstance(raw, Mapping):
+        return parse_scenario(dict(raw), "manifest config")
+    return load_scenario(str(raw))
+
+
 SPEC = register(ProgramSpec(
     PROGRAM_ID, build, ("replaykit.coach",),
     log_ports=frozenset({"main.coach.planner.planned_instr"}),
+    primary_call="llm", with_deadline=_with_deadline, fill=_fill,
+    fill_name="policy (the scenario's rules, at the recorded latency)", outcome=_outcome,
+    verdict=_verdict,
 ))

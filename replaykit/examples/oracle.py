@@ -15,7 +15,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from ..programs import Built, ProgramSpec, register
-from ..reactor import Reactor, msec
+from ..reactor import Observer, Port, Reaction, Reactor, Tag, msec
 
 PROGRAM_ID = "replaykit.examples.oracle"
 
@@ -108,4 +108,41 @@ def build(config: Mapping[str, Any], live: Any) -> Built:
     return Built(Main(ticks, deadline, oracle), timeout=None)
 
 
-SPEC = register(ProgramSpec(PROGRAM_ID, build, ("replaykit.examples.oracle",)))
+def _with_deadline(config: Mapping[str, Any], ns: int) -> dict[str, Any]:
+    return {**config, "deadline_ms": ns / 1e6}
+
+
+def _fill(config: Mapping[str, Any]) -> Any:
+    def fill(name: str, request: Any, recorded: int | None) -> tuple[Any, int]:
+        reading = int(request.get("reading", 0)) if isinstance(request, dict) else 0
+        advice = "brake" if reading % 7 == 0 else "hold"
+        median = round(float(config.get("median_ms", 120.0)) * 1e6)
+        return {"advice": advice, "confidence": 1.0}, recorded if recorded is not None else median
+
+    return fill
+
+
+class Outcome(Observer):
+    """Counts the controller's commands and fallbacks."""
+
+    def __init__(self) -> None:
+        self.commands: list[str] = []
+        self.late = 0
+
+    def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
+        if port.name == "command":
+            self.commands.append(str(value))
+        elif port.name == "late":
+            self.late += 1
+
+    def summary(self) -> dict[str, Any]:
+        """Commands issued, brakes, fallbacks."""
+        return {"commands": len(self.commands), "brakes": self.commands.count("brake"),
+                "fallbacks": self.late}
+
+
+SPEC = register(ProgramSpec(
+    PROGRAM_ID, build, ("replaykit.examples.oracle",), primary_call="oracle",
+    with_deadline=_with_deadline, fill=_fill, fill_name="oracle rules", outcome=Outcome,
+    verdict=lambda s: "no fallback" if s["fallbacks"] == 0 else "fallbacks",
+))

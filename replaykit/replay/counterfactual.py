@@ -83,7 +83,14 @@ class CounterfactualSource(LiveSource):
         edits: Iterable[Edit] = (),
         fill: Fill | None = None,
         fill_name: str = "none",
+        match: str = "request",
     ) -> None:
+        if match not in ("request", "position"):
+            raise ValueError(f"match must be 'request' or 'position', not {match!r}")
+        #: ``request``: reuse a recorded answer only for the same question (the default);
+        #: ``position``: reuse the k-th recorded answer for the k-th call whatever it asks
+        #: (the same replies arriving at other times: what a latency sweep means).
+        self.match = match
         super().__init__(0)
         self.clock_reads: dict[Key, Plain] = {}
         self.calls: dict[str, _Calls] = {}
@@ -141,9 +148,11 @@ class CounterfactualSource(LiveSource):
         calls.asked += 1
         rec = calls.recorded[k] if k < len(calls.recorded) else None
         origin = "replay"
-        if rec is not None and rec["request_digest"] == request_digest:
+        if rec is not None and (self.match == "position"
+                                or rec["request_digest"] == request_digest):
             reply, duration = rec["reply"], int(rec["duration_ns"])
-            if (rec["time"], rec["microstep"], rec["reaction"], rec["index"]) != key:
+            if (rec["time"], rec["microstep"], rec["reaction"], rec["index"]) != key or (
+                    rec["request_digest"] != request_digest):
                 self._leave_step(key)
         else:
             if self.fill is None:

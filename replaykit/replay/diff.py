@@ -85,7 +85,14 @@ def _detail_outputs(a: list[tuple[str, Any]] | None, b: list[tuple[str, Any]] | 
     for port in sorted(set(da) | set(db)):
         if da.get(port, "<absent>") != db.get(port, "<absent>"):
             return f"{port}: {da.get(port, '<absent>')!r} vs {db.get(port, '<absent>')!r}"
-    return "same values in a different order"
+    # Same final values: the writes differ in number or order (e.g. a handler also wrote).
+    for i, (x, y) in enumerate(zip(a, b, strict=False)):
+        if x != y:
+            return f"write #{i}: {x[0]}={x[1]!r} vs {y[0]}={y[1]!r}"
+    longer, n = (a, len(b)) if len(a) > len(b) else (b, len(a))
+    who = "first" if longer is a else "second"
+    extra = ", ".join(p.rsplit(".", 1)[-1] for p, _ in longer[n:])
+    return f"the {who} run also writes {extra} (same final values)"
 
 
 def _detail_inputs(a: list[bytes] | None, b: list[bytes] | None) -> str:

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import json
 import os
+import stat
+import struct
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any
+from typing import IO, Any
 
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
@@ -109,16 +111,53 @@ def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
         if head != MAGIC:
             raise TraceError(path, "not an MCAP file (wrong magic bytes)")
         f.seek(0)
-        reader = StreamReader(f, validate_crcs=True, record_size_limit=MAX_RECORD_BYTES * 4)
+        bounded = _BoundedFile(f, os.fstat(f.fileno()).st_size)
+        reader = StreamReader(bounded, validate_crcs=True,
+                              record_size_limit=MAX_RECORD_BYTES * 4)
         return _consume(path, reader, tolerate_truncation)
 
 
+class _ImpossibleLength(ValueError):
+    """A length field claims more bytes than the whole file has."""
+
+
+class _BoundedFile:
+    """A trace file whose reads never ask for more than the file has left.
+
+    The mcap reader trusts the length fields inside records and hands them to ``read``; a
+    corrupt one claiming gigabytes would make the buffered reader allocate that much before
+    finding out the file is short. Here a claim larger than the file is corrupt data, one
+    past the end a cut-short file, and a negative one (a record shorter than its own header)
+    corrupt data, each raised before anything is allocated.
+    """
+
+    def __init__(self, f: IO[bytes], size: int) -> None:
+        self._f = f
+        self._size = size
+        self._pos = f.tell()
+
+    def read(self, n: int = -1) -> bytes:
+        if n < 0 or n > self._size:
+            raise _ImpossibleLength(f"a length field claims {n} bytes")
+        if n > self._size - self._pos:
+            raise EOFError("record runs past the end of the file")
+        data = self._f.read(n)
+        self._pos += len(data)
+        return data
+
+
 def _check_file(path: str) -> None:
-    if not os.path.exists(path):
-        raise TraceError(path, "no such file")
-    if os.path.isdir(path):
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise TraceError(path, "no such file") from None
+    except OSError as e:
+        raise TraceError(path, f"cannot read: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
         raise TraceError(path, "is a directory, not a trace")
-    size = os.path.getsize(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise TraceError(path, "not a regular file (a trace is an MCAP file)")
+    size = st.st_size
     if size == 0:
         raise TraceError(path, "empty file")
     if size > MAX_TRACE_BYTES:
@@ -142,7 +181,7 @@ def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
         except StopIteration:
             break
         except (McapError, EOFError, ValueError, OSError, MemoryError, OverflowError,
-                UnicodeDecodeError, KeyError, IndexError, TypeError) as e:
+                UnicodeDecodeError, KeyError, IndexError, TypeError, struct.error) as e:
             # The mcap reader raises many shapes of error on damaged input; all mean the
             # same to a user: this record is unreadable.
             problem = _describe_break(e)
@@ -216,6 +255,10 @@ def _describe_break(e: BaseException) -> str:
     text = str(e).splitlines()[0] if str(e) else ""
     if isinstance(e, EOFError) or "EndOfFile" in name:
         return "trace is cut short (truncated record)"
+    if isinstance(e, struct.error):  # a record inside a chunk ends before its fields do
+        return "a record is shorter than its fields (corrupt data)"
+    if isinstance(e, _ImpossibleLength):
+        return "a record claims an impossible length (corrupt data)"
     if "CRC" in name:
         return "a chunk fails its CRC check (corrupt data)"
     if "RecordLength" in name:
