@@ -126,9 +126,9 @@ class _BoundedFile:
 
     The mcap reader trusts the length fields inside records and hands them to ``read``; a
     corrupt one claiming gigabytes would make the buffered reader allocate that much before
-    finding out the file is short. Here a claim larger than the file is corrupt data, one
-    past the end a cut-short file, and a negative one (a record shorter than its own header)
-    corrupt data, each raised before anything is allocated.
+    finding out the file is short. Here a claim no trace can hold (over the file size limit,
+    or negative: a record shorter than its own header) is corrupt data and one past the end
+    of the file a cut-short file, each raised before anything is allocated.
     """
 
     def __init__(self, f: IO[bytes], size: int) -> None:
@@ -137,7 +137,7 @@ class _BoundedFile:
         self._pos = f.tell()
 
     def read(self, n: int = -1) -> bytes:
-        if n < 0 or n > self._size:
+        if n < 0 or n > MAX_TRACE_BYTES:
             raise _ImpossibleLength(f"a length field claims {n} bytes")
         if n > self._size - self._pos:
             raise EOFError("record runs past the end of the file")

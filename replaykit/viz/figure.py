@@ -6,7 +6,8 @@ Three panels:
    velocity; coach instructions as green triangles, actuation commands as orange
    triangles (where they reach the car), deadline misses as red crosses (``x`` caught at
    reaction start, ``+`` caught mid-reaction by the body's deadline check);
-2. the same against time, with the steer changes of a lane change;
+2. the same against time; for a lane change, both velocity panels carry a strip of the
+   car's steering position (each colour border is a steer change);
 3. every LLM call: the lag the reaction started with and the call's latency, stacked, so
    the bar's top is the lag at the mid-reaction check, against the deadline (slack is the
    gap between the two); misses as red crosses at their lag, the longest cascade's origin
@@ -79,8 +80,9 @@ def _outcome(series: CoachSeries) -> str:
     last = series.samples[-1]
     misses = series.misses
     start = sum(m.where == "start" for m in misses)
-    where = (f"{last.remaining:.1f} m short of the {_POINT[series.scenario.kind]}"
-             if last.remaining > 0 else f"reached the {_POINT[series.scenario.kind]}")
+    point = _POINT[series.scenario.kind]
+    where = (f"{series.offset:.1f} m short of the {point}" if series.offset >= 0
+             else f"{-series.offset:.1f} m past the {point}")
     return (f"final v {last.v:.2f} m/s, {where} · {len(series.instructions)} instructions, "
             f"{len(series.actuations)} actuations, {len(misses)} deadline misses "
             f"({start} at start, {len(misses) - start} mid-reaction)")
@@ -115,26 +117,54 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
     ax.plot(grid, [series.desired(r) for r in remaining], color="0.35", linestyle="--",
             linewidth=1, label="desired velocity", gid="desired")
     ax.plot(x, v, color=BLUE, linewidth=1.8, label="velocity", gid="velocity", zorder=3)
-    top = max([*v, *(b[1] for b in band)], default=1.0) * 1.1 + 0.3
-    _markers(ax, series, against, top)
-    for change in series.steer_changes:
-        pos = getattr(change, against)
-        ax.axvline(pos, color="0.55", linestyle="-.", linewidth=0.8, zorder=1)
-        ax.text(pos, 0.02, f" steer {change.label}", rotation=90, fontsize=7, color="0.35",
-                transform=ax.get_xaxis_transform(), va="bottom", ha="right")
+    values = [*v, *(b[0] for b in band), *(b[1] for b in band)] or [0.0, 1.0]
+    # Velocities that reach (near) zero keep 0 on the axis; a lane change around 18 m/s
+    # zooms in on its band.
+    lo = 0.0 if min(values) < 3.0 else float(int(min(values) - 1.0))
+    hi = max(values) + 0.08 * (max(values) - lo) + 0.3
+    span = hi - lo
+    _markers(ax, series, against, lo, span)
+    top = hi
+    extra: list[tuple[float, str]] = []
+    if series.steer_positions:
+        top = hi + 0.1 * span
+        _steer_strip(ax, series, against, hi + 0.015 * span, 0.07 * span)
+        extra.append((hi + 0.05 * span, "steer"))
     ax.set_ylabel("velocity (m/s)")
-    ax.set_ylim(bottom=-_STRIP * top, top=top)
-    ticks = [y for y in ax.get_yticks() if 0 <= y <= top]
-    ax.set_yticks([_STRIP_CHECK * top, _STRIP_START * top, *ticks],
-                  ["misses: mid-reaction", "misses: at start", *(f"{y:g}" for y in ticks)])
-    for label in ax.get_yticklabels()[:2]:
-        label.set_color(RED)
+    ax.set_ylim(bottom=lo - _STRIP * span, top=top)
+    ticks = [y for y in ax.get_yticks() if lo <= y <= hi]
+    strips = [(lo + _STRIP_CHECK * span, "misses: mid-reaction"),
+              (lo + _STRIP_START * span, "misses: at start"), *extra]
+    ax.set_yticks([y for y, _ in strips] + ticks,
+                  [t for _, t in strips] + [f"{y:g}" for y in ticks])
+    for i, label in enumerate(ax.get_yticklabels()[: len(strips)]):
+        label.set_color(RED if i < 2 else "0.3")
         label.set_fontsize(8)
-    ax.axhspan(-_STRIP * top, 0, color=RED, alpha=0.04, linewidth=0)
+    ax.axhspan(lo - _STRIP * span, lo, color=RED, alpha=0.04, linewidth=0)
     ax.grid(True, alpha=0.3)
 
 
-def _markers(ax: Axes, series: CoachSeries, against: str, top: float) -> None:
+#: Colours of the steering positions in the lane-change strip (left cool, right warm).
+_STEER_COLOURS = {"Leftmost": "#3b4cc0", "Left": "#8db0fe", "Center": "#dddddd",
+                  "Right": "#f4987a", "Rightmost": "#b40426"}
+
+
+def _steer_strip(ax: Axes, series: CoachSeries, against: str, y: float, height: float) -> None:
+    """The car's steering position over the run as coloured segments; a change is a border."""
+    positions = series.steer_positions
+    end = getattr(series.samples[-1], against)
+    seen: set[str] = set()
+    for i, p in enumerate(positions):
+        x0 = getattr(p, against)
+        x1 = getattr(positions[i + 1], against) if i + 1 < len(positions) else end
+        label = None if p.label in seen else f"steer {p.label}"
+        seen.add(p.label)
+        ax.broken_barh([(x0, max(x1 - x0, 1e-6))], (y, height),
+                       facecolors=_STEER_COLOURS.get(p.label, "0.5"), edgecolor="white",
+                       linewidth=0.6, label=label, gid="steer")
+
+
+def _markers(ax: Axes, series: CoachSeries, against: str, lo: float, span: float) -> None:
     def plot(items: list[Marker], ys: list[float], gid: str, label: str, **style: Any) -> None:
         if items:
             ax.plot(_xs(items, against), ys, linestyle="none", gid=gid,
@@ -144,10 +174,10 @@ def _markers(ax: Axes, series: CoachSeries, against: str, top: float) -> None:
     # hide the curve and the other markers (a cascade makes nearly every reaction miss).
     start = [m for m in series.misses if m.where == "start"]
     check = [m for m in series.misses if m.where == "check"]
-    plot(start, [_STRIP_START * top] * len(start), "misses-start",
+    plot(start, [lo + _STRIP_START * span] * len(start), "misses-start",
          "deadline miss at reaction start (handler ran instead of the body)",
          marker="x", color=RED, markersize=6, markeredgewidth=1.4)
-    plot(check, [_STRIP_CHECK * top] * len(check), "misses-check",
+    plot(check, [lo + _STRIP_CHECK * span] * len(check), "misses-check",
          "deadline miss mid-reaction (late reply: handler, then body)",
          marker="+", color=RED, markersize=8, markeredgewidth=1.6)
     plot(series.instructions, [m.v for m in series.instructions], "instructions",

@@ -126,6 +126,11 @@ class CoachSeries:
     calls: list[CallPoint]
     cascades: list[Cascade]
     steer_changes: list[Marker]
+    #: The steering position where it was first reported and at every change.
+    steer_positions: list[Marker] = field(default_factory=list)
+    #: Distance from the sign when the run ended without the Environment's clamp at 0:
+    #: negative past it (as the run summary's ``stop_offset``).
+    offset: float = 0.0
     latency_ms: dict[str, float] = field(default_factory=dict)
     min_slack_ms: float | None = None
 
@@ -153,6 +158,7 @@ class CoachSeries:
             "envelope": self.scenario.envelope.model_dump(mode="json"),
             "samples": len(self.samples),
             "final": asdict(self.samples[-1]) if self.samples else None,
+            "offset": self.offset,
             "velocity": [[s.t, s.travelled, s.v] for s in self.samples],
             "instructions": [_marker(m) for m in self.instructions],
             "actuations": [{**_marker(a), "sent_t": a.sent_t, "placed_at": "arrival"}
@@ -215,6 +221,10 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
         remaining = rem_at.get(key, remaining)
         samples.append(Sample(key[0] / NS, distance - remaining, remaining, v_at[key]))
     times = [s.t for s in samples]
+    offset = distance
+    for s in samples[1:]:
+        # The same float operations as the run summary, so the two agree.
+        offset -= s.v * scenario.plant.dt
 
     def at(t: float) -> Sample:
         """The car's latest state at time ``t`` (s)."""
@@ -262,10 +272,13 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
     )
 
     steer_changes: list[Marker] = []
+    steer_positions: list[Marker] = []
     last = None
     for key, value in steer:
-        if last is not None and value != last:
-            steer_changes.append(marker(key, f"{last}→{value}"))
+        if value != last:
+            steer_positions.append(marker(key, value))
+            if last is not None:
+                steer_changes.append(marker(key, f"{last}→{value}"))
         last = value
 
     summary = exp.summary()
@@ -276,6 +289,7 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
         model=str(m.config.get("model", "")), deadline_ms=deadline_ns / MS, samples=samples,
         instructions=[marker(k, text) for k, text in spoken], actuations=actuations,
         misses=misses, calls=calls, cascades=cascades, steer_changes=steer_changes,
+        steer_positions=steer_positions, offset=offset,
         latency_ms={k: v / MS for k, v in lat.items()},
         min_slack_ms=None if summary["min_slack_ns"] is None else summary["min_slack_ns"] / MS,
     )
