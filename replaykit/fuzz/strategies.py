@@ -36,6 +36,7 @@ through :class:`~.jitter.JitterBoundary`.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from functools import lru_cache
 
 from hypothesis import strategies as st
 
@@ -122,6 +123,7 @@ def latency_schedules(
 # ------------------------------------------------------------------------- replies
 
 
+@lru_cache(maxsize=None)
 def valid_replies() -> st.SearchStrategy[str]:
     """A well-formed ``TOKEN|Message`` (the token may be wrong for the situation)."""
     return st.builds(
@@ -150,6 +152,7 @@ def _is_utf8(b: bytes) -> bool:
     return True
 
 
+@lru_cache(maxsize=None)
 def malformed_replies() -> st.SearchStrategy[str]:
     """Replies a parser must survive: every way a small model gets the format wrong."""
     token = st.sampled_from(TOKENS)
@@ -239,6 +242,19 @@ def answers(
     )
 
 
+@lru_cache(maxsize=64)
+def _reply_choices(recorded: tuple[str, ...], deadline_ns: int) -> st.SearchStrategy[
+        tuple[str, str, int]]:
+    """(kind, text, timeout latency) of one answer; built once per (recorded, deadline)."""
+    text = st.one_of(valid_replies(), malformed_replies(), mutations(recorded))
+    return st.one_of(
+        st.just(("policy", "", 0)),
+        text.map(lambda t: ("text", t, 0)),
+        st.just(("contradict", "", 0)),
+        timeout_latency(deadline_ns).map(lambda ns: ("error", "timeout", ns)),
+    )
+
+
 # -------------------------------------------------------------------------- driver
 
 Action = tuple[int, ...]
@@ -317,9 +333,13 @@ def fuzz_cases(
     """
     lat = draw(latency_schedules(model, deadline_ns, max_calls))
     llm: list[Answer] = []
-    for ns in lat:
-        a = draw(answers(st.just(ns), deadline_ns, recorded, replies))
-        llm.append(a)
+    if replies:
+        choice = _reply_choices(tuple(recorded), deadline_ns)
+        for ns in lat:
+            kind, text, timeout = draw(choice)
+            llm.append(Answer(timeout if kind == "error" else ns, kind, text))
+    else:
+        llm = [Answer(ns) for ns in lat]
     actions: tuple[Action, ...] | None = None
     if driver and script and draw(st.booleans()):
         n = len(script)

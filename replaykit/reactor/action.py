@@ -72,12 +72,16 @@ class Action(Trigger):
 
     def _fire(self, env: Environment, value: Any) -> None:
         self._pending.pop(env.tag, None)
-        # Trigger._fire, inlined (one frame and a super() lookup less per action event).
+        # Trigger._fire and Environment._enqueue, inlined (two frames less per action event).
         self.value = value
         if not self.is_present:
             self.is_present = True
             env._touched.append(self)
-        env._enqueue(self._downstream)
+        queue = env._queue
+        for r in self._downstream:
+            if not r._queued and (not r._modes or r._active()):
+                r._queued = True
+                heappush(queue, r._index)
 
     def _check_effect(self) -> Environment:
         env = self._env

@@ -167,14 +167,7 @@ class Environment:
             obs.started(self)
         error: BaseException | None = None
         try:
-            next_tag, step = self._next_tag, self._step
-            while True:
-                tag, final = next_tag()
-                if until is not None and tag > until:
-                    break
-                step(tag, final)
-                if final:
-                    break
+            self._loop(until)
             self.boundary.finish()
         except BaseException as e:
             error = e
@@ -187,17 +180,112 @@ class Environment:
 
     # ------------------------------------------------------------- the loop
 
-    def _next_tag(self) -> tuple[Tag, bool]:
-        """Decide the next tag to process, waiting for physical time unless fast."""
-        if self.fast and not self._inbox:
-            # The common case, without waiting: the head event's tag, if before the stop tag.
-            events = self._events
-            if events:
+    def _loop(self, until: Tag | None) -> None:
+        """Process tags until the run ends, each in the three phases of the module docstring.
+
+        This is the executor's hot loop, so it is one frame with its state in locals: per
+        tag, a method call or an attribute lookup is a measurable share of a tag that runs a
+        handful of reactions. What is rare (waiting, physical actions, stopping, shutdown,
+        deadlines, mode transitions) leaves the loop through a call or a guarded branch.
+        """
+        events = self._events  # edited in place by mode changes, never rebound
+        queue = self._queue
+        touched = self._touched
+        reactions = self._reactions
+        seq = self._seq
+        fast = self.fast
+        next_tag = self._next_tag
+        while True:
+            # 1. The next tag. In fast mode with no physical action to tag, it is the head
+            # event's, or the stop tag if that comes first; anything else asks _next_tag.
+            if fast and events and not self._inbox:
                 head = events[0]
-                nxt = _new_tag(Tag, (head[0], head[1]))
+                # Tag.__new__ without the Python-level NamedTuple constructor (same value).
+                tag = _new_tag(Tag, (head[0], head[1]))
                 stop = self._stop_tag
-                if stop is None or nxt < stop:
-                    return nxt, False
+                final = stop is not None and tag >= stop
+                if final:
+                    tag = stop  # type: ignore[assignment]
+            else:
+                tag, final = next_tag()
+            if until is not None and tag > until:
+                return
+            self.tag = tag
+            self.tags_processed += 1
+            time, micro = tag
+            # 2. Fire every event at this tag, in the order it was queued.
+            while events:
+                event = events[0]
+                if event[0] != time or event[1] != micro:
+                    break
+                heappop(events)
+                trigger = event[3]
+                if trigger._modes and not _active(trigger):
+                    # Scheduled into a mode that is not active: hold it until the mode resumes.
+                    _innermost_inactive(trigger)._suspended.append((0, trigger, event[4]))
+                    continue
+                trigger._fire(self, event[4])
+            if final:
+                for s in self._assembly.shutdowns:
+                    if all(m._entered for m in s._modes):
+                        s._fire(self, None)
+            # 3. Run the triggered reactions by global index (level first), each once. A port
+            # written here queues reactions with a higher index, so the heap only grows ahead.
+            if queue:
+                obs = self.observer
+                executed = 0
+                reaction: Reaction | None = None
+                try:
+                    while queue:
+                        reaction = reactions[heappop(queue)]
+                        reaction._queued = False
+                        self._current = reaction
+                        executed += 1
+                        deadline = reaction.deadline
+                        if deadline is not None:
+                            lag = self.boundary.read_clock("deadline") - time
+                            if lag > deadline:
+                                if obs is not None:
+                                    obs.deadline_missed(tag, reaction, lag, "start")
+                                    obs.reaction_started(tag, reaction, True)
+                                reaction.handler()  # type: ignore[misc]
+                                continue
+                        if obs is not None:
+                            obs.reaction_started(tag, reaction, False)
+                        reaction.body()
+                except ReplayKitError:
+                    raise
+                except Exception as e:
+                    assert reaction is not None
+                    raise ReactionError(reaction.fqn, tag, e) from e
+                finally:
+                    self._current = None
+                    self.reactions_executed += executed
+            # 4. Clean up: clear presence, send the tag's final values down delayed
+            # connections (Tag.delay, inlined), apply mode transitions.
+            for t in touched:
+                t.is_present = False
+                if t._delayed:
+                    value = t.value
+                    for delay, dest in t._delayed:
+                        if delay > 0:
+                            heappush(events, [time + delay, 0, next(seq), dest, value])
+                        else:
+                            heappush(events, [time, micro + 1, next(seq), dest, value])
+            touched.clear()
+            if self._transitions:
+                self._apply_transitions(tag)
+            obs = self.observer
+            if obs is not None:
+                obs.tag_ended(tag)
+            if final:
+                return
+
+    def _next_tag(self) -> tuple[Tag, bool]:
+        """Decide the next tag to process, waiting for physical time unless fast.
+
+        The loop handles the common fast-mode case itself; this is everything else.
+        """
         while True:
             if self._inbox:
                 self._drain_inbox()
@@ -234,71 +322,6 @@ class Environment:
                     if self._events and Tag(self._events[0][0], self._events[0][1]) < nxt:
                         continue
                 return nxt, final
-
-    def _step(self, tag: Tag, final: bool) -> None:
-        self.tag = tag
-        self.tags_processed += 1
-        events = self._events
-        time, micro = tag
-        while events and events[0][0] == time and events[0][1] == micro:
-            event = heappop(events)
-            trigger = event[3]
-            if trigger._modes and not _active(trigger):
-                # Scheduled into a mode that is not active: hold it until the mode resumes.
-                _innermost_inactive(trigger)._suspended.append((0, trigger, event[4]))
-                continue
-            trigger._fire(self, event[4])
-        if final:
-            for s in self._assembly.shutdowns:
-                if all(m._entered for m in s._modes):
-                    s._fire(self, None)
-        if self._queue:
-            self._run_reactions(tag)
-        touched = self._touched
-        for t in touched:
-            t.is_present = False
-            if t._delayed:
-                for delay, dest in t._delayed:
-                    self._push(tag.delay(delay), dest, t.value)
-        touched.clear()
-        if self._transitions:
-            self._apply_transitions(tag)
-        if self.observer is not None:
-            self.observer.tag_ended(tag)
-
-    def _run_reactions(self, tag: Tag) -> None:
-        queue = self._queue
-        reactions = self._reactions
-        obs = self.observer
-        read_clock = self.boundary.read_clock
-        executed = 0
-        reaction: Reaction | None = None
-        try:
-            while queue:
-                reaction = reactions[heappop(queue)]
-                reaction._queued = False
-                self._current = reaction
-                executed += 1
-                deadline = reaction.deadline
-                if deadline is not None:
-                    lag = read_clock("deadline") - tag.time
-                    if lag > deadline:
-                        if obs is not None:
-                            obs.deadline_missed(tag, reaction, lag, "start")
-                            obs.reaction_started(tag, reaction, True)
-                        reaction.handler()  # type: ignore[misc]
-                        continue
-                if obs is not None:
-                    obs.reaction_started(tag, reaction, False)
-                reaction.body()
-        except ReplayKitError:
-            raise
-        except Exception as e:
-            assert reaction is not None
-            raise ReactionError(reaction.fqn, tag, e) from e
-        finally:
-            self._current = None
-            self.reactions_executed += executed
 
     # ----------------------------------------------------- events and ports
 

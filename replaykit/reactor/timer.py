@@ -29,7 +29,12 @@ class Timer(Trigger):
         if not self.is_present:
             self.is_present = True
             env._touched.append(self)
-        env._enqueue(self._downstream)
+        # Environment._enqueue, inlined: one timer event per period is the common event.
+        queue = env._queue
+        for r in self._downstream:
+            if not r._queued and (not r._modes or r._active()):
+                r._queued = True
+                heappush(queue, r._index)
         if self.period:
             # A plain [time, microstep, seq, trigger, value] event: no Tag, no method call.
             heappush(env._events, [env.tag[0] + self.period, 0, next(env._seq), self, None])

@@ -164,3 +164,24 @@ def length_fields(raw: bytes | bytearray, rec: Rec) -> list[tuple[str, int, int]
     except struct.error:
         pass
     return [(n, at, w) for n, at, w in fields if at + w <= len(raw)]
+
+
+def set_chunk_compression(raw: bytes, name: str) -> bytes:
+    """``raw`` with every top-level chunk claiming compression ``name`` (data unchanged)."""
+    out = bytearray(raw[: len(MAGIC)])
+    pos = len(MAGIC)
+    for rec in scan(raw):
+        if rec.chunk is not None:
+            continue
+        out += raw[pos:rec.offset]
+        if rec.opcode == CHUNK:
+            c = rec.content
+            comp_len = _u32(raw, c + _CHUNK_COMPRESSION)
+            content = (raw[c:c + _CHUNK_COMPRESSION] + struct.pack("<I", len(name))
+                       + name.encode() + raw[c + _CHUNK_COMPRESSION + 4 + comp_len:rec.end])
+            out += bytes([CHUNK]) + struct.pack("<Q", len(content)) + content
+        else:
+            out += raw[rec.offset:rec.end]
+        pos = rec.end
+    out += raw[pos:]
+    return bytes(out)

@@ -1,0 +1,351 @@
+"""Fuzzing campaigns: many runs, their verdicts, and every failure shrunk and saved.
+
+A :class:`CampaignSpec` is plain data (target, properties, seed, number of runs, which
+inputs to fuzz). Run ``i`` draws its case from ``(seed, i)`` alone (:func:`.engine.draw`),
+so the verdicts are the same however the runs are spread: in this process, in a pool of
+local worker processes (spawn-safe: a worker receives the spec as JSON and rebuilds
+everything; nothing is shared), or as Ray tasks on a cluster. Results are merged by run
+index, never by arrival order.
+
+Afterwards the parent shrinks, for each failing property, its first failing runs (lowest
+index; ``shrink_limit`` per property) with Hypothesis's shrinker and, with a save
+directory, writes each minimal run as an MCAP trace whose manifest's ``fuzz`` field holds the
+seed, run index, property, failure message and the minimal case. ``replay verify``,
+``info`` and ``explain`` read it like any trace; ``replay fuzz --reproduce`` reruns it.
+
+With a time budget the campaign stops handing out batches once the budget is spent; the runs
+done are always a prefix ``0 .. n-1`` of the run indices, so a budgeted campaign equals an
+unbudgeted one of ``n`` runs.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+from hypothesis import strategies as st
+
+from ..errors import ReplayKitError
+from . import engine
+from . import properties as props
+from .case import FuzzCase
+from .strategies import fuzz_cases
+from .target import FuzzRun, FuzzTarget, prepare, run_case, save_run
+
+
+class CampaignError(ReplayKitError):
+    """A campaign cannot run (bad option, missing extra)."""
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """Everything that decides a campaign's runs (plain data)."""
+
+    target: FuzzTarget
+    properties: tuple[str, ...]
+    seed: int = 0
+    runs: int = 100
+    max_calls: int = 64
+    replies: bool = True
+    driver: bool = True
+    recorded: tuple[str, ...] = ()
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data (what a worker receives)."""
+        return {"target": self.target.to_json(), "properties": list(self.properties),
+                "seed": self.seed, "runs": self.runs, "max_calls": self.max_calls,
+                "replies": self.replies, "driver": self.driver,
+                "recorded": list(self.recorded)}
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> CampaignSpec:
+        """Inverse of :meth:`to_json`."""
+        return cls(FuzzTarget.from_json(data["target"]), tuple(data["properties"]),
+                   int(data["seed"]), int(data["runs"]), int(data["max_calls"]),
+                   bool(data["replies"]), bool(data["driver"]), tuple(data["recorded"]))
+
+
+@lru_cache(maxsize=32)
+def strategy(spec: CampaignSpec) -> st.SearchStrategy[FuzzCase]:
+    """The case strategy of a campaign (built once per process)."""
+    prep = prepare(spec.target)
+    return fuzz_cases(
+        prep.latency, prep.deadline_ns, prep.script, max_calls=spec.max_calls,
+        replies=spec.replies, driver=spec.driver and bool(prep.script), lane=prep.lane,
+        recorded=spec.recorded,
+    )
+
+
+@dataclass(frozen=True)
+class RunVerdict:
+    """What one run found: failures as (property, message), its digest and size."""
+
+    index: int
+    failures: tuple[tuple[str, str], ...]
+    digest: str
+    llm_calls: int
+
+    def to_json(self) -> list[Any]:
+        """Compact plain form (workers return it)."""
+        return [self.index, [list(f) for f in self.failures], self.digest, self.llm_calls]
+
+    @classmethod
+    def from_json(cls, data: list[Any]) -> RunVerdict:
+        """Inverse of :meth:`to_json`."""
+        return cls(int(data[0]), tuple((str(a), str(b)) for a, b in data[1]), str(data[2]),
+                   int(data[3]))
+
+
+def check(target: FuzzTarget, case: FuzzCase, names: Sequence[str]) -> tuple[
+        FuzzRun, list[tuple[str, str]]]:
+    """Run ``case`` under the checkers of ``names``; (the run, its failures)."""
+    chosen = [props.get(n) for n in names]
+    checkers = [p.checker() for p in chosen]
+    run = run_case(target, case, checkers)
+    failures = []
+    for p, c in zip(chosen, checkers):
+        try:
+            verdict = c.verdict(run)
+        except Exception as e:  # a checker that cannot judge a broken run
+            verdict = None if run.error is not None else f"checker raised {e!r}"
+        if verdict is not None:
+            failures.append((p.name, verdict))
+    return run, failures
+
+
+def case_of(spec: CampaignSpec, index: int) -> tuple[FuzzCase, engine.Choices]:
+    """The case of run ``index`` and its choices."""
+    return engine.draw(strategy(spec), spec.seed, index)
+
+
+def execute(spec: CampaignSpec, index: int) -> RunVerdict:
+    """Draw, run and judge run ``index``."""
+    case, _ = case_of(spec, index)
+    run, failures = check(spec.target, case, spec.properties)
+    return RunVerdict(index, tuple(failures), run.recorder.final_digest, run.model.llm_calls)
+
+
+def execute_batch(spec_json: str, indices: Sequence[int]) -> list[list[Any]]:
+    """Worker entry point (picklable, spawn-safe): verdicts of ``indices`` as plain data."""
+    spec = CampaignSpec.from_json(json.loads(spec_json))
+    return [execute(spec, i).to_json() for i in indices]
+
+
+@dataclass
+class Failure:
+    """A failing property: where it first failed, and its shrunk, saved form."""
+
+    property: str
+    run: int
+    message: str
+    runs_failing: list[int]
+    case: FuzzCase | None = None
+    shrunk_message: str = ""
+    shrink_runs: int = 0
+    trace: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data for ``--json`` and tests."""
+        return {"property": self.property, "run": self.run, "message": self.message,
+                "runs_failing": self.runs_failing, "shrunk_message": self.shrunk_message,
+                "shrink_runs": self.shrink_runs, "trace": self.trace,
+                "case": self.case.to_json() if self.case else None}
+
+
+@dataclass
+class CampaignReport:
+    """The outcome of a campaign."""
+
+    spec: CampaignSpec
+    verdicts: list[RunVerdict]
+    failures: list[Failure] = field(default_factory=list)
+    wall_seconds: float = 0.0
+    workers: str = "1"
+
+    @property
+    def runs(self) -> int:
+        """Runs executed."""
+        return len(self.verdicts)
+
+    def counts(self) -> dict[str, int]:
+        """Failing runs per property (every property of the campaign, 0 if none failed)."""
+        out = dict.fromkeys(self.spec.properties, 0)
+        for v in self.verdicts:
+            for name, _ in v.failures:
+                out[name] += 1
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data (the part that must be identical across worker layouts first)."""
+        return {"seed": self.spec.seed, "runs": self.runs, "counts": self.counts(),
+                "failures": [f.to_json() for f in self.failures],
+                "digests": [v.digest for v in self.verdicts],
+                "wall_seconds": round(self.wall_seconds, 3), "workers": self.workers}
+
+
+Progress = Callable[[int, int], None]
+
+
+def _batches(n: int, size: int) -> Iterator[list[int]]:
+    for start in range(0, n, size):
+        yield list(range(start, min(n, start + size)))
+
+
+def run_campaign(
+    spec: CampaignSpec,
+    *,
+    workers: int = 1,
+    ray_address: str | None = None,
+    time_budget: float | None = None,
+    progress: Progress | None = None,
+    batch: int = 8,
+) -> list[RunVerdict]:
+    """Execute every run of ``spec``; verdicts in run-index order.
+
+    ``progress(done, failures)`` is called as runs complete.
+    """
+    started = time.perf_counter()
+    out: dict[int, RunVerdict] = {}
+    failing = 0
+
+    def over() -> bool:
+        return time_budget is not None and time.perf_counter() - started >= time_budget
+
+    def take(items: list[list[Any]]) -> None:
+        nonlocal failing
+        for raw in items:
+            v = RunVerdict.from_json(raw)
+            out[v.index] = v
+            failing += bool(v.failures)
+        if progress is not None:
+            progress(len(out), failing)
+
+    spec_json = json.dumps(spec.to_json())
+    if ray_address is not None:
+        _run_ray(spec_json, spec.runs, batch, ray_address, take, over)
+    elif workers <= 1:
+        for indices in _batches(spec.runs, batch):
+            if over():
+                break
+            take(execute_batch(spec_json, indices))
+    else:
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            pending: set[Future[list[list[Any]]]] = set()
+            todo = _batches(spec.runs, batch)
+            while True:
+                while len(pending) < 2 * workers and not over():
+                    indices = next(todo, None)
+                    if indices is None:
+                        break
+                    pending.add(pool.submit(execute_batch, spec_json, indices))
+                if not pending:
+                    break
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in done:
+                    take(f.result())
+    n = 0
+    while n in out:
+        n += 1
+    return [out[i] for i in range(n)]
+
+
+def _run_ray(spec_json: str, runs: int, batch: int, address: str,
+             take: Callable[[list[list[Any]]], None], over: Callable[[], bool]) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise CampaignError("--ray needs the optional extra: pip install 'replaykit[ray]'"
+                            ) from None
+    if not ray.is_initialized():
+        ray.init(address=address, include_dashboard=False, log_to_driver=False,
+                 ignore_reinit_error=True)
+    remote = ray.remote(execute_batch)
+    refs = []
+    for indices in _batches(runs, batch):
+        if over():
+            break
+        refs.append(remote.remote(spec_json, indices))
+    while refs:
+        ready, refs = ray.wait(refs, num_returns=1)
+        for r in ready:
+            take(ray.get(r))
+
+
+def shrink_failure(spec: CampaignSpec, name: str, index: int,
+                   max_runs: int = 200) -> tuple[FuzzCase, str, int]:
+    """Shrink run ``index``'s failure of property ``name``: (case, message, runs spent)."""
+    _, choices = case_of(spec, index)
+
+    def fails(case: FuzzCase) -> bool:
+        return any(n == name for n, _ in check(spec.target, case, (name,))[1])
+
+    case, _, spent = engine.shrink(strategy(spec), choices, fails, max_runs=max_runs)
+    _, failures = check(spec.target, case, (name,))
+    message = next((m for n, m in failures if n == name), "")
+    return case, message, spent
+
+
+def fuzz_manifest(spec: CampaignSpec, name: str, index: int, message: str,
+                  case: FuzzCase, shrink_runs: int) -> dict[str, Any]:
+    """The manifest ``fuzz`` field of a saved failure."""
+    return {"seed": spec.seed, "run": index, "property": name, "message": message,
+            "case": case.to_json(), "target": spec.target.to_json(), "shrunk": True,
+            "shrink_runs": shrink_runs, "campaign": spec.to_json() | {"target": None}}
+
+
+def trace_name(spec: CampaignSpec, name: str, index: int) -> str:
+    """File name of a saved failure."""
+    cfg = spec.target.config
+    sc = cfg.get("scenario")
+    scen = sc.get("name", "program") if isinstance(sc, dict) else str(sc or "program")
+    return f"{scen}-{name}-seed{spec.seed}-run{index}.mcap"
+
+
+def fuzz(
+    spec: CampaignSpec,
+    *,
+    workers: int = 1,
+    ray_address: str | None = None,
+    time_budget: float | None = None,
+    save: str | None = None,
+    shrink_limit: int = 1,
+    shrink_runs: int = 200,
+    progress: Progress | None = None,
+    command: str = "",
+) -> CampaignReport:
+    """Run a campaign, shrink the first failures of each property, save them."""
+    started = time.perf_counter()
+    verdicts = run_campaign(spec, workers=workers, ray_address=ray_address,
+                            time_budget=time_budget, progress=progress)
+    report = CampaignReport(spec, verdicts,
+                            workers=f"ray:{ray_address}" if ray_address else str(workers))
+    by_prop: dict[str, list[tuple[int, str]]] = {}
+    for v in verdicts:
+        for n, m in v.failures:
+            by_prop.setdefault(n, []).append((v.index, m))
+    if save:
+        os.makedirs(save, exist_ok=True)
+    for name in spec.properties:
+        found = by_prop.get(name, [])
+        for index, message in found[:shrink_limit]:
+            case, shrunk_message, spent = shrink_failure(spec, name, index, shrink_runs)
+            f = Failure(name, index, message, [i for i, _ in found], case, shrunk_message,
+                        spent)
+            if save and shrunk_message:
+                run, _ = check(spec.target, case, (name,))
+                path = os.path.join(save, trace_name(spec, name, index))
+                save_run(run, path, fuzz_manifest(spec, name, index, shrunk_message, case,
+                                                  spent), command=command)
+                f.trace = path
+            report.failures.append(f)
+    report.wall_seconds = time.perf_counter() - started
+    return report
