@@ -23,6 +23,12 @@ Built-ins:
 ``safety``
     Stop sign: the car is at 0 m/s before passing the sign, or an actuation command reaches
     the car within 300 ms of the first tag where s <= 25 m and v > 2.5 m/s.
+``throttle``
+    At most one corrective instruction (a spoken WARNING) per ``warning_throttle`` of logical
+    time (one second: the paper's throttling, so the driver is not overwhelmed).
+``tokens``
+    LLMInference only ever emits a control token of NONE, WARNING, ACTUATE, whatever the
+    reply (the parser normalises or rejects everything else).
 ``timeliness``
     The deadline is achievable: no deadline miss has a lag at or below the latency
     model's floor (the fastest of the measured calls). It fails exactly when a deadline is
@@ -289,6 +295,46 @@ class Timeliness(_CoachChecker):
         return self.failure
 
 
+class Throttle(_CoachChecker):
+    """Spoken warnings at least ``warning_throttle`` apart."""
+
+    def started(self, env: Environment) -> None:
+        super().started(env)
+        self.last: int | None = None
+        self.failure: str | None = None
+
+    def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
+        if port is not self.planner.planned_instr or self.failure is not None:
+            return
+        if not str(value).startswith("[VERBAL] WARNING"):
+            return
+        gap = self.scenario.timing.warning_throttle
+        if self.last is not None and tag.time - self.last < gap:
+            self.failure = (f"two warnings {(tag.time - self.last) / MS:g} ms apart (at "
+                            f"{format_time(self.last)} and {format_time(tag.time)}), less "
+                            f"than the {gap / MS:g} ms throttle: {value}")
+        self.last = tag.time
+
+    def verdict(self, run: FuzzRun) -> str | None:
+        return self.failure
+
+
+class Tokens(_CoachChecker):
+    """Every control token LLMInference writes is NONE, WARNING or ACTUATE."""
+
+    def started(self, env: Environment) -> None:
+        super().started(env)
+        self.failure: str | None = None
+
+    def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
+        if port is self.llm.control and self.failure is None and value not in (
+                "NONE", "WARNING", "ACTUATE"):
+            self.failure = f"LLMInference emitted control token {value!r} at tag {_tag(tag)}"
+
+    def verdict(self, run: FuzzRun) -> str | None:
+        return self.failure
+
+
 def _floor_ns(program: Any) -> int:
     from ..llm.latency import LATENCY_MODELS, canonical_model_name
 
@@ -326,14 +372,19 @@ for _p in (
     Property("safety", "stopped before the sign, or actuated within 300 ms of s <= 25 m and "
              "v > 2.5 m/s", StopSafety, kinds=("stop",)),
     Property("timeliness", "the deadline is not below the latency floor", Timeliness),
+    Property("throttle", "at most one spoken warning per throttle period", Throttle),
+    Property("tokens", "control tokens are always NONE, WARNING or ACTUATE", Tokens),
 ):
     register(_p)
 
 #: Properties each built-in scenario declares (in the absence of a ``[properties]`` table).
 SCENARIO_PROPERTIES: dict[str, tuple[str, ...]] = {
-    "stop_sign": ("robustness", "determinism-memory", "liveness", "safety", "timeliness"),
-    "speed_change": ("robustness", "determinism-memory", "liveness", "timeliness"),
-    "lane_change": ("robustness", "determinism-memory", "liveness", "timeliness"),
+    "stop_sign": ("robustness", "determinism-memory", "liveness", "safety", "timeliness",
+                  "throttle", "tokens"),
+    "speed_change": ("robustness", "determinism-memory", "liveness", "timeliness", "throttle",
+                     "tokens"),
+    "lane_change": ("robustness", "determinism-memory", "liveness", "timeliness", "throttle",
+                    "tokens"),
 }
 
 

@@ -291,7 +291,7 @@ def perturbed_profile(draw: st.DrawFn, script: Sequence[Sequence[int]]) -> list[
     if shift > 0:
         actions = [NO_ACTION] * shift + actions[: n - shift]
     elif shift < 0:
-        actions = actions[-shift:] + [NO_ACTION] * (-shift)
+        actions = (actions[-shift:] + [NO_ACTION] * (-shift))[:n]
     for _ in range(draw(st.integers(0, 4))):
         i = draw(st.integers(0, n - 1))
         length = draw(st.integers(1, 10))

@@ -58,7 +58,8 @@ class FuzzTarget:
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> FuzzTarget:
-        """Inverse of :meth:`to_json`."""
+        """Inverse of :meth:`to_json`. Data read from a trace must drop ``modules`` first:
+        nothing a trace names is imported."""
         from ..journal.canonical import encode
 
         return cls(str(data["program_id"]), encode(data["config"]).decode(),

@@ -77,11 +77,17 @@ class Action(Trigger):
         if not self.is_present:
             self.is_present = True
             env._touched.append(self)
-        queue = env._queue
-        for r in self._downstream:
-            if not r._queued and (not r._modes or r._active()):
+        r = self._wake1
+        if r is not None:
+            if not r._queued:
                 r._queued = True
-                heappush(queue, r._index)
+                heappush(env._queue, r._index)
+        else:
+            queue = env._queue
+            for r in self._downstream:
+                if not r._queued and (not r._modes or r._active()):
+                    r._queued = True
+                    heappush(queue, r._index)
 
     def _check_effect(self) -> Environment:
         env = self._env

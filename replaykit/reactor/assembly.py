@@ -145,6 +145,7 @@ def _resolve_connections(asm: Assembly) -> dict[Port, list[tuple[Port, int | Non
             seen.append(p)
             stack.extend(d for d, delay in succ.get(p, ()) if delay is None)
         port._fanout = seen
+        port._fan1 = seen[0] if len(seen) == 1 else None
     return succ
 
 
@@ -268,6 +269,8 @@ def _order(asm: Assembly, succ: dict[Port, list[tuple[Port, int | None]]]) -> No
             for q in t._fanout:
                 wake.update(q._reactions)
         t._downstream = sorted(wake, key=lambda r: r._index)
+        only = t._downstream[0] if len(t._downstream) == 1 else None
+        t._wake1 = only if only is not None and not only._modes else None
 
 
 def _exclusive(a: Reaction, b: Reaction) -> bool:

@@ -21,12 +21,14 @@ if TYPE_CHECKING:
 class Port(Trigger):
     """A port; see :class:`Input` and :class:`Output`."""
 
-    __slots__ = ("_fanout", "_fed_by")
+    __slots__ = ("_fanout", "_fan1", "_fed_by")
 
     def __init__(self, name: str, container: Any) -> None:
         super().__init__(name, container)
         # Every port reached from this one through zero-delay connections (assembly).
         self._fanout: list[Port] = []
+        # The only element of _fanout when it has exactly one, else None (assembly).
+        self._fan1: Port | None = None
         # The connection feeding this port, if any: (source, delay or None).
         self._fed_by: tuple[Port, int | None] | None = None
 
@@ -39,22 +41,34 @@ class Port(Trigger):
         if reaction is None or self not in reaction._effect_set:
             raise UndeclaredEffectError(reaction.fqn if reaction else "<none>", self.fqn)
         # Inlined Environment._write/_propagate/_enqueue: this is the hottest path of a run.
+        # A for loop over a one-element list costs about as much as the rest of the write,
+        # so the common shapes, one zero-delay destination (_fan1) and one reaction to wake
+        # outside any mode (_wake1), are taken without one; assembly fills both.
         self.value = value
         if not self.is_present:
             self.is_present = True
             env._touched.append(self)
-        fanout = self._fanout
-        if fanout:
+        q = self._fan1
+        if q is not None:
+            q.value = value
+            if not q.is_present:
+                q.is_present = True
+                env._touched.append(q)
+        elif self._fanout:
             touched = env._touched
-            for q in fanout:
+            for q in self._fanout:
                 q.value = value
                 if not q.is_present:
                     q.is_present = True
                     touched.append(q)
-        downstream = self._downstream
-        if downstream:
+        r = self._wake1
+        if r is not None:
+            if not r._queued:
+                r._queued = True
+                heappush(env._queue, r._index)
+        elif self._downstream:
             queue = env._queue
-            for r in downstream:
+            for r in self._downstream:
                 if not r._queued and (not r._modes or r._active()):
                     r._queued = True
                     heappush(queue, r._index)

@@ -29,12 +29,18 @@ class Timer(Trigger):
         if not self.is_present:
             self.is_present = True
             env._touched.append(self)
-        # Environment._enqueue, inlined: one timer event per period is the common event.
-        queue = env._queue
-        for r in self._downstream:
-            if not r._queued and (not r._modes or r._active()):
+        # Environment._enqueue, inlined, with Port.set's one-reaction shortcut (see there).
+        r = self._wake1
+        if r is not None:
+            if not r._queued:
                 r._queued = True
-                heappush(queue, r._index)
+                heappush(env._queue, r._index)
+        else:
+            queue = env._queue
+            for r in self._downstream:
+                if not r._queued and (not r._modes or r._active()):
+                    r._queued = True
+                    heappush(queue, r._index)
         if self.period:
             # A plain [time, microstep, seq, trigger, value] event: no Tag, no method call.
             heappush(env._events, [env.tag[0] + self.period, 0, next(env._seq), self, None])

@@ -21,7 +21,7 @@ class Trigger:
 
     __slots__ = (
         "name", "fqn", "container", "is_present", "value", "_mode", "_modes", "_reactions",
-        "_downstream", "_delayed", "_env",
+        "_downstream", "_wake1", "_delayed", "_env",
     )
 
     #: A word used in error messages and traces.
@@ -40,6 +40,9 @@ class Trigger:
         # Reactions that declared this trigger, and (at assembly) every reaction it wakes.
         self._reactions: list[Reaction] = []
         self._downstream: list[Reaction] = []
+        # The only reaction in _downstream when it has exactly one and it is in no mode, so
+        # waking it needs neither a loop nor a mode check (assembly); else None.
+        self._wake1: Reaction | None = None
         # Delayed connections leaving this element: (delay, destination).
         self._delayed: list[tuple[int, Any]] = []
         self._env: Environment | None = None

@@ -101,10 +101,18 @@ def _detail_inputs(a: list[bytes] | None, b: list[bytes] | None) -> str:
     for x, y in zip(a, b, strict=False):
         if x != y:
             dx, dy = json.loads(x), json.loads(y)
+            for d in (dx, dy):
+                # The request is identified by its digest, the reply by its text and error.
+                d.pop("request", None)
+                reply = d.get("reply")
+                if isinstance(reply, dict) and "text" in reply:
+                    d["reply"] = reply["text"] if reply.get("error") is None else reply["error"]
+            other_request = dx.pop("request_digest", None) != dy.pop("request_digest", None)
             keys = [k for k in sorted(set(dx) | set(dy)) if dx.get(k) != dy.get(k)]
             who = dx.get("reaction") or dx.get("action", "")
-            return f"{dx.get('kind')} entry of {who}: " + ", ".join(
-                f"{k} {_short(dx.get(k))} vs {_short(dy.get(k))}" for k in keys)
+            return f"{dx.get('kind')} {dx.get('name') or dx.get('reason', '')} of {who}: " + \
+                ", ".join([f"{k} {_short(dx.get(k))} vs {_short(dy.get(k))}" for k in keys]
+                          + (["a different request"] if other_request else []))
     return f"{len(a)} vs {len(b)} entries"
 
 

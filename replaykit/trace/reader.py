@@ -8,17 +8,22 @@ trace is executed, imported or used as a path.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import stat
 import struct
+import zlib
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.records import Channel, Chunk, DataEnd, Footer, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, DataEnd, Footer, McapRecord, Message, Metadata, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ReplayKitError
@@ -112,23 +117,31 @@ def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
             raise TraceError(path, "not an MCAP file (wrong magic bytes)")
         f.seek(0)
         bounded = _BoundedFile(f, os.fstat(f.fileno()).st_size)
-        reader = StreamReader(bounded, validate_crcs=True,
-                              record_size_limit=MAX_RECORD_BYTES * 4)
-        return _consume(path, reader, tolerate_truncation)
+        reader = StreamReader(bounded, validate_crcs=True, emit_chunks=True,
+                              record_size_limit=MAX_CHUNK_BYTES)
+        return _consume(path, _records(reader), tolerate_truncation)
+
+
+#: Largest record (a chunk, in practice) replaykit reads, compressed or not (bytes).
+MAX_CHUNK_BYTES = 4 * MAX_RECORD_BYTES
 
 
 class _ImpossibleLength(ValueError):
-    """A length field claims more bytes than the whole file has."""
+    """A length field claims more bytes than any record of a trace can have."""
+
+
+class _Unsupported(ValueError):
+    """A chunk compression replaykit cannot (or will not) read."""
 
 
 class _BoundedFile:
-    """A trace file whose reads never ask for more than the file has left.
+    """A trace file whose reads never ask for more than a record can hold or the file has.
 
     The mcap reader trusts the length fields inside records and hands them to ``read``; a
     corrupt one claiming gigabytes would make the buffered reader allocate that much before
-    finding out the file is short. Here a claim no trace can hold (over the file size limit,
-    or negative: a record shorter than its own header) is corrupt data and one past the end
-    of the file a cut-short file, each raised before anything is allocated.
+    finding out the file is short. Here a claim no record can hold (over the record size
+    limit, or negative: a record shorter than its own header) is corrupt data and one past
+    the end of the file a cut-short file, each raised before anything is allocated.
     """
 
     def __init__(self, f: IO[bytes], size: int) -> None:
@@ -137,13 +150,93 @@ class _BoundedFile:
         self._pos = f.tell()
 
     def read(self, n: int = -1) -> bytes:
-        if n < 0 or n > MAX_TRACE_BYTES:
+        if n < 0 or n > MAX_CHUNK_BYTES:
             raise _ImpossibleLength(f"a length field claims {n} bytes")
         if n > self._size - self._pos:
             raise EOFError("record runs past the end of the file")
         data = self._f.read(n)
         self._pos += len(data)
         return data
+
+
+def _records(reader: StreamReader) -> Iterator[McapRecord]:
+    """The reader's records with every chunk opened here, under replaykit's limits."""
+    for record in reader.records:
+        if isinstance(record, Chunk):
+            yield from _chunk_records(record)
+        else:
+            yield record
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord]:
+    """The records of a chunk: bounded decompression, CRC check, then the framing.
+
+    Replaces mcap's ``breakup_chunk``, which inflates a compressed chunk to whatever size
+    it expands to (a few kilobytes of zstd can claim gigabytes) and reads a message whose
+    length is shorter than its header as the whole rest of the chunk.
+    """
+    data = _inflate(chunk)
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
+    stream = ReadDataStream(io.BytesIO(data))
+    out: list[McapRecord] = []
+    while stream.count < len(data):
+        opcode = stream.read1()
+        length = stream.read8()
+        if length > len(data) - stream.count:
+            raise _ImpossibleLength(f"a record in a chunk claims {length} bytes")
+        start = stream.count
+        if opcode == Opcode.CHANNEL:
+            out.append(Channel.read(stream))
+        elif opcode == Opcode.SCHEMA:
+            out.append(Schema.read(stream))
+        elif opcode == Opcode.MESSAGE:
+            if length < _MESSAGE_HEADER:
+                raise _ImpossibleLength(f"a message record of {length} bytes")
+            out.append(Message.read(stream, length))
+        if stream.count - start > length:
+            raise _ImpossibleLength("a record in a chunk is longer than its length says")
+        skip = length - (stream.count - start)
+        if skip:
+            stream.read(skip)
+    return out
+
+
+#: channel id (2), sequence (4), log time (8), publish time (8).
+_MESSAGE_HEADER = 22
+
+
+def _inflate(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed to at most :data:`MAX_CHUNK_BYTES`."""
+    if chunk.compression == "":
+        return chunk.data
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise _ImpossibleLength(f"a chunk claims {chunk.uncompressed_size} uncompressed bytes")
+    limit = chunk.uncompressed_size
+    if chunk.compression == "zstd":
+        try:
+            import zstandard
+        except ImportError:
+            raise _Unsupported("zstd-compressed chunks need the zstandard package") from None
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
+                data = r.read(limit + 1)
+        except zstandard.ZstdError as e:
+            raise _Unsupported(f"zstd chunk does not decompress: {e}") from None
+    elif chunk.compression == "lz4":
+        try:
+            import lz4.frame
+        except ImportError:
+            raise _Unsupported("lz4-compressed chunks need the lz4 package") from None
+        try:
+            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+        except RuntimeError as e:
+            raise _Unsupported(f"lz4 chunk does not decompress: {e}") from None
+    else:
+        raise _Unsupported(f"unknown chunk compression {chunk.compression[:40]!r}")
+    if len(data) != limit:
+        raise _ImpossibleLength(f"a chunk inflates to other than its {limit} bytes")
+    return bytes(data)
 
 
 def _check_file(path: str) -> None:
@@ -164,7 +257,7 @@ def _check_file(path: str) -> None:
         raise TraceError(path, f"{size} bytes is over the {MAX_TRACE_BYTES} byte limit")
 
 
-def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
+def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
     schemas: dict[int, Schema] = {}
     channels: dict[int, tuple[str, type[BaseModel]]] = {}
     manifest: Manifest | None = None
@@ -174,7 +267,6 @@ def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
                                        "deadlines": [], "modes": [], "logs": []}
     counts: Counter[str] = Counter()
     truncated: str | None = None
-    it = reader.records
     while True:
         try:
             record = next(it)
@@ -188,8 +280,9 @@ def _consume(path: str, reader: StreamReader, tolerate: bool) -> Trace:
             if tolerate:
                 truncated = problem
                 break
-            raise TraceError(path, f"{problem} (if the recording was cut short, try "
-                             "`replay recover`)") from None
+            hint = "" if isinstance(e, _Unsupported) else (
+                " (if the recording was cut short, try `replay recover`)")
+            raise TraceError(path, problem + hint) from None
         if isinstance(record, Schema):
             schemas[record.id] = record
         elif isinstance(record, Channel):
@@ -259,6 +352,8 @@ def _describe_break(e: BaseException) -> str:
         return "a record is shorter than its fields (corrupt data)"
     if isinstance(e, _ImpossibleLength):
         return "a record claims an impossible length (corrupt data)"
+    if isinstance(e, _Unsupported):
+        return str(e)
     if "CRC" in name:
         return "a chunk fails its CRC check (corrupt data)"
     if "RecordLength" in name:

@@ -499,7 +499,7 @@ def m_foreign(rng: random.Random, src: Source, dst: str, kind: str | None = None
         Path(dst).write_bytes(mcapraw.set_chunk_compression(src.raw, "brotli"))
         return kind
     if kind == "zstd-bomb":
-        Path(dst).write_bytes(zstd_bomb(src, rng.choice([2**31, 2**33])))
+        Path(dst).write_bytes(zstd_bomb(src, rng.choice([2**33, 1000, 16 * 2**20])))
         return kind
     with open(dst, "wb") as f:
         w = Writer(f)
@@ -528,15 +528,15 @@ def m_foreign(rng: random.Random, src: Source, dst: str, kind: str | None = None
     return kind
 
 
-def zstd_bomb(src: Source, size: int) -> bytes:
-    """A valid trace plus one zstd chunk that inflates to ``size`` zero bytes."""
+def zstd_bomb(src: Source, claim: int) -> bytes:
+    """A valid trace plus one zstd chunk of 64 MiB of zeros (a few KiB compressed) that
+    claims ``claim`` uncompressed bytes."""
     import zstandard
 
-    cobj = zstandard.ZstdCompressor(level=19, write_content_size=False).compressobj()
-    block = bytes(2**20)
-    data = b"".join(cobj.compress(block) for _ in range(size // len(block))) + cobj.flush()
+    data = zstandard.ZstdCompressor(level=3, write_content_size=False).compress(
+        bytes(64 * 2**20))
     comp = b"zstd"
-    content = (struct.pack("<QQQI", 0, 0, size, 0) + struct.pack("<I", len(comp)) + comp
+    content = (struct.pack("<QQQI", 0, 0, claim, 0) + struct.pack("<I", len(comp)) + comp
                + struct.pack("<Q", len(data)) + data)
     chunk = bytes([mcapraw.CHUNK]) + struct.pack("<Q", len(content)) + content
     first = next(r for r in src.recs if r.opcode == mcapraw.CHUNK)

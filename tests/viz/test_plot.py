@@ -1,0 +1,142 @@
+"""``replay plot``: the figure's artists match what the trace holds."""
+
+from __future__ import annotations
+
+import builtins
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+import pytest
+
+matplotlib.use("Agg")
+
+from matplotlib.lines import Line2D  # noqa: E402
+
+from replaykit.cli.main import main  # noqa: E402
+from replaykit.trace.reader import read_trace  # noqa: E402
+from replaykit.viz import PlotExtraMissing, plot_trace, require_matplotlib  # noqa: E402
+from replaykit.viz.figure import GREEN, ORANGE, RED  # noqa: E402
+from replaykit.viz.series import ACTUATION, INSTRUCTION  # noqa: E402
+
+from .conftest import SCENARIOS  # noqa: E402
+
+
+def _lines(ax: Any, gid: str) -> list[Line2D]:
+    return [line for line in ax.get_lines() if line.get_gid() == gid]
+
+
+def _points(ax: Any, gid: str) -> int:
+    return sum(len(line.get_xdata()) for line in _lines(ax, gid))
+
+
+def _counts(path: Path) -> dict[str, int]:
+    """Instructions, actuations and misses, counted straight from the trace's records."""
+    t = read_trace(str(path))
+    return {
+        "instructions": sum(p.record.port == INSTRUCTION for p in t.ports),
+        "actuations": sum(p.record.port == ACTUATION for p in t.ports),
+        "start": sum(d.where == "start" for d in t.deadlines),
+        "check": sum(d.where == "check" for d in t.deadlines),
+    }
+
+
+@pytest.mark.parametrize("scenario", SCENARIOS)
+def test_markers_match_trace(scenario: str, coach_trace: Callable[[str], Path]) -> None:
+    path = coach_trace(scenario)
+    fig, series = plot_trace(str(path))
+    want = _counts(path)
+    assert want["instructions"] and want["start"] + want["check"]
+    ax_d, ax_t, ax_l = fig.axes[:3]
+    for ax in (ax_d, ax_t):
+        assert _points(ax, "instructions") == want["instructions"]
+        assert _points(ax, "actuations") == want["actuations"]
+        assert _points(ax, "misses-start") == want["start"]
+        assert _points(ax, "misses-check") == want["check"]
+        # The markers are what the paper uses: green and orange triangles, red crosses.
+        for gid, colour, markers in (("instructions", GREEN, "^"), ("actuations", ORANGE, "v"),
+                                     ("misses-start", RED, "x"), ("misses-check", RED, "+")):
+            for line in _lines(ax, gid):
+                assert line.get_color() == colour and line.get_marker() in markers
+        # Every green/orange/red marker on the panel is one of those series.
+        coloured = sum(len(line.get_xdata()) for line in ax.get_lines()
+                       if line.get_color() in (GREEN, ORANGE, RED))
+        assert coloured == sum(want.values())
+    assert _points(ax_l, "lag-misses-start") == want["start"]
+    assert _points(ax_l, "lag-misses-check") == want["check"]
+    # The latency panel has one bar per LLM call, and percentiles in its title.
+    latency_bars = [c for c in ax_l.containers if c.get_label().startswith("LLM latency")]
+    assert len(latency_bars) == 1 and len(latency_bars[0]) == len(series.calls)
+    assert "p50" in ax_l.get_title() and "p99" in ax_l.get_title()
+
+
+def test_misses_carry_their_cause(coach_trace: Callable[[str], Path]) -> None:
+    _, series = plot_trace(str(coach_trace("stop_sign")))
+    assert {m.where for m in series.misses} == {"start", "check"}
+    assert all(m.label for m in series.misses)
+    cascaded = [m for m in series.misses if m.origin is not None]
+    assert cascaded and all("cascade" in m.label for m in cascaded)
+    assert series.cascades and series.cascades[0].length >= len(cascaded) - 1
+
+
+def test_series_geometry(coach_trace: Callable[[str], Path]) -> None:
+    _, series = plot_trace(str(coach_trace("stop_sign")))
+    first, *rest = series.samples
+    assert (first.t, first.travelled, first.v) == (0.0, 0.0, 10.0)
+    for s in rest:
+        assert s.travelled == pytest.approx(series.distance - s.remaining)
+    # Actuations are placed where the command reaches the car: 200 ms after it was sent.
+    assert series.actuations
+    for a in series.actuations:
+        assert a.t == pytest.approx(a.sent_t + 0.2)
+
+
+def test_lane_change_band_and_steer(coach_trace: Callable[[str], Path]) -> None:
+    fig, series = plot_trace(str(coach_trace("lane_change")))
+    assert series.band(50.0) == (17.0, 20.0)  # the paper's 18.5 +- 1.5 m/s
+    assert series.steer_changes
+    strip = [c for c in fig.axes[0].collections if c.get_gid() == "steer"]
+    assert len(strip) == len(series.steer_positions) == len(series.steer_changes) + 1
+
+
+def test_cli_writes_png_and_json(coach_trace: Callable[[str], Path], tmp_path: Path,
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    path = coach_trace("speed_change")
+    out = tmp_path / "fig.png"
+    capsys.readouterr()
+    assert main(["plot", str(path), "-o", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    want = _counts(path)
+    assert len(data["instructions"]) == want["instructions"]
+    assert len(data["actuations"]) == want["actuations"]
+    assert data["misses"]["start"] == want["start"]
+    assert data["misses"]["mid_reaction"] == want["check"]
+    assert data["latency_ms"]["p50"] > 0 and data["deadline_ms"] == 250.0
+
+
+def test_not_a_coach_trace(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from replaykit.replay.session import record
+
+    path = tmp_path / "oracle.mcap"
+    record("replaykit.examples.oracle", {"ticks": 5, "deadline_ms": 150, "seed": 1},
+           str(path))
+    assert main(["plot", str(path), "-o", str(tmp_path / "x.png")]) == 2
+    assert "not the driving coach" in capsys.readouterr().err
+
+
+def test_missing_matplotlib_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    real = builtins.__import__
+
+    def no_matplotlib(name: str, *args: Any, **kwargs: Any) -> Any:
+        if name == "matplotlib" or name.startswith("matplotlib."):
+            raise ImportError("No module named 'matplotlib'")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_matplotlib)
+    monkeypatch.delitem(sys.modules, "matplotlib", raising=False)
+    with pytest.raises(PlotExtraMissing, match=r"replaykit\[plot\]"):
+        require_matplotlib()
