@@ -57,7 +57,9 @@ class ProgramSpec:
     with_deadline: Callable[[Mapping[str, Any], int], dict[str, Any]] | None = None
     #: ``fill(config) -> fill(name, request, recorded_duration) -> (reply, duration)``: the
     #: declared model that answers questions a recorded trace cannot.
-    fill: Callable[[Mapping[str, Any]], Callable[[str, Any, int | None], tuple[Any, int]]] | None = None
+    fill: (
+        Callable[[Mapping[str, Any]], Callable[[str, Any, int | None], tuple[Any, int]]] | None
+    ) = None
     #: How that model is named in outputs and manifests.
     fill_name: str = "declared model"
     #: A fresh observer with ``summary() -> dict``: the outcome a what-if compares.

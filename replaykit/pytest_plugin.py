@@ -51,8 +51,9 @@ class TraceItem(pytest.Item):
         if not report.identical:
             d = report.divergence
             assert d is not None
-            raise TraceFailure(f"diverges at tag {d.tag}: {d.message} "
-                               f"(expected {d.expected!r}, got {d.actual!r})")
+            raise TraceFailure(
+                f"diverges at tag {d.tag}: {d.message} (expected {d.expected!r}, got {d.actual!r})"
+            )
         fuzz = trace.manifest.fuzz or {}
         if fuzz.get("property"):
             from .fuzz.recheck import recheck
@@ -61,8 +62,7 @@ class TraceItem(pytest.Item):
             if problem is not None:
                 raise TraceFailure(problem)
 
-    def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException],
-                     style: Any = None) -> str:
+    def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException], style: Any = None) -> str:
         if isinstance(excinfo.value, TraceFailure | AssertionError):
             return f"{self.path}: {excinfo.value}"
         from .errors import ReplayKitError

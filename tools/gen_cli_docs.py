@@ -1,7 +1,7 @@
 """Write docs/cli.md from the ``replay`` parser itself, so the reference cannot drift.
 
-    python tools/gen_cli_docs.py          # rewrite docs/cli.md
-    python tools/gen_cli_docs.py --check  # exit 1 if docs/cli.md is stale (the tests do this)
+python tools/gen_cli_docs.py          # rewrite docs/cli.md
+python tools/gen_cli_docs.py --check  # exit 1 if docs/cli.md is stale (the tests do this)
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from pathlib import Path
 # argparse wraps usage lines to the terminal width: pin it so the page is the same anywhere.
 os.environ["COLUMNS"] = "100"
 
-from replaykit.cli.main import build_parser  # noqa: E402
+from replaykit.cli.main import build_parser
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "cli.md"
@@ -31,7 +31,7 @@ Every command accepts `--help`. Commands that print results accept `--json` for 
 | code | meaning |
 |---|---|
 | 0 | success: identical (verify), same outputs (diff), no property failure (fuzz) |
-| 1 | divergence (verify), different outputs (diff), a property failed (fuzz, shrink), a determinism leak (verify) |
+| 1 | divergence or leak (verify), different outputs (diff), a failed property (fuzz, shrink) |
 | 2 | unusable input: a bad trace, scenario, config or option; one line on stderr says what |
 | 3 | internal error: a bug in replaykit (one line on stderr; please report it) |
 | 130 | interrupted (Ctrl-C); a recording in progress is still finished cleanly |

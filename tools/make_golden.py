@@ -32,8 +32,21 @@ def main() -> None:
             jobs.append((scenario, "embedded", "beginner"))
     for scenario, llm, driver in jobs:
         out = ROOT / "traces" / f"{scenario}-{llm}-{driver}.mcap"
-        cmd = [sys.executable, "-m", "replaykit.cli.main", "run", scenario, "--llm", llm,
-               "--driver", driver, "--seed", "1", "--record", str(out)]
+        cmd = [
+            sys.executable,
+            "-m",
+            "replaykit.cli.main",
+            "run",
+            scenario,
+            "--llm",
+            llm,
+            "--driver",
+            driver,
+            "--seed",
+            "1",
+            "--record",
+            str(out),
+        ]
         print(" ".join(cmd[2:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT, stdout=subprocess.DEVNULL)
 

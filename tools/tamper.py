@@ -44,8 +44,9 @@ def main() -> None:
             if isinstance(r, Schema):
                 schemas[r.id] = w.register_schema(r.name, r.encoding, r.data)
             elif isinstance(r, Channel):
-                channels[r.id] = w.register_channel(r.topic, r.message_encoding,
-                                                    schemas[r.schema_id], dict(r.metadata))
+                channels[r.id] = w.register_channel(
+                    r.topic, r.message_encoding, schemas[r.schema_id], dict(r.metadata)
+                )
                 topics[r.id] = r.topic
             elif isinstance(r, Message):
                 data = r.data
@@ -53,15 +54,16 @@ def main() -> None:
                     msg = json.loads(data)
                     if args.reply is not None:
                         reply = msg["reply"]
-                        msg["reply"] = {**reply, "text": args.reply} if isinstance(reply, dict) \
-                            else args.reply
+                        msg["reply"] = (
+                            {**reply, "text": args.reply} if isinstance(reply, dict) else args.reply
+                        )
                     else:
                         msg["value"] = json.loads(args.value)
-                    data = json.dumps(msg, sort_keys=True, separators=(",", ":"),
-                                      ensure_ascii=False).encode()
+                    data = json.dumps(
+                        msg, sort_keys=True, separators=(",", ":"), ensure_ascii=False
+                    ).encode()
                     done = True
-                w.add_message(channels[r.channel_id], r.log_time, data, r.publish_time,
-                              r.sequence)
+                w.add_message(channels[r.channel_id], r.log_time, data, r.publish_time, r.sequence)
             elif isinstance(r, Metadata):
                 w.add_metadata(r.name, dict(r.metadata))
         w.finish()

@@ -102,8 +102,16 @@ class Sweep(Reactor):
     parsed control token) and, for a failed call, ``error``.
     """
 
-    def __init__(self, name: str, parent: Reactor, scenario: Scenario, model_tag: str,
-                 grid: list[State], backend: Backend | None, period: int) -> None:
+    def __init__(
+        self,
+        name: str,
+        parent: Reactor,
+        scenario: Scenario,
+        model_tag: str,
+        grid: list[State],
+        backend: Backend | None,
+        period: int,
+    ) -> None:
         super().__init__(name, parent)
         self.scenario = scenario
         self.model_tag = model_tag
@@ -116,8 +124,11 @@ class Sweep(Reactor):
         self.latency = self.output("latency")
         self.token = self.output("token")
         self.error = self.output("error")
-        self.reaction(self.step, triggers=[self.tick],
-                      effects=[self.index, self.latency, self.token, self.error])
+        self.reaction(
+            self.step,
+            triggers=[self.tick],
+            effects=[self.index, self.latency, self.token, self.error],
+        )
 
     def step(self) -> None:
         """Ask about the next state; stop after the last."""
@@ -147,24 +158,39 @@ class Sweep(Reactor):
 class Calibration(Reactor):
     """The top-level reactor ``main`` of a calibration run."""
 
-    def __init__(self, scenario: Scenario, model_tag: str, runs: int, backend: Backend | None,
-                 period: int = PERIOD_NS) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        model_tag: str,
+        runs: int,
+        backend: Backend | None,
+        period: int = PERIOD_NS,
+    ) -> None:
         super().__init__("main")
-        self.sweep = Sweep("sweep", self, scenario, model_tag, states(scenario, runs), backend,
-                           period)
+        self.sweep = Sweep(
+            "sweep", self, scenario, model_tag, states(scenario, runs), backend, period
+        )
 
 
 def config(scenario: Scenario, model: str, model_tag: str, runs: int) -> dict[str, Any]:
     """The manifest config of a calibration: plain JSON data that :func:`build` accepts."""
-    return {"scenario": scenario.model_dump(mode="json"), "model": model,
-            "model_tag": model_tag, "runs": runs, "period_ns": PERIOD_NS}
+    return {
+        "scenario": scenario.model_dump(mode="json"),
+        "model": model,
+        "model_tag": model_tag,
+        "runs": runs,
+        "period_ns": PERIOD_NS,
+    }
 
 
 def build(cfg: Mapping[str, Any], live: Any) -> Built:
     """Build from :func:`config` output; ``live`` is the backend (None in replay)."""
     raw = cfg.get("scenario")
-    scenario = (parse_scenario(dict(raw), "manifest config") if isinstance(raw, Mapping)
-                else load_scenario(str(raw)))
+    scenario = (
+        parse_scenario(dict(raw), "manifest config")
+        if isinstance(raw, Mapping)
+        else load_scenario(str(raw))
+    )
     runs = int(cfg.get("runs", 0))
     if not 1 <= runs <= MAX_RUNS:
         raise ValidationError(f"runs must be in 1..{MAX_RUNS}, got {runs}")
@@ -175,11 +201,20 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     return Built(main, timeout=None)
 
 
-SPEC = register(ProgramSpec(
-    PROGRAM_ID, build,
-    ("replaykit.calibrate", "replaykit.coach.prompt", "replaykit.coach.parsing",
-     "replaykit.coach.scenario", "replaykit.coach.envelope", "replaykit.llm.protocol"),
-))
+SPEC = register(
+    ProgramSpec(
+        PROGRAM_ID,
+        build,
+        (
+            "replaykit.calibrate",
+            "replaykit.coach.prompt",
+            "replaykit.coach.parsing",
+            "replaykit.coach.scenario",
+            "replaykit.coach.envelope",
+            "replaykit.llm.protocol",
+        ),
+    )
+)
 
 
 # ------------------------------------------------------------------------- statistics
@@ -210,8 +245,9 @@ class LatencyStats:
         """Plain data, ns, with the headline figures in ms too."""
         data = asdict(self)
         data["deciles"] = list(self.deciles)
-        data["ms"] = {k: getattr(self, k) / 1e6 for k in ("min", "median", "p99", "max", "mean",
-                                                         "sd")}
+        data["ms"] = {
+            k: getattr(self, k) / 1e6 for k in ("min", "median", "p99", "max", "mean", "sd")
+        }
         data["ms"]["suggested_deadline"] = self.suggested_deadline_ns / 1e6
         return data
 
@@ -233,8 +269,13 @@ def latency_stats(latencies_ns: list[int], errors: int = 0) -> LatencyStats:
     xs = sorted(latencies_ns)
     worst = xs[-1]
     return LatencyStats(
-        calls=len(xs), errors=errors, min=xs[0], median=float(statistics.median(xs)),
-        p99=_quantile(xs, 99, 100), max=worst, mean=statistics.fmean(xs),
+        calls=len(xs),
+        errors=errors,
+        min=xs[0],
+        median=float(statistics.median(xs)),
+        p99=_quantile(xs, 99, 100),
+        max=worst,
+        mean=statistics.fmean(xs),
         sd=statistics.stdev(xs) if len(xs) > 1 else 0.0,
         deciles=(float(xs[0]), *(_quantile(xs, i, 10) for i in range(1, 10)), float(worst)),
         suggested_deadline_ns=math.ceil(worst / 1_000_000) * 1_000_000,
@@ -244,8 +285,10 @@ def latency_stats(latencies_ns: list[int], errors: int = 0) -> LatencyStats:
 def trace_stats(trace: Trace) -> LatencyStats:
     """:func:`latency_stats` of a calibration trace's journalled calls."""
     if trace.manifest.program.id != PROGRAM_ID:
-        raise CalibrationError(f"{trace.path}: program {trace.manifest.program.id!r} is not "
-                               f"a calibration ({PROGRAM_ID})")
+        raise CalibrationError(
+            f"{trace.path}: program {trace.manifest.program.id!r} is not "
+            f"a calibration ({PROGRAM_ID})"
+        )
     ok: list[int] = []
     errors = 0
     for e in trace.entries:
@@ -275,9 +318,15 @@ class CalibrationResult:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
-        return {"trace": self.path, "scenario": self.scenario, "model": self.model,
-                "model_tag": self.model_tag, "backend": self.backend,
-                "latency_ns": self.stats.to_json(), "final_digest": self.final_digest}
+        return {
+            "trace": self.path,
+            "scenario": self.scenario,
+            "model": self.model,
+            "model_tag": self.model_tag,
+            "backend": self.backend,
+            "latency_ns": self.stats.to_json(),
+            "final_digest": self.final_digest,
+        }
 
 
 def calibrate(
@@ -312,8 +361,9 @@ def calibrate(
         rd, v, head, steer = grid[0]
         reply = backend.complete(build_request(scenario, tag, rd, v, head, steer))
         if reply.error is not None:
-            raise CalibrationError(f"the {backend.kind} backend failed its warm-up call: "
-                                   f"{reply.error}")
+            raise CalibrationError(
+                f"the {backend.kind} backend failed its warm-up call: {reply.error}"
+            )
 
     class _Progress(Observer):
         def __init__(self) -> None:
@@ -325,11 +375,19 @@ def calibrate(
                 progress(min(self.done, runs))
 
     identity = {**backend.describe(), "purpose": "calibration", "warmup_calls": warmup}
-    result = record(PROGRAM_ID, config(scenario, key, tag, runs), path, live=backend,
-                    simulated=True, backend=identity, observer=_Progress())
+    result = record(
+        PROGRAM_ID,
+        config(scenario, key, tag, runs),
+        path,
+        live=backend,
+        simulated=True,
+        backend=identity,
+        observer=_Progress(),
+    )
     stats = trace_stats(read_trace(path))
-    return CalibrationResult(path, scenario.name, key, tag, identity, stats,
-                             result.summary.final_digest)
+    return CalibrationResult(
+        path, scenario.name, key, tag, identity, stats, result.summary.final_digest
+    )
 
 
 __all__ = [

@@ -40,41 +40,62 @@ def prepare(
     model = args.model if args.model in scenario.models else None
     if args.llm == "policy":
         latency = args.model or model or scenario.default_model
-        backend = make_backend("policy", rule=policy_rule(scenario), latency=latency,
-                               seed=args.seed, realtime=args.realtime)
+        backend = make_backend(
+            "policy",
+            rule=policy_rule(scenario),
+            latency=latency,
+            seed=args.seed,
+            realtime=args.realtime,
+        )
     elif args.llm == "ollama":
-        backend = make_backend("ollama", model=args.model if model is None else None,
-                               host=args.host)
+        backend = make_backend(
+            "ollama", model=args.model if model is None else None, host=args.host
+        )
     else:
         backend = make_backend("embedded", seed=args.seed, grammar=args.grammar)
         # Load the model before the run: loading is not part of any call's latency.
         backend.load()  # type: ignore[attr-defined]
     cfg = config(scenario, args.driver, model, deadline)
     program = build_program(scenario, args.driver, None, deadline_ns=deadline, model=model)
-    identity = {**backend.describe(), "deadline_ns": program.deadline,
-                "model_key": program.model}
+    identity = {**backend.describe(), "deadline_ns": program.deadline, "model_key": program.model}
     return PROGRAM_ID, cfg, backend, identity, int(program.timeout or 0), CoachOutcome
 
 
 def render_summary(con: Console, s: dict[str, Any]) -> None:
     """The end-of-run table: stop, envelope, instructions, actuations, misses, latency."""
-    table = Table(title=f"{s['scenario']} · {s['driver']} · {s['model']} · deadline "
-                  f"{s['deadline_ms']:g} ms", show_header=False)
+    table = Table(
+        title=f"{s['scenario']} · {s['driver']} · {s['model']} · deadline {s['deadline_ms']:g} ms",
+        show_header=False,
+    )
     if s["scenario"] == "stop_sign" or s.get("kind") == "stop":
-        where = (f"stopped {s['stop_offset']:.2f} m before the sign" if s["stop_offset"] >= 0
-                 else f"{-s['stop_offset']:.2f} m past the sign")
-        table.add_row("outcome", ("[green]" if s["stopped"] and s["stop_offset"] >= 0
-                                  else "[red]") + where
-                      + ("" if s["stopped"] else f" (still moving at {s['final_velocity']:.2f} m/s)"))
+        where = (
+            f"stopped {s['stop_offset']:.2f} m before the sign"
+            if s["stop_offset"] >= 0
+            else f"{-s['stop_offset']:.2f} m past the sign"
+        )
+        table.add_row(
+            "outcome",
+            ("[green]" if s["stopped"] and s["stop_offset"] >= 0 else "[red]")
+            + where
+            + ("" if s["stopped"] else f" (still moving at {s['final_velocity']:.2f} m/s)"),
+        )
     else:
-        table.add_row("outcome", f"final speed {s['final_velocity']:.2f} m/s, "
-                      f"{s['final_remaining']:.2f} m left")
+        table.add_row(
+            "outcome",
+            f"final speed {s['final_velocity']:.2f} m/s, {s['final_remaining']:.2f} m left",
+        )
     table.add_row("outside the safety envelope", f"{s['time_outside']:.1f} s")
     table.add_row("instructions spoken", str(s["instructions"]))
     table.add_row("actuation commands", str(s["actuations"]))
-    table.add_row("deadline misses", f"{s['deadline_misses']} ({s['misses_at_start']} at start, "
-                  f"{s['misses_at_check']} mid-reaction) of {s['llm_calls']} LLM calls")
+    table.add_row(
+        "deadline misses",
+        f"{s['deadline_misses']} ({s['misses_at_start']} at start, "
+        f"{s['misses_at_check']} mid-reaction) of {s['llm_calls']} LLM calls",
+    )
     if s["latency_median_ms"] is not None:
-        table.add_row("LLM latency", f"min {s['latency_min_ms']:.1f} ms · median "
-                      f"{s['latency_median_ms']:.1f} ms · max {s['latency_max_ms']:.1f} ms")
+        table.add_row(
+            "LLM latency",
+            f"min {s['latency_min_ms']:.1f} ms · median "
+            f"{s['latency_median_ms']:.1f} ms · max {s['latency_max_ms']:.1f} ms",
+        )
     con.print(table)

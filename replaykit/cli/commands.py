@@ -26,14 +26,28 @@ def _json(p: argparse.ArgumentParser) -> None:
 
 # ------------------------------------------------------------------ verify
 
+
 def add_verify(sub: Sub) -> None:
-    p = sub.add_parser("verify", help="re-execute traces and prove their outputs bit-identical",
-                       description="Rebuild each trace's program from its manifest, re-execute "
-                       "it from the recorded inputs and compare every output record and digest. "
-                       "Exit 0 identical, 1 divergence, 2 unusable input.")
+    p = sub.add_parser(
+        "verify",
+        help="re-execute traces and prove their outputs bit-identical",
+        description="Rebuild each trace's program from its manifest, re-execute "
+        "it from the recorded inputs and compare every output record and digest. "
+        "Exit 0 identical, 1 divergence, 2 unusable input.",
+    )
     _traces(p, many=True)
-    p.add_argument("--strict", action="store_true",
-                   help="refuse a trace whose program source changed since it was recorded")
+    p.add_argument(
+        "--strict",
+        action="store_true",
+        help="refuse a trace whose program source changed since it was recorded",
+    )
+    p.add_argument(
+        "--no-guard",
+        dest="guard",
+        action="store_false",
+        help="replay without the determinism guard (which fails a reaction that reads the "
+        "clock, randomness, the environment or the network outside the journal boundary)",
+    )
     _json(p)
     p.set_defaults(handler=cmd_verify)
 
@@ -47,7 +61,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
     reports = []
     for path in args.trace:
         try:
-            rep = verify(path, strict=args.strict)
+            rep = verify(path, strict=args.strict, guard=args.guard)
         except ReplayKitError as e:
             if args.json:
                 reports.append({"path": path, "error": str(e), "exit_code": e.exit_code})
@@ -57,13 +71,18 @@ def cmd_verify(args: argparse.Namespace) -> int:
             continue
         reports.append(rep.to_json())
         if rep.source_changed and not args.json:
-            print(f"replay: warning: {path}: the program's source differs from the one "
-                  "that recorded it (use --strict to refuse)", file=sys.stderr)
+            print(
+                f"replay: warning: {path}: the program's source differs from the one "
+                "that recorded it (use --strict to refuse)",
+                file=sys.stderr,
+            )
         if rep.identical:
             if not args.json:
                 prefix = " (recovered prefix)" if rep.truncated else ""
-                con.print(f"[green]✓[/] {path}: identical{prefix}: {rep.tags} tags, "
-                          f"{rep.outputs} outputs, digest {rep.final_digest[:16]}")
+                con.print(
+                    f"[green]✓[/] {path}: identical{prefix}: {rep.tags} tags, "
+                    f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
+                )
         else:
             worst = max(worst, 1)
             if not args.json:
@@ -75,6 +94,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------- info
+
 
 def add_info(sub: Sub) -> None:
     p = sub.add_parser("info", help="manifest, channels, duration, misses and digest of a trace")
@@ -110,17 +130,25 @@ def cmd_info(args: argparse.Namespace) -> int:
     table.add_row("format", str(m.format_version))
     table.add_row("clock", f"{m.clock}" + (" (fast)" if m.fast else ""))
     if m.backend:
-        table.add_row("backend", ", ".join(f"{k}={v}" for k, v in sorted(m.backend.items())
-                                           if not isinstance(v, dict)))
+        table.add_row(
+            "backend",
+            ", ".join(f"{k}={v}" for k, v in sorted(m.backend.items()) if not isinstance(v, dict)),
+        )
     for k in sorted(m.config):
         if not isinstance(m.config[k], dict | list):
             table.add_row(f"config.{k}", str(m.config[k]))
-    table.add_row("recorded", f"{m.wall_clock_start}  replaykit {m.versions.get('replaykit')}, "
-                  f"python {m.versions.get('python')}")
+    table.add_row(
+        "recorded",
+        f"{m.wall_clock_start}  replaykit {m.versions.get('replaykit')}, "
+        f"python {m.versions.get('python')}",
+    )
     table.add_row("duration", f"{format_time(t.end_tag.time)} logical, {len(t.digests)} tags")
     table.add_row("deadline misses", str(len(t.deadlines)))
-    status = "complete" if data["complete"] else ("recovered prefix" if data["recovered"]
-                                                  else "incomplete")
+    status = (
+        "complete"
+        if data["complete"]
+        else ("recovered prefix" if data["recovered"] else "incomplete")
+    )
     table.add_row("status", status)
     table.add_row("final digest", t.final_digest)
     if m.fuzz:
@@ -138,6 +166,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 # -------------------------------------------------------------------- diff
+
 
 def add_diff(sub: Sub) -> None:
     p = sub.add_parser("diff", help="where two runs part, and why (exit 0 same outputs, 1 not)")
@@ -160,23 +189,30 @@ def cmd_diff(args: argparse.Namespace) -> int:
     if rep.first_input is None:
         con.print("inputs: identical")
     else:
-        con.print(f"inputs first differ at tag {render.tag_text(rep.first_input)}: "
-                  f"{rep.first_input_detail}", markup=False)
+        con.print(
+            f"inputs first differ at tag {render.tag_text(rep.first_input)}: "
+            f"{rep.first_input_detail}",
+            markup=False,
+        )
     if rep.same_outputs:
         con.print(f"[green]outputs: identical[/] ({rep.tags_a} tags)")
         return 0
-    con.print(f"[red]outputs first differ at tag {render.tag_text(rep.first_output)}[/]: "
-              f"{rep.first_output_detail}")
+    con.print(
+        f"[red]outputs first differ at tag {render.tag_text(rep.first_output)}[/]: "
+        f"{rep.first_output_detail}"
+    )
     con.print(f"{rep.differing_tags} tags differ ({rep.tags_a} vs {rep.tags_b} tags)")
     table = Table(title="around the first difference")
     table.add_column("tag")
     table.add_column(os.path.basename(args.a))
     table.add_column(os.path.basename(args.b))
     for row in rep.neighbourhood:
+
         def cell(v: Any) -> str:
             if v is None:
                 return "<no tag>"
             return "\n".join(f"{p.rsplit('.', 1)[-1]}={render.short(x, 28)}" for p, x in v) or "-"
+
         style = "dim" if row["same"] else "red"
         table.add_row(render.tag_text(row["tag"]), cell(row["a"]), cell(row["b"]), style=style)
     con.print(table)
@@ -184,6 +220,7 @@ def cmd_diff(args: argparse.Namespace) -> int:
 
 
 # ----------------------------------------------------------------- recover
+
 
 def add_recover(sub: Sub) -> None:
     p = sub.add_parser("recover", help="salvage a trace cut short by a crash")
@@ -197,19 +234,27 @@ def cmd_recover(args: argparse.Namespace) -> int:
     from ..trace.recover import recover
 
     t = recover(args.trace, args.output)
-    data = {"output": args.output, "end_tag": list(t.end_tag), "tags": len(t.digests),
-            "entries": len(t.entries), "outputs": len(t.ports), "final_digest": t.final_digest}
+    data = {
+        "output": args.output,
+        "end_tag": list(t.end_tag),
+        "tags": len(t.digests),
+        "entries": len(t.entries),
+        "outputs": len(t.ports),
+        "final_digest": t.final_digest,
+    }
     if args.json:
         render.print_json(data)
     else:
         render.console().print(
             f"recovered {len(t.digests)} tags up to {render.tag_text(t.end_tag)} "
-            f"({len(t.entries)} inputs, {len(t.ports)} outputs) -> {args.output}")
+            f"({len(t.entries)} inputs, {len(t.ports)} outputs) -> {args.output}"
+        )
     return 0
 
 
 def _lazy(module: str, function: str) -> Callable[[Sub], None]:
     """Register a command whose module is imported only when the parser is built."""
+
     def register(sub: Sub) -> None:
         import importlib
 

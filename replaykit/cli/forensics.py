@@ -19,11 +19,13 @@ def _t(ns: int | None) -> str:
 
 def add_explain(sub: Sub) -> None:
     p = sub.add_parser(
-        "explain", help="explain every deadline miss: which call, how late, what it cascaded into",
+        "explain",
+        help="explain every deadline miss: which call, how late, what it cascaded into",
         description="Replay TRACE (no backend) and explain each deadline miss: tag, reaction, "
         "deadline, lag, where it was caught, the call that caused it and the later tags its "
         "lag delayed, what the handler emitted, the modes and state, and what the body "
-        "would have emitted on time. A summary first, then the details.")
+        "would have emitted on time. A summary first, then the details.",
+    )
     p.add_argument("trace", metavar="TRACE")
     p.add_argument("--tag", help="only the miss at this logical time, e.g. 2.4s or 2400ms")
     p.add_argument("--json", action="store_true", help="machine-readable output")
@@ -48,24 +50,37 @@ def cmd_explain(args: argparse.Namespace) -> int:
     con = render.console()
     s = ex.summary()
     head = Table(title=f"deadline misses in {args.trace}", show_header=False)
-    head.add_row("misses", f"{s['misses']} ({s['caught_at_start']} at reaction start, "
-                 f"{s['caught_mid_reaction']} by the mid-reaction check)")
+    head.add_row(
+        "misses",
+        f"{s['misses']} ({s['caught_at_start']} at reaction start, "
+        f"{s['caught_mid_reaction']} by the mid-reaction check)",
+    )
     head.add_row("calls", str(s["calls"]))
     head.add_row("deadlines", ", ".join(f"{r} {_t(d)}" for r, d in s["deadlines"].items()))
     if s["worst_lag_ns"] is not None:
-        head.add_row("worst lag", f"{_t(s['worst_lag_ns'])} at {render.tag_text(s['worst_lag_tag'])}")
+        head.add_row(
+            "worst lag", f"{_t(s['worst_lag_ns'])} at {render.tag_text(s['worst_lag_tag'])}"
+        )
     if s["longest_cascade"]:
-        head.add_row("longest cascade", f"{s['longest_cascade']} later tags delayed by the call "
-                     f"at {render.tag_text(s['longest_cascade_origin'])}")
+        head.add_row(
+            "longest cascade",
+            f"{s['longest_cascade']} later tags delayed by the call "
+            f"at {render.tag_text(s['longest_cascade_origin'])}",
+        )
     lat = s["latency_ns"]
     if lat:
-        head.add_row("call latency", f"min {_t(lat['min'])}  p50 {_t(lat['p50'])}  "
-                     f"p95 {_t(lat['p95'])}  p99 {_t(lat['p99'])}  max {_t(lat['max'])}")
+        head.add_row(
+            "call latency",
+            f"min {_t(lat['min'])}  p50 {_t(lat['p50'])}  "
+            f"p95 {_t(lat['p95'])}  p99 {_t(lat['p99'])}  max {_t(lat['max'])}",
+        )
     if s["min_slack_ns"] is not None:
         head.add_row("smallest slack", _t(s["min_slack_ns"]))
-        head.add_row("deadline clearing every observed lag",
-                     f"{_t(s['deadline_clearing_observed_lags_ns'])} (same latencies; "
-                     "`replay sweep --deadline` re-executes)")
+        head.add_row(
+            "deadline clearing every observed lag",
+            f"{_t(s['deadline_clearing_observed_lags_ns'])} (same latencies; "
+            "`replay sweep --deadline` re-executes)",
+        )
     con.print(head)
     if not misses:
         con.print("no deadline misses" + (" at that tag" if args.tag else ""))
@@ -73,26 +88,33 @@ def cmd_explain(args: argparse.Namespace) -> int:
     for m in misses:
         con.print()
         caught = "at reaction start" if m.where == "start" else "by the mid-reaction check"
-        con.print(f"[bold red]{Tag(*m.tag)}[/]  {m.reaction}  caught {caught}  lag "
-                  f"{_t(m.lag_ns)} (deadline {_t(m.deadline_ns)}, late by "
-                  f"{_t(m.lag_ns - m.deadline_ns)})")
+        con.print(
+            f"[bold red]{Tag(*m.tag)}[/]  {m.reaction}  caught {caught}  lag "
+            f"{_t(m.lag_ns)} (deadline {_t(m.deadline_ns)}, late by "
+            f"{_t(m.lag_ns - m.deadline_ns)})"
+        )
         rows = Table(show_header=False, box=None, padding=(0, 2))
         rows.add_row("cause", m.cause)
         if m.cascade:
             first, last = Tag(*m.cascade[0]), Tag(*m.cascade[-1])
             span = str(first) if len(m.cascade) == 1 else f"{first} .. {last}"
             origin = Tag(*m.origin.tag) if m.origin else Tag(*m.tag)
-            rows.add_row("cascade", f"the call at {origin} delayed {len(m.cascade)} later "
-                         f"tags: {span}")
+            rows.add_row(
+                "cascade", f"the call at {origin} delayed {len(m.cascade)} later tags: {span}"
+            )
         rows.add_row("handler emitted", _outputs(m.handler_outputs))
         if m.where == "check":
             rows.add_row("on time, body emits", _outputs(m.body_outputs))
         else:
-            rows.add_row("on time", "unknown: the call was skipped, no reply is in the trace "
-                          "(try `replay whatif`)")
+            rows.add_row(
+                "on time",
+                "unknown: the call was skipped, no reply is in the trace (try `replay whatif`)",
+            )
         if m.modes:
-            rows.add_row("modes", ", ".join(f"{r.rsplit('.', 1)[-1]}={v}"
-                                            for r, v in sorted(m.modes.items())))
+            rows.add_row(
+                "modes",
+                ", ".join(f"{r.rsplit('.', 1)[-1]}={v}" for r, v in sorted(m.modes.items())),
+            )
         con.print(rows)
     if args.tag:
         for m in misses:
@@ -115,7 +137,8 @@ def _outputs(outputs: list[tuple[str, Any]]) -> str:
 
 def add_whatif(sub: Sub) -> None:
     p = sub.add_parser(
-        "whatif", help="counterfactual replay: change a latency, reply, driver action or deadline",
+        "whatif",
+        help="counterfactual replay: change a latency, reply, driver action or deadline",
         description="Re-execute TRACE with edits. Recorded inputs are reused wherever the "
         "program asks the same question; where it asks something new, the program's declared "
         "model answers (named in the output). Writes a new trace whose manifest records every "
@@ -123,15 +146,30 @@ def add_whatif(sub: Sub) -> None:
         epilog="Edits (repeat --set): deadline=300ms | latency-scale=1.5 | "
         "latency-model=llama3-70b[:seed] | [CALL.]latency@T=DUR | [CALL.]reply@T=TEXT | "
         "driver@T=CODES. T is the logical time of a recorded call (e.g. 2.4s); CALL defaults "
-        "to the program's LLM call.")
+        "to the program's LLM call.",
+    )
     p.add_argument("trace", metavar="TRACE")
-    p.add_argument("--set", dest="edits", action="append", default=[], metavar="EDIT",
-                   help="an edit (repeatable); none reproduces the original bit for bit")
-    p.add_argument("-o", "--output", metavar="OUT.mcap",
-                   help="trace to write (default: TRACE-whatif.mcap beside TRACE)")
-    p.add_argument("--reuse", choices=["request", "position"], default="request",
-                   help="reuse a recorded answer for the same question only (default), or the "
-                   "k-th answer for the k-th call whatever it asks")
+    p.add_argument(
+        "--set",
+        dest="edits",
+        action="append",
+        default=[],
+        metavar="EDIT",
+        help="an edit (repeatable); none reproduces the original bit for bit",
+    )
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="OUT.mcap",
+        help="trace to write (default: TRACE-whatif.mcap beside TRACE)",
+    )
+    p.add_argument(
+        "--reuse",
+        choices=["request", "position"],
+        default="request",
+        help="reuse a recorded answer for the same question only (default), or the "
+        "k-th answer for the k-th call whatever it asks",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_whatif)
 
@@ -142,25 +180,35 @@ def cmd_whatif(args: argparse.Namespace) -> int:
 
     trace = read_trace(args.trace)
     out = args.output or args.trace.removesuffix(".mcap") + "-whatif.mcap"
-    w = whatif(trace, args.edits, out, command="replay whatif " + " ".join(
-        f"--set {e}" for e in args.edits), match=args.reuse)
+    w = whatif(
+        trace,
+        args.edits,
+        out,
+        command="replay whatif " + " ".join(f"--set {e}" for e in args.edits),
+        match=args.reuse,
+    )
     if args.json:
         render.print_json(w.to_json())
         return 0
     con = render.console()
     con.print(f"what-if of {args.trace}: " + (", ".join(args.edits) or "no edits"))
     if w.filled:
-        con.print(f"  {len(w.filled)} answers filled in by the declared model "
-                  f"[bold]{w.fill_model}[/] (first at {render.tag_text(w.filled[0].key[:2])}: "
-                  f"{w.filled[0].reason})")
+        con.print(
+            f"  {len(w.filled)} answers filled in by the declared model "
+            f"[bold]{w.fill_model}[/] (first at {render.tag_text(w.filled[0].key[:2])}: "
+            f"{w.filled[0].reason})"
+        )
     else:
         con.print("  every answer came from the trace" + (" or an edit" if args.edits else ""))
     d = w.diff
     if d.same_outputs:
         con.print("[green]outputs identical to the original[/]")
     else:
-        con.print(f"[yellow]outputs first differ at {render.tag_text(d.first_output)}[/]: "
-                  f"{d.first_output_detail}; {d.differing_tags} tags differ", markup=True)
+        con.print(
+            f"[yellow]outputs first differ at {render.tag_text(d.first_output)}[/]: "
+            f"{d.first_output_detail}; {d.differing_tags} tags differ",
+            markup=True,
+        )
     if w.changes:
         table = Table(title="outcome change")
         for col in ("", "original", "what-if"):
@@ -191,21 +239,28 @@ def _range(text: str, time: bool) -> tuple[float, float]:
 
 def add_sweep(sub: Sub) -> None:
     p = sub.add_parser(
-        "sweep", help="bisect the latency scale or deadline at which the outcome changes",
+        "sweep",
+        help="bisect the latency scale or deadline at which the outcome changes",
         description="Re-execute TRACE over a range of latency scales (every LLM latency times "
         "the factor) or deadlines, bisecting for the value at which the outcome class changes "
         "(e.g. the car no longer stops before the sign); saves the runs on either side, which "
-        "verify, and reports the tag where they first diverge.")
+        "verify, and reports the tag where they first diverge.",
+    )
     p.add_argument("trace", metavar="TRACE")
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument("--latency-scale", metavar="A..B", help="e.g. 0.1..5")
     group.add_argument("--deadline", metavar="A..B", help="e.g. 50ms..2s")
     p.add_argument("--tolerance", help="stop bisecting at this width (default 0.01, or 1ms)")
-    p.add_argument("--reuse", choices=["request", "position"], default="position",
-                   help="answers reused by position (default: the same replies arriving at "
-                   "other times) or only for the same question")
-    p.add_argument("--save", metavar="DIR", help="where the two boundary traces go "
-                   "(default: beside TRACE)")
+    p.add_argument(
+        "--reuse",
+        choices=["request", "position"],
+        default="position",
+        help="answers reused by position (default: the same replies arriving at "
+        "other times) or only for the same question",
+    )
+    p.add_argument(
+        "--save", metavar="DIR", help="where the two boundary traces go (default: beside TRACE)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_sweep)
 
@@ -229,8 +284,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     save = args.save or os.path.dirname(os.path.abspath(args.trace))
     con = render.console(stderr=True)
     with con.status(f"bisecting {param} over {lo:g}..{hi:g}") as status:
-        res = sweep(trace, param, lo, hi, tolerance=tol, save_dir=save, match=args.reuse,
-                    progress=lambda n: status.update(f"bisecting {param}: {n} runs"))
+        res = sweep(
+            trace,
+            param,
+            lo,
+            hi,
+            tolerance=tol,
+            save_dir=save,
+            match=args.reuse,
+            progress=lambda n: status.update(f"bisecting {param}: {n} runs"),
+        )
     if args.json:
         render.print_json(res.to_json())
         return 0
@@ -249,8 +312,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         out.print(f"no change of outcome between {show(lo)} and {show(hi)}: {res.below}")
         return 0
     a, b = res.critical
-    out.print(f"[bold]critical {param}: between {show(a)} ({res.below}) and {show(b)} "
-              f"({res.above})[/]")
+    out.print(
+        f"[bold]critical {param}: between {show(a)} ({res.below}) and {show(b)} ({res.above})[/]"
+    )
     if res.first_divergence:
         out.print(f"the two runs first diverge at {render.tag_text(res.first_divergence)}")
     for path in res.saved:
@@ -260,10 +324,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def add_timeline(sub: Sub) -> None:
     p = sub.add_parser(
-        "timeline", help="the tags around a moment: inputs, reactions, outputs, modes, checks",
+        "timeline",
+        help="the tags around a moment: inputs, reactions, outputs, modes, checks",
         description="Replay TRACE and render the tags around logical time T: the journal "
         "entries each consumed, the reactions that ran (body, deadline handler, resumed body), "
-        "their outputs, mode changes and deadline checks.")
+        "their outputs, mode changes and deadline checks.",
+    )
     p.add_argument("trace", metavar="TRACE")
     p.add_argument("--around", required=True, metavar="T", help="logical time, e.g. 2.4s")
     p.add_argument("--window", type=int, default=3, help="tags on either side (default 3)")
@@ -285,8 +351,9 @@ def cmd_timeline(args: argparse.Namespace) -> int:
     for v in views:
         title = f"[bold]{Tag(*v.tag)}[/]"
         if v.active_modes:
-            title += "  " + ", ".join(f"{r.rsplit('.', 1)[-1]}:{m}"
-                                      for r, m in sorted(v.active_modes.items()))
+            title += "  " + ", ".join(
+                f"{r.rsplit('.', 1)[-1]}:{m}" for r, m in sorted(v.active_modes.items())
+            )
         if v.misses:
             title += "  [red]deadline miss[/]"
         tree = Tree(title)
@@ -297,13 +364,17 @@ def cmd_timeline(args: argparse.Namespace) -> int:
             elif kind == "call":
                 reply = e["reply"]
                 text = reply.get("text", reply) if isinstance(reply, dict) else reply
-                tree.add(f"[cyan]call[/] {e['name']} by {e['reaction']}: "
-                         f"{render.short(text, 50)} in {_t(e['duration_ns'])}")
+                tree.add(
+                    f"[cyan]call[/] {e['name']} by {e['reaction']}: "
+                    f"{render.short(text, 50)} in {_t(e['duration_ns'])}"
+                )
             else:
                 tree.add(f"[cyan]{kind}[/] {render.short(e.get('value'), 50)}")
         for m in v.misses:
-            tree.add(f"[red]missed[/] {m['reaction']} at {m['where']}: lag {_t(m['lag_ns'])} > "
-                     f"{_t(m['deadline_ns'])}")
+            tree.add(
+                f"[red]missed[/] {m['reaction']} at {m['where']}: lag {_t(m['lag_ns'])} > "
+                f"{_t(m['deadline_ns'])}"
+            )
         for reaction, kind, outputs in v.steps:
             node = tree.add(f"[green]{kind}[/] {reaction}")
             for port, value in outputs:

@@ -52,6 +52,8 @@ def add_fuzz(sub: Sub) -> None:
     p.add_argument("--model", help="model key of the scenario (picks deadline and latency)")
     p.add_argument("--max-calls", type=int, default=64,
                    help="LLM answers a case scripts (later calls: policy at median latency)")
+    p.add_argument("--min-calls", type=int, default=0,
+                   help="LLM answers a case scripts at least (reach late calls more often)")
     p.add_argument("--no-replies", action="store_true", help="fuzz timing only")
     p.add_argument("--no-driver", action="store_true", help="keep the driver's script")
     p.add_argument("--shrink-limit", type=int, default=1,
@@ -93,7 +95,7 @@ def _spec(args: argparse.Namespace) -> Any:
     except props.UnknownProperty as e:
         raise FuzzOptionError(str(e.args[0])) from None
     return CampaignSpec(target, tuple(names), args.seed, args.runs, args.max_calls,
-                        not args.no_replies, not args.no_driver)
+                        not args.no_replies, not args.no_driver, min_calls=args.min_calls)
 
 
 def cmd_fuzz(args: argparse.Namespace) -> int:

@@ -34,7 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="replay",
         description="Record, replay and verify reactor programs with an LLM in the loop.",
         epilog="Exit codes: 0 ok, 1 divergence/difference, 2 unusable input, 3 internal "
-               "error, 130 interrupted.",
+        "error, 130 interrupted.",
     )
     from .. import __version__
 

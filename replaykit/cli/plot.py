@@ -17,17 +17,24 @@ Sub = Any
 
 # -------------------------------------------------------------------------- plot
 
+
 def add_plot(sub: Sub) -> None:
     """Register ``replay plot``."""
     p = sub.add_parser(
-        "plot", help="draw the paper's figure of a coach trace (needs the `plot` extra)",
+        "plot",
+        help="draw the paper's figure of a coach trace (needs the `plot` extra)",
         description="Velocity against distance travelled and against time with the safety "
         "envelope, coach instructions (green), actuation commands (orange, where they reach "
         "the car) and deadline misses (red, by cause), and the LLM's latency and lag per call "
-        "against the deadline.")
+        "against the deadline.",
+    )
     p.add_argument("trace", metavar="TRACE", help="an MCAP trace of a coach run")
-    p.add_argument("-o", "--output", metavar="FIG.png",
-                   help="image to write (default: TRACE with .png); format from the extension")
+    p.add_argument(
+        "-o",
+        "--output",
+        metavar="FIG.png",
+        help="image to write (default: TRACE with .png); format from the extension",
+    )
     p.add_argument("--dpi", type=int, default=120, help="resolution (default 120)")
     p.add_argument("--json", action="store_true", help="print the plotted series as JSON")
     p.set_defaults(handler=cmd_plot)
@@ -50,35 +57,57 @@ def cmd_plot(args: argparse.Namespace) -> int:
         f"{series.scenario.name}: {len(series.samples)} samples, "
         f"{len(series.instructions)} instructions, {len(series.actuations)} actuations, "
         f"{len(misses)} deadline misses ({start} at start, {len(misses) - start} mid-reaction), "
-        f"{len(series.calls)} LLM calls -> [bold]{out}[/]")
+        f"{len(series.calls)} LLM calls -> [bold]{out}[/]"
+    )
     return 0
 
 
 # --------------------------------------------------------------------- calibrate
 
+
 def add_calibrate(sub: Sub) -> None:
     """Register ``replay calibrate``."""
     p = sub.add_parser(
-        "calibrate", help="measure LLM latency on the scenario's prompts and suggest a deadline",
+        "calibrate",
+        help="measure LLM latency on the scenario's prompts and suggest a deadline",
         description="The paper's deadline selection (section IV-B): one call per state of a "
         "deterministic sweep (distance left from the start down to 0, velocity over the "
         "plausible range), latency min / median / p99 / max and the suggested deadline, the "
-        "worst case. The sweep is recorded as a trace that `replay verify` accepts.")
-    p.add_argument("--llm", choices=["embedded", "ollama", "policy"], default="embedded",
-                   help="LLM backend (default: embedded llama.cpp SmolLM2-135M)")
+        "worst case. The sweep is recorded as a trace that `replay verify` accepts.",
+    )
+    p.add_argument(
+        "--llm",
+        choices=["embedded", "ollama", "policy"],
+        default="embedded",
+        help="LLM backend (default: embedded llama.cpp SmolLM2-135M)",
+    )
     p.add_argument("--runs", type=int, default=300, help="calls to measure (default 300)")
-    p.add_argument("--scenario", default="stop_sign",
-                   help="scenario whose prompts are used (default stop_sign)")
-    p.add_argument("--model", help="a model of the scenario's deadline table, else: the Ollama "
-                   "model name (ollama), a latency profile (policy) or a GGUF path (embedded)")
+    p.add_argument(
+        "--scenario",
+        default="stop_sign",
+        help="scenario whose prompts are used (default stop_sign)",
+    )
+    p.add_argument(
+        "--model",
+        help="a model of the scenario's deadline table, else: the Ollama "
+        "model name (ollama), a latency profile (policy) or a GGUF path (embedded)",
+    )
     p.add_argument("--host", help="Ollama host (default: $OLLAMA_HOST or 127.0.0.1:11434)")
     p.add_argument("--seed", type=int, default=0, help="seed for the backend (default 0)")
-    p.add_argument("--grammar", action="store_true",
-                   help="constrain embedded replies to TOKEN|Message")
-    p.add_argument("--warmup", type=int, default=None,
-                   help="unrecorded calls first (default: 1 for an LLM, 0 for the policy)")
-    p.add_argument("--record", metavar="FILE.mcap",
-                   help="trace to write (default: traces/runs/calibrate-<scenario>-<time>.mcap)")
+    p.add_argument(
+        "--grammar", action="store_true", help="constrain embedded replies to TOKEN|Message"
+    )
+    p.add_argument(
+        "--warmup",
+        type=int,
+        default=None,
+        help="unrecorded calls first (default: 1 for an LLM, 0 for the policy)",
+    )
+    p.add_argument(
+        "--record",
+        metavar="FILE.mcap",
+        help="trace to write (default: traces/runs/calibrate-<scenario>-<time>.mcap)",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable result")
     p.set_defaults(handler=cmd_calibrate)
 
@@ -91,23 +120,30 @@ def _backend(args: argparse.Namespace, scenario: Any) -> tuple[Any, str | None, 
     key = args.model if args.model in scenario.models else None
     if args.llm == "policy":
         latency = args.model or scenario.default_model
-        backend = make_backend("policy", rule=policy_rule(scenario), latency=latency,
-                               seed=args.seed)
+        backend = make_backend(
+            "policy", rule=policy_rule(scenario), latency=latency, seed=args.seed
+        )
         return backend, key, None
     if args.llm == "ollama":
-        backend = make_backend("ollama", model=args.model if key is None else None,
-                               host=args.host)
+        backend = make_backend("ollama", model=args.model if key is None else None, host=args.host)
         return backend, key, args.model if key is None else None
-    backend = make_backend("embedded", model=args.model if key is None else None,
-                           seed=args.seed, grammar=args.grammar)
+    backend = make_backend(
+        "embedded", model=args.model if key is None else None, seed=args.seed, grammar=args.grammar
+    )
     backend.load()  # type: ignore[attr-defined]  # loading is not a call's latency
     return backend, key, None
 
 
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Run the sweep with a progress bar; print the table (or JSON)."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
-    from rich.progress import TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
     from rich.table import Table
 
     from ..calibrate import MAX_RUNS, CalibrationError, calibrate
@@ -124,32 +160,55 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     name = os.path.splitext(os.path.basename(args.scenario))[0]
     path = args.record or default_trace_path(f"calibrate-{name}")
     con = render.console(stderr=True)
-    bar = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                   TimeElapsedColumn(), TimeRemainingColumn(), console=con,
-                   disable=args.json or not con.is_terminal, transient=True)
+    bar = Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TimeRemainingColumn(),
+        console=con,
+        disable=args.json or not con.is_terminal,
+        transient=True,
+    )
     try:
         with bar:
             task = bar.add_task(f"calibrate {args.llm}", total=args.runs)
-            result = calibrate(scenario, backend, path, runs=args.runs, model=key, model_tag=tag,
-                               warmup=warmup,
-                               progress=lambda n: bar.update(task, completed=n))
+            result = calibrate(
+                scenario,
+                backend,
+                path,
+                runs=args.runs,
+                model=key,
+                model_tag=tag,
+                warmup=warmup,
+                progress=lambda n: bar.update(task, completed=n),
+            )
     finally:
         backend.close()
     if args.json:
         render.print_json(result.to_json())
         return 0
     s = result.stats
-    table = Table(title=f"{result.scenario} · {args.llm} · {result.model_tag} · {s.calls} calls"
-                  + (f" ({s.errors} failed, not counted)" if s.errors else ""))
+    table = Table(
+        title=f"{result.scenario} · {args.llm} · {result.model_tag} · {s.calls} calls"
+        + (f" ({s.errors} failed, not counted)" if s.errors else "")
+    )
     for column in ("min", "median", "p99", "max", "mean (sd)", "suggested deadline"):
         table.add_column(column, justify="right")
-    table.add_row(f"{s.min / 1e6:.1f} ms", f"{s.median / 1e6:.1f} ms", f"{s.p99 / 1e6:.1f} ms",
-                  f"{s.max / 1e6:.1f} ms", f"{s.mean / 1e6:.1f} ({s.sd / 1e6:.1f}) ms",
-                  f"[bold]{s.suggested_deadline_ns / 1e6:g} ms[/]")
+    table.add_row(
+        f"{s.min / 1e6:.1f} ms",
+        f"{s.median / 1e6:.1f} ms",
+        f"{s.p99 / 1e6:.1f} ms",
+        f"{s.max / 1e6:.1f} ms",
+        f"{s.mean / 1e6:.1f} ({s.sd / 1e6:.1f}) ms",
+        f"[bold]{s.suggested_deadline_ns / 1e6:g} ms[/]",
+    )
     out = render.console()
     out.print(table)
     out.print("deciles (ms): " + " ".join(f"{d / 1e6:.1f}" for d in s.deciles))
-    out.print(f"suggested deadline = worst case of {s.calls} calls, rounded up to the ms; "
-              f"use it with `replay run --deadline {s.suggested_deadline_ns / 1e6:g}ms`")
+    out.print(
+        f"suggested deadline = worst case of {s.calls} calls, rounded up to the ms; "
+        f"use it with `replay run --deadline {s.suggested_deadline_ns / 1e6:g}ms`"
+    )
     out.print(f"recorded -> [bold]{result.path}[/] (check it with `replay verify`)")
     return 0

@@ -41,7 +41,10 @@ def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
     con.print(Text(f"✗ {path}: diverges at tag {tag_text(div['tag'])}", style="bold red"))
     con.print(f"  {div['message']}")
     if div.get("reaction"):
-        con.print(f"  reaction: {div['reaction']}" + (f"   port: {div['port']}" if div.get("port") else ""))
+        con.print(
+            f"  reaction: {div['reaction']}"
+            + (f"   port: {div['port']}" if div.get("port") else "")
+        )
     if div["kind"] in ("output",):
         con.print(f"  expected: {short(div['expected'], 80)}")
         con.print(f"  actual:   {short(div['actual'], 80)}")
@@ -58,9 +61,11 @@ def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
                 table.add_row(str(i), e["port"], "...", "...", style="dim")
             else:
                 table.add_row(
-                    str(i), (e or a or {}).get("port", ""),
+                    str(i),
+                    (e or a or {}).get("port", ""),
                     short(e["value"]) if e else "<none>",
-                    short(a["value"]) if a else "<none>", style="red",
+                    short(a["value"]) if a else "<none>",
+                    style="red",
                 )
         con.print(table)
     elif div.get("expected") is not None:
@@ -82,5 +87,7 @@ def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
                 what = f"{e['name']} = {e['value']}"
             else:
                 what = f"value {short(e['value'])}"
-            table.add_row(kind, e.get("reaction") or e.get("action", ""), str(e.get("index", "")), what)
+            table.add_row(
+                kind, e.get("reaction") or e.get("action", ""), str(e.get("index", "")), what
+            )
         con.print(table)

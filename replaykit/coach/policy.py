@@ -25,8 +25,11 @@ def policy_rule(scenario: Scenario) -> Callable[[ChatRequest], str]:
         steer = values.get("steer")
         head = values.get("head")
         token, message = fallback_policy(
-            rules, float(values.get("rd", 0.0)), float(values.get("v", 0.0)),
-            steer=None if steer is None else str(steer), head=None if head is None else str(head),
+            rules,
+            float(values.get("rd", 0.0)),
+            float(values.get("v", 0.0)),
+            steer=None if steer is None else str(steer),
+            head=None if head is None else str(head),
         )
         return f"{token}|{message}"
 

@@ -85,7 +85,7 @@ def _outcome() -> Any:
     from .outcome import CoachOutcome
 
     class Outcome(CoachOutcome):
-        def summary(self) -> Any:  # type: ignore[override]
+        def summary(self) -> Any:
             return super().summary().as_dict()
 
     return Outcome()
@@ -105,10 +105,17 @@ def _scenario(cfg: Mapping[str, Any]) -> Scenario:
     return load_scenario(str(raw))
 
 
-SPEC = register(ProgramSpec(
-    PROGRAM_ID, build, ("replaykit.coach",),
-    log_ports=frozenset({"main.coach.planner.planned_instr"}),
-    primary_call="llm", with_deadline=_with_deadline, fill=_fill,
-    fill_name="policy (the scenario's rules, at the recorded latency)", outcome=_outcome,
-    verdict=_verdict,
-))
+SPEC = register(
+    ProgramSpec(
+        PROGRAM_ID,
+        build,
+        ("replaykit.coach",),
+        log_ports=frozenset({"main.coach.planner.planned_instr"}),
+        primary_call="llm",
+        with_deadline=_with_deadline,
+        fill=_fill,
+        fill_name="policy (the scenario's rules, at the recorded latency)",
+        outcome=_outcome,
+        verdict=_verdict,
+    )
+)

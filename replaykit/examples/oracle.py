@@ -67,8 +67,11 @@ class Controller(Reactor):
         self.command = self.output("command")
         self.late = self.output("late")
         self.reaction(
-            self.decide, triggers=[self.reading], effects=[self.command, self.late],
-            deadline=deadline, handler=self.fallback,
+            self.decide,
+            triggers=[self.reading],
+            effects=[self.command, self.late],
+            deadline=deadline,
+            handler=self.fallback,
         )
 
     def decide(self) -> None:
@@ -137,12 +140,23 @@ class Outcome(Observer):
 
     def summary(self) -> dict[str, Any]:
         """Commands issued, brakes, fallbacks."""
-        return {"commands": len(self.commands), "brakes": self.commands.count("brake"),
-                "fallbacks": self.late}
+        return {
+            "commands": len(self.commands),
+            "brakes": self.commands.count("brake"),
+            "fallbacks": self.late,
+        }
 
 
-SPEC = register(ProgramSpec(
-    PROGRAM_ID, build, ("replaykit.examples.oracle",), primary_call="oracle",
-    with_deadline=_with_deadline, fill=_fill, fill_name="oracle rules", outcome=Outcome,
-    verdict=lambda s: "no fallback" if s["fallbacks"] == 0 else "fallbacks",
-))
+SPEC = register(
+    ProgramSpec(
+        PROGRAM_ID,
+        build,
+        ("replaykit.examples.oracle",),
+        primary_call="oracle",
+        with_deadline=_with_deadline,
+        fill=_fill,
+        fill_name="oracle rules",
+        outcome=Outcome,
+        verdict=lambda s: "no fallback" if s["fallbacks"] == 0 else "fallbacks",
+    )
+)

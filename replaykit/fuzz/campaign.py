@@ -55,20 +55,22 @@ class CampaignSpec:
     replies: bool = True
     driver: bool = True
     recorded: tuple[str, ...] = ()
+    min_calls: int = 0
 
     def to_json(self) -> dict[str, Any]:
         """Plain data (what a worker receives)."""
         return {"target": self.target.to_json(), "properties": list(self.properties),
                 "seed": self.seed, "runs": self.runs, "max_calls": self.max_calls,
                 "replies": self.replies, "driver": self.driver,
-                "recorded": list(self.recorded)}
+                "recorded": list(self.recorded), "min_calls": self.min_calls}
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> CampaignSpec:
         """Inverse of :meth:`to_json`."""
         return cls(FuzzTarget.from_json(data["target"]), tuple(data["properties"]),
                    int(data["seed"]), int(data["runs"]), int(data["max_calls"]),
-                   bool(data["replies"]), bool(data["driver"]), tuple(data["recorded"]))
+                   bool(data["replies"]), bool(data["driver"]), tuple(data["recorded"]),
+                   int(data.get("min_calls", 0)))
 
 
 @lru_cache(maxsize=32)
@@ -78,7 +80,7 @@ def strategy(spec: CampaignSpec) -> st.SearchStrategy[FuzzCase]:
     return fuzz_cases(
         prep.latency, prep.deadline_ns, prep.script, max_calls=spec.max_calls,
         replies=spec.replies, driver=spec.driver and bool(prep.script), lane=prep.lane,
-        recorded=spec.recorded,
+        recorded=spec.recorded, min_calls=spec.min_calls,
     )
 
 

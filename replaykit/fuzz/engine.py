@@ -40,11 +40,21 @@ def run_seed(seed: int, index: int) -> int:
 
 
 def draw(strategy: st.SearchStrategy[T], seed: int, index: int) -> tuple[T, Choices]:
-    """The case of run ``index`` of campaign ``seed``, and the choices that made it."""
-    data = ConjectureData(random=random.Random(run_seed(seed, index)))
-    value = _draw(data, strategy)
-    data.freeze()
-    return value, tuple(data.choices)
+    """The case of run ``index`` of campaign ``seed``, and the choices that made it.
+
+    A draw Hypothesis rejects (an overrun of its choice budget) is retried with the next
+    derived generator, so the result still depends on (seed, index) alone.
+    """
+    base = run_seed(seed, index)
+    for attempt in range(100):
+        data = ConjectureData(random=random.Random(base + attempt))
+        try:
+            value = _draw(data, strategy)
+        except StopTest:
+            continue
+        data.freeze()
+        return value, tuple(data.choices)
+    raise RuntimeError(f"the strategy rejected 100 draws for run {index} of seed {seed}")
 
 
 def _draw(data: ConjectureData, strategy: st.SearchStrategy[T]) -> T:

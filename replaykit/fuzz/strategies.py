@@ -135,21 +135,14 @@ def valid_replies() -> st.SearchStrategy[str]:
 
 def _non_utf8() -> st.SearchStrategy[str]:
     # Bytes that are not UTF-8 reach a JSON reply either decoded with replacement
-    # characters (what an HTTP client does) or as literal escapes.
-    raw = st.binary(min_size=1, max_size=12).filter(lambda b: not _is_utf8(b))
+    # characters (what an HTTP client does) or as literal escapes. 0xFF never occurs in
+    # UTF-8, so a 0xFF between two random byte strings is invalid by construction.
+    raw = st.builds(lambda a, b: a + b"\xff" + b, st.binary(max_size=6), st.binary(max_size=6))
     decoded = st.tuples(st.sampled_from(TOKENS), raw).map(
         lambda p: f"{p[0]}|" + p[1].decode("utf-8", errors="replace")
     )
     escaped = raw.map(lambda b: "ACTUATE|" + "".join(f"\\x{c:02x}" for c in b))
     return st.one_of(decoded, escaped)
-
-
-def _is_utf8(b: bytes) -> bool:
-    try:
-        b.decode("utf-8")
-    except UnicodeDecodeError:
-        return False
-    return True
 
 
 @lru_cache(maxsize=None)
@@ -324,14 +317,15 @@ def fuzz_cases(
     lane: bool = False,
     recorded: Sequence[str] = (),
     jitter: bool = False,
+    min_calls: int = 0,
 ) -> FuzzCase:
     """A whole :class:`FuzzCase`: latency schedule, replies, driver actions (and jitter).
 
     The LLM script holds up to ``max_calls`` answers; later calls get the policy's reply at
-    the model's median latency. With ``driver`` the profile ``script`` may be perturbed (or,
+    the model's median latency (at least ``min_calls`` answers are scripted). With ``driver`` the profile ``script`` may be perturbed (or,
     rarely, replaced by random actions or lane sequences of the same length).
     """
-    lat = draw(latency_schedules(model, deadline_ns, max_calls))
+    lat = draw(latency_schedules(model, deadline_ns, max_calls, min(min_calls, max_calls)))
     llm: list[Answer] = []
     if replies:
         choice = _reply_choices(tuple(recorded), deadline_ns)

@@ -11,6 +11,7 @@ the resulting entry to a sink (the recorder). Three sources share one interface:
 
 from __future__ import annotations
 
+import hashlib
 import random as _random
 from collections.abc import Callable, Iterable
 from typing import Any
@@ -18,8 +19,6 @@ from typing import Any
 from ..errors import ReplayKitError
 from ..reactor import Boundary, PhysicalAction, Tag
 from ..reactor.tag import format_time
-import hashlib
-
 from .canonical import encode, roundtrip, string
 from .entries import Entry
 from .records import call_entry, clock_entry, random_entry
@@ -66,7 +65,11 @@ class Source:
         raise NotImplementedError
 
     def call(
-        self, key: Key, name: str, request: Any, request_digest: str,
+        self,
+        key: Key,
+        name: str,
+        request: Any,
+        request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
         """Answer a call: (reply, duration_ns, origin)."""
@@ -101,7 +104,11 @@ class LiveSource(Source):
         return self.boundary.env.clock.now()
 
     def call(
-        self, key: Key, name: str, request: Any, request_digest: str,
+        self,
+        key: Key,
+        name: str,
+        request: Any,
+        request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
         reply, duration = perform()
@@ -129,7 +136,11 @@ class ModelSource(LiveSource):
         self.name = name
 
     def call(
-        self, key: Key, name: str, request: Any, request_digest: str,
+        self,
+        key: Key,
+        name: str,
+        request: Any,
+        request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
         reply, duration = self._answer(key, name, request)
@@ -160,11 +171,18 @@ class ReplaySource(Source):
         if entry is None:
             raise JournalDivergence(
                 f"extra {label}: the journal has no entry {describe_key(key)}",
-                Tag(key[0], key[1]), key[2], "nothing", label,
+                Tag(key[0], key[1]),
+                key[2],
+                "nothing",
+                label,
             )
         if entry["kind"] != kind or entry[what] != detail:
             raise JournalDivergence(
-                "different question", Tag(key[0], key[1]), key[2], _describe(entry), label,
+                "different question",
+                Tag(key[0], key[1]),
+                key[2],
+                _describe(entry),
+                label,
             )
         self._used.add(key)
         return entry
@@ -175,14 +193,21 @@ class ReplaySource(Source):
         return value
 
     def call(
-        self, key: Key, name: str, request: Any, request_digest: str,
+        self,
+        key: Key,
+        name: str,
+        request: Any,
+        request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
         entry = self._take(key, "call", "name", name, f"call {name}")
         if entry["request_digest"] != request_digest:
             raise JournalDivergence(
-                f"call {name} with a different request", Tag(key[0], key[1]), key[2],
-                f"digest {entry['request_digest'][:12]}", f"digest {request_digest[:12]}",
+                f"call {name} with a different request",
+                Tag(key[0], key[1]),
+                key[2],
+                f"digest {entry['request_digest'][:12]}",
+                f"digest {request_digest[:12]}",
             )
         return entry["reply"], entry["duration_ns"], entry.get("source", "live")
 
@@ -211,8 +236,10 @@ class ReplaySource(Source):
             first = left[0]
             raise JournalDivergence(
                 f"{len(left)} journal entries left unconsumed; first",
-                Tag(first["time"], first["microstep"]), first.get("reaction", ""),
-                _describe(first), "no such question",
+                Tag(first["time"], first["microstep"]),
+                first.get("reaction", ""),
+                _describe(first),
+                "no such question",
             )
 
 
@@ -269,8 +296,11 @@ class JournalBoundary(Boundary):
         key = self._key()
         value = self.source.clock(key, reason)
         if self.sink is not None:
-            self.sink("/journal/clock", key[0], clock_entry(
-                key[0], key[1], self._reaction_json, key[3], string(reason), value))
+            self.sink(
+                "/journal/clock",
+                key[0],
+                clock_entry(key[0], key[1], self._reaction_json, key[3], string(reason), value),
+            )
         return value
 
     def call(self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]) -> Any:
@@ -280,9 +310,22 @@ class JournalBoundary(Boundary):
         reply, duration, origin = self.source.call(key, name, request, request_digest, perform)
         reply, reply_bytes = roundtrip(reply)
         if self.sink is not None:
-            self.sink("/journal/call", key[0], call_entry(
-                key[0], key[1], self._reaction_json, key[3], string(name), request_digest,
-                request_bytes, reply_bytes, duration, string(origin)))
+            self.sink(
+                "/journal/call",
+                key[0],
+                call_entry(
+                    key[0],
+                    key[1],
+                    self._reaction_json,
+                    key[3],
+                    string(name),
+                    request_digest,
+                    request_bytes,
+                    reply_bytes,
+                    duration,
+                    string(origin),
+                ),
+            )
         self.env.clock.advance(duration)
         return reply
 
@@ -290,17 +333,29 @@ class JournalBoundary(Boundary):
         key = self._key()
         value = float(self.source.random(key, name))
         if self.sink is not None:
-            self.sink("/journal/random", key[0], random_entry(
-                key[0], key[1], self._reaction_json, key[3], string(name), value))
+            self.sink(
+                "/journal/random",
+                key[0],
+                random_entry(key[0], key[1], self._reaction_json, key[3], string(name), value),
+            )
         return value
 
     def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> Any:
-        plain, data = roundtrip(value)
+        plain, _data = roundtrip(value)
         if self.sink is not None:
-            self.sink("/journal/physical", tag.time, encode({
-                "action": action.fqn, "kind": "physical", "microstep": tag.microstep,
-                "time": tag.time, "value": plain,
-            }))
+            self.sink(
+                "/journal/physical",
+                tag.time,
+                encode(
+                    {
+                        "action": action.fqn,
+                        "kind": "physical",
+                        "microstep": tag.microstep,
+                        "time": tag.time,
+                        "value": plain,
+                    }
+                ),
+            )
         return plain
 
     def finish(self) -> None:

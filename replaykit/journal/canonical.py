@@ -48,8 +48,11 @@ def to_plain(value: Any) -> Any:
     if isinstance(value, enum.Enum):
         return value.name
     if isinstance(value, bool | int | str):  # subclasses of the scalars
-        return bool(value) if isinstance(value, bool) else (
-            int(value) if isinstance(value, int) else str(value))
+        return (
+            bool(value)
+            if isinstance(value, bool)
+            else (int(value) if isinstance(value, int) else str(value))
+        )
     if isinstance(value, float):
         return to_plain(float(value))
     if isinstance(value, list | tuple):

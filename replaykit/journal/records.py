@@ -9,10 +9,16 @@ from .canonical import GENESIS, chain, encode
 
 def port_record(time: int, microstep: int, seq: int, reaction: str, port: str, value: Any) -> bytes:
     """Canonical bytes of one port record: the exact message data a trace stores."""
-    return encode({
-        "time": time, "microstep": microstep, "seq": seq, "reaction": reaction, "port": port,
-        "value": value,
-    })
+    return encode(
+        {
+            "time": time,
+            "microstep": microstep,
+            "seq": seq,
+            "reaction": reaction,
+            "port": port,
+            "value": value,
+        }
+    )
 
 
 class Digester:
@@ -42,8 +48,10 @@ class Digester:
 # canonical encoding of the entry's dict (a test checks), at a fraction of the cost, since a
 # call's request and reply are encoded once, for their digest, and reused here.
 
-def clock_entry(time: int, microstep: int, reaction: str, index: int, reason: str,
-                value: int) -> bytes:
+
+def clock_entry(
+    time: int, microstep: int, reaction: str, index: int, reason: str, value: int
+) -> bytes:
     """Canonical bytes of a ClockEntry (``reaction`` and ``reason`` as JSON literals)."""
     return (
         f'{{"index":{index},"kind":"clock","lag_ns":{value - time},"microstep":{microstep},'
@@ -51,20 +59,34 @@ def clock_entry(time: int, microstep: int, reaction: str, index: int, reason: st
     ).encode()
 
 
-def call_entry(time: int, microstep: int, reaction: str, index: int, name: str,
-               request_digest: str, request: bytes, reply: bytes, duration: int,
-               source: str) -> bytes:
+def call_entry(
+    time: int,
+    microstep: int,
+    reaction: str,
+    index: int,
+    name: str,
+    request_digest: str,
+    request: bytes,
+    reply: bytes,
+    duration: int,
+    source: str,
+) -> bytes:
     """Canonical bytes of a CallEntry (strings as JSON literals, request/reply encoded)."""
-    return b"".join((
-        f'{{"duration_ns":{duration},"index":{index},"kind":"call","microstep":{microstep},'
-        f'"name":{name},"reaction":{reaction},"reply":'.encode(), reply, b',"request":',
-        request, f',"request_digest":"{request_digest}","source":{source},"time":{time}}}'
-        .encode(),
-    ))
+    return b"".join(
+        (
+            f'{{"duration_ns":{duration},"index":{index},"kind":"call","microstep":{microstep},'
+            f'"name":{name},"reaction":{reaction},"reply":'.encode(),
+            reply,
+            b',"request":',
+            request,
+            f',"request_digest":"{request_digest}","source":{source},"time":{time}}}'.encode(),
+        )
+    )
 
 
-def random_entry(time: int, microstep: int, reaction: str, index: int, name: str,
-                 value: float) -> bytes:
+def random_entry(
+    time: int, microstep: int, reaction: str, index: int, name: str, value: float
+) -> bytes:
     """Canonical bytes of a RandomEntry."""
     return (
         f'{{"index":{index},"kind":"random","microstep":{microstep},"name":{name},'

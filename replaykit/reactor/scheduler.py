@@ -32,6 +32,7 @@ from .port import Port
 from .reaction import Reaction
 from .reactor import Reactor
 from .tag import Tag, format_time
+from .timer import TimerGroup, start_events
 from .trigger import Trigger
 
 _new_tag = tuple.__new__
@@ -160,7 +161,7 @@ class Environment:
         for s in self._assembly.startups:
             if _active(s):
                 self._push(start, s, None)
-        for t in self._assembly.timers:
+        for t in start_events(self._assembly.timers):
             if _active(t):
                 self._push(Tag(t.offset, 0), t, None)
         if obs is not None:
@@ -325,7 +326,7 @@ class Environment:
 
     # ----------------------------------------------------- events and ports
 
-    def _push(self, tag: Tag, trigger: Trigger, value: Any) -> list[Any]:
+    def _push(self, tag: Tag, trigger: Trigger | TimerGroup, value: Any) -> list[Any]:
         event = [tag[0], tag[1], next(self._seq), trigger, value]
         heappush(self._events, event)
         return event
@@ -474,7 +475,7 @@ class Environment:
         return f"<Environment {self.main.fqn} {state} at {self.tag}>"
 
 
-def _active(element: Trigger) -> bool:
+def _active(element: Trigger | TimerGroup) -> bool:
     for mode in element._modes:
         if not mode._active:
             return False

@@ -47,8 +47,14 @@ class Edit:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data, for the manifest."""
-        return {"name": self.name, "index": self.index, "latency_ns": self.latency_ns,
-                "scale": self.scale, "reply": self.reply, "label": self.label}
+        return {
+            "name": self.name,
+            "index": self.index,
+            "latency_ns": self.latency_ns,
+            "scale": self.scale,
+            "reply": self.reply,
+            "label": self.label,
+        }
 
 
 @dataclass
@@ -62,8 +68,13 @@ class Filled:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data, for the manifest."""
-        return {"tag": [self.key[0], self.key[1]], "reaction": self.key[2], "name": self.name,
-                "call_index": self.index, "reason": self.reason}
+        return {
+            "tag": [self.key[0], self.key[1]],
+            "reaction": self.key[2],
+            "name": self.name,
+            "call_index": self.index,
+            "reason": self.reason,
+        }
 
 
 @dataclass
@@ -140,7 +151,11 @@ class CounterfactualSource(LiveSource):
         return super().random(key, name)
 
     def call(
-        self, key: Key, name: str, request: Any, request_digest: str,
+        self,
+        key: Key,
+        name: str,
+        request: Any,
+        request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
         calls = self.calls.setdefault(name, _Calls())
@@ -148,11 +163,13 @@ class CounterfactualSource(LiveSource):
         calls.asked += 1
         rec = calls.recorded[k] if k < len(calls.recorded) else None
         origin = "replay"
-        if rec is not None and (self.match == "position"
-                                or rec["request_digest"] == request_digest):
+        if rec is not None and (
+            self.match == "position" or rec["request_digest"] == request_digest
+        ):
             reply, duration = rec["reply"], int(rec["duration_ns"])
             if (rec["time"], rec["microstep"], rec["reaction"], rec["index"]) != key or (
-                    rec["request_digest"] != request_digest):
+                rec["request_digest"] != request_digest
+            ):
                 self._leave_step(key)
         else:
             if self.fill is None:
@@ -161,8 +178,12 @@ class CounterfactualSource(LiveSource):
 
                 raise JournalDivergence(
                     f"call {name} #{k} needs an answer the trace does not have and no model "
-                    "is declared", Tag(key[0], key[1]), key[2], "a recorded answer",
-                    "a new question")
+                    "is declared",
+                    Tag(key[0], key[1]),
+                    key[2],
+                    "a recorded answer",
+                    "a new question",
+                )
             recorded = int(rec["duration_ns"]) if rec is not None else None
             reply, duration = self.fill(name, request, recorded)
             reason = "new request" if rec is not None else "more calls than recorded"

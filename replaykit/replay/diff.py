@@ -36,12 +36,15 @@ class DiffReport:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "a": self.a, "b": self.b, "same_outputs": self.same_outputs,
+            "a": self.a,
+            "b": self.b,
+            "same_outputs": self.same_outputs,
             "first_input_divergence": list(self.first_input) if self.first_input else None,
             "first_input_detail": self.first_input_detail,
             "first_output_divergence": list(self.first_output) if self.first_output else None,
             "first_output_detail": self.first_output_detail,
-            "tags": [self.tags_a, self.tags_b], "differing_tags": self.differing_tags,
+            "tags": [self.tags_a, self.tags_b],
+            "differing_tags": self.differing_tags,
             "neighbourhood": self.neighbourhood,
         }
 
@@ -110,9 +113,13 @@ def _detail_inputs(a: list[bytes] | None, b: list[bytes] | None) -> str:
             other_request = dx.pop("request_digest", None) != dy.pop("request_digest", None)
             keys = [k for k in sorted(set(dx) | set(dy)) if dx.get(k) != dy.get(k)]
             who = dx.get("reaction") or dx.get("action", "")
-            return f"{dx.get('kind')} {dx.get('name') or dx.get('reason', '')} of {who}: " + \
-                ", ".join([f"{k} {_short(dx.get(k))} vs {_short(dy.get(k))}" for k in keys]
-                          + (["a different request"] if other_request else []))
+            return (
+                f"{dx.get('kind')} {dx.get('name') or dx.get('reason', '')} of {who}: "
+                + ", ".join(
+                    [f"{k} {_short(dx.get(k))} vs {_short(dy.get(k))}" for k in keys]
+                    + (["a different request"] if other_request else [])
+                )
+            )
     return f"{len(a)} vs {len(b)} entries"
 
 
@@ -131,19 +138,27 @@ def diff(a: Trace, b: Trace, context: int = 2) -> DiffReport:
     if first_out is not None:
         tags = sorted(set(oa) | set(ob))
         i = tags.index(first_out)
-        for tag in tags[max(0, i - context): i + context + 1]:
-            hood.append({
-                "tag": list(tag), "a": oa.get(tag), "b": ob.get(tag),
-                "same": oa.get(tag) == ob.get(tag),
-            })
+        for tag in tags[max(0, i - context) : i + context + 1]:
+            hood.append(
+                {
+                    "tag": list(tag),
+                    "a": oa.get(tag),
+                    "b": ob.get(tag),
+                    "same": oa.get(tag) == ob.get(tag),
+                }
+            )
     return DiffReport(
-        a=a.path, b=b.path, same_outputs=first_out is None,
+        a=a.path,
+        b=b.path,
+        same_outputs=first_out is None,
         first_input=first_in,
         first_input_detail=_detail_inputs(ia.get(first_in), ib.get(first_in)) if first_in else "",
         first_output=first_out,
         first_output_detail=(
             _detail_outputs(oa.get(first_out), ob.get(first_out)) if first_out else ""
         ),
-        tags_a=len(a.digests), tags_b=len(b.digests), differing_tags=count,
+        tags_a=len(a.digests),
+        tags_b=len(b.digests),
+        differing_tags=count,
         neighbourhood=hood,
     )

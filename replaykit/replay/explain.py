@@ -51,10 +51,15 @@ class Call:
     def to_json(self) -> dict[str, Any]:
         """Plain data."""
         return {
-            "tag": list(self.tag), "reaction": self.reaction, "name": self.name,
-            "latency_ns": self.latency_ns, "start_lag_ns": self.start_lag_ns,
-            "check_lag_ns": self.check_lag_ns, "deadline_ns": self.deadline_ns,
-            "slack_ns": self.slack_ns, "origin": list(self.origin) if self.origin else None,
+            "tag": list(self.tag),
+            "reaction": self.reaction,
+            "name": self.name,
+            "latency_ns": self.latency_ns,
+            "start_lag_ns": self.start_lag_ns,
+            "check_lag_ns": self.check_lag_ns,
+            "deadline_ns": self.deadline_ns,
+            "slack_ns": self.slack_ns,
+            "origin": list(self.origin) if self.origin else None,
         }
 
 
@@ -79,15 +84,20 @@ class Miss:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "tag": list(self.tag), "reaction": self.reaction, "deadline_ns": self.deadline_ns,
-            "lag_ns": self.lag_ns, "late_by_ns": self.lag_ns - self.deadline_ns,
-            "where": self.where, "cause": self.cause,
+            "tag": list(self.tag),
+            "reaction": self.reaction,
+            "deadline_ns": self.deadline_ns,
+            "lag_ns": self.lag_ns,
+            "late_by_ns": self.lag_ns - self.deadline_ns,
+            "where": self.where,
+            "cause": self.cause,
             "call": self.call.to_json() if self.call else None,
             "origin": self.origin.to_json() if self.origin else None,
             "cascade": [list(t) for t in self.cascade],
             "handler_outputs": [[p, v] for p, v in self.handler_outputs],
             "body_outputs": [[p, v] for p, v in self.body_outputs],
-            "modes": self.modes, "state": self.state,
+            "modes": self.modes,
+            "state": self.state,
         }
 
 
@@ -129,7 +139,8 @@ class Explanation:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "path": self.path, "summary": self.summary(),
+            "path": self.path,
+            "summary": self.summary(),
             "misses": [m.to_json() for m in self.misses],
             "calls": [c.to_json() for c in self.calls],
         }
@@ -138,10 +149,19 @@ class Explanation:
 def _percentiles(values: list[int]) -> dict[str, int] | None:
     if not values:
         return None
+
     def q(p: float) -> int:
         return values[min(len(values) - 1, max(0, round(p * (len(values) - 1))))]
-    return {"min": values[0], "p50": q(0.5), "p90": q(0.9), "p95": q(0.95), "p99": q(0.99),
-            "max": values[-1], "mean": round(statistics.fmean(values))}
+
+    return {
+        "min": values[0],
+        "p50": q(0.5),
+        "p90": q(0.9),
+        "p95": q(0.95),
+        "p99": q(0.99),
+        "max": values[-1],
+        "mean": round(statistics.fmean(values)),
+    }
 
 
 class _Watcher(Observer):
@@ -179,11 +199,13 @@ class _Watcher(Observer):
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         self.segment.setdefault((tag.time, tag.microstep), []).append(
-            (reaction.fqn, self.kind, port.fqn, value))
+            (reaction.fqn, self.kind, port.fqn, value)
+        )
         self.state[port.fqn] = value
 
-    def mode_changed(self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode,
-                     history: bool) -> None:
+    def mode_changed(
+        self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
+    ) -> None:
         self.modes[reactor.fqn] = new.name
 
 
@@ -212,12 +234,18 @@ def explain(trace: Trace) -> Explanation:
         end = check if check is not None else (start or 0) + sum(c.duration_ns for c in made)
         by_reaction.setdefault(reaction, []).append((tag, end))
         for c in made:
-            calls.append(Call(
-                tag=tag, reaction=reaction, name=c.name, latency_ns=c.duration_ns,
-                start_lag_ns=None if start is None else start - tag[0],
-                check_lag_ns=None if check is None else check - tag[0],
-                deadline_ns=deadlines[reaction], reply=c.reply,
-            ))
+            calls.append(
+                Call(
+                    tag=tag,
+                    reaction=reaction,
+                    name=c.name,
+                    latency_ns=c.duration_ns,
+                    start_lag_ns=None if start is None else start - tag[0],
+                    check_lag_ns=None if check is None else check - tag[0],
+                    deadline_ns=deadlines[reaction],
+                    reply=c.reply,
+                )
+            )
     # Cascades: an execution started late because the previous one ended after this one's
     # logical time; its origin is the first overrunning call of the chain.
     origin_of: dict[tuple[TagKey, str], TagKey] = {}
@@ -227,9 +255,9 @@ def explain(trace: Trace) -> Explanation:
         prev_tag: TagKey | None = None
         for tag, end in runs:
             if prev_end is not None and prev_tag is not None and prev_end > tag[0]:
-                origin = origin_of.get((prev_tag, reaction), prev_tag)
-                origin_of[(tag, reaction)] = origin
-                cascades.setdefault(origin, []).append(tag)
+                root = origin_of.get((prev_tag, reaction), prev_tag)
+                origin_of[(tag, reaction)] = root
+                cascades.setdefault(root, []).append(tag)
             prev_end, prev_tag = end, tag
     call_index = {(c.tag, c.reaction): c for c in calls}
     for c in calls:
@@ -247,18 +275,32 @@ def explain(trace: Trace) -> Explanation:
         if d.where == "check" and call is not None:
             cause = f"call {call.name} took {format_time(call.latency_ns)}"
             if late_start and origin is not None:
-                cause += (f" after starting {format_time(call.start_lag_ns or 0)} late "
-                          f"(cascade from the call at {Tag(*origin.tag)})")
+                cause += (
+                    f" after starting {format_time(call.start_lag_ns or 0)} late "
+                    f"(cascade from the call at {Tag(*origin.tag)})"
+                )
         elif origin is not None:
-            cause = (f"started {format_time(d.lag_ns)} late: cascade from the call at "
-                     f"{Tag(*origin.tag)} ({format_time(origin.latency_ns)})")
+            cause = (
+                f"started {format_time(d.lag_ns)} late: cascade from the call at "
+                f"{Tag(*origin.tag)} ({format_time(origin.latency_ns)})"
+            )
         else:
             cause = f"started {format_time(d.lag_ns)} late"
-        misses.append(Miss(
-            tag=tag, reaction=d.reaction, deadline_ns=d.deadline_ns, lag_ns=d.lag_ns,
-            where=d.where, cause=cause, call=call, origin=origin,
-            cascade=cascades.get(origin.tag, []) if origin else cascades.get(tag, []),
-            handler_outputs=handler, body_outputs=body,
-            modes=watcher.modes_at.get(tag, {}), state=watcher.state_at.get(tag, {}),
-        ))
+        misses.append(
+            Miss(
+                tag=tag,
+                reaction=d.reaction,
+                deadline_ns=d.deadline_ns,
+                lag_ns=d.lag_ns,
+                where=d.where,
+                cause=cause,
+                call=call,
+                origin=origin,
+                cascade=cascades.get(origin.tag, []) if origin else cascades.get(tag, []),
+                handler_outputs=handler,
+                body_outputs=body,
+                modes=watcher.modes_at.get(tag, {}),
+                state=watcher.state_at.get(tag, {}),
+            )
+        )
     return Explanation(trace.path, misses, calls, deadlines, cascades)

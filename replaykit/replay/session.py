@@ -21,6 +21,7 @@ from ..reactor import Environment, Observer, Observers, RealClock, SimulatedCloc
 from ..trace.format import FORMAT_VERSION
 from ..trace.reader import Trace
 from ..trace.recorder import Recorder
+from .guard import guarded
 
 
 def versions() -> dict[str, str]:
@@ -92,6 +93,7 @@ def record(
     backend: Mapping[str, Any] | None = None,
     observer: Observer | None = None,
     seed: int | None = None,
+    guard: bool = False,
     **manifest_extra: Any,
 ) -> RunResult:
     """Run ``program_id`` with ``config`` and record it to ``path``.
@@ -99,23 +101,35 @@ def record(
     ``live`` is handed to the program's builder (its backend). ``source`` answers the
     boundary (default: live). ``simulated`` picks the simulated clock (virtual time, the
     CLI's ``--fast``) over the real one (waits for physical time, LF's default).
+    ``guard`` runs the reactions under the determinism guard (``replay run --guard``).
     """
     spec = programs.get(program_id)
     built = spec.build(config, live)
     manifest = make_manifest(
-        program_id, config, backend=backend, simulated=simulated, fast=False,
-        timeout=built.timeout, keepalive=built.keepalive, **manifest_extra,
+        program_id,
+        config,
+        backend=backend,
+        simulated=simulated,
+        fast=False,
+        timeout=built.timeout,
+        keepalive=built.keepalive,
+        **manifest_extra,
     )
     recorder = Recorder(path, manifest, log_ports=spec.log_ports)
     boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
     obs: Observer = recorder if observer is None else Observers(recorder, observer)
     clock = SimulatedClock() if simulated else RealClock()
     env = Environment(
-        built.main, timeout=built.timeout, keepalive=built.keepalive, clock=clock,
-        boundary=boundary, observer=obs,
+        built.main,
+        timeout=built.timeout,
+        keepalive=built.keepalive,
+        clock=clock,
+        boundary=boundary,
+        observer=obs,
     )
     try:
-        env.run()
+        with guarded(env, guard, spec.modules):
+            env.run()
     finally:
         summary = recorder.finish()
     assert summary is not None
@@ -129,15 +143,26 @@ def replay(
     source: Source | None = None,
     config: Mapping[str, Any] | None = None,
     until: Tag | None = None,
+    guard: bool = True,
 ) -> Environment:
-    """Re-run the program of ``trace`` from its journal (or from ``source``)."""
+    """Re-run the program of ``trace`` from its journal (or from ``source``).
+
+    With ``guard`` (the default) a reaction that reads the world outside the journal
+    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak`.
+    """
     m = trace.manifest
     spec = programs.get(m.program.id)
     built = spec.build(config if config is not None else m.config, None)
     boundary = JournalBoundary(source or ReplaySource(trace.entries))
     env = Environment(
-        built.main, timeout=m.timeout_ns, keepalive=m.keepalive, fast=False,
-        clock=SimulatedClock(), boundary=boundary, observer=observer,
+        built.main,
+        timeout=m.timeout_ns,
+        keepalive=m.keepalive,
+        fast=False,
+        clock=SimulatedClock(),
+        boundary=boundary,
+        observer=observer,
     )
-    env.run(until=trace.end_tag if until is None else until)
+    with guarded(env, guard, spec.modules):
+        env.run(until=trace.end_tag if until is None else until)
     return env

@@ -33,11 +33,15 @@ class TagView:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "tag": list(self.tag), "inputs": self.inputs,
-            "reactions": [{"reaction": r, "ran": k, "outputs": [[p, v] for p, v in out]}
-                          for r, k, out in self.steps],
+            "tag": list(self.tag),
+            "inputs": self.inputs,
+            "reactions": [
+                {"reaction": r, "ran": k, "outputs": [[p, v] for p, v in out]}
+                for r, k, out in self.steps
+            ],
             "mode_changes": [{"reactor": r, "from": a, "to": b} for r, a, b in self.modes],
-            "deadline_misses": self.misses, "modes": self.active_modes,
+            "deadline_misses": self.misses,
+            "modes": self.active_modes,
         }
 
 
@@ -79,11 +83,18 @@ class _Timeline(Observer):
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
         v = self._view(tag)
         if v is not None:
-            v.misses.append({"reaction": reaction.fqn, "lag_ns": lag, "where": where,
-                             "deadline_ns": reaction.deadline})
+            v.misses.append(
+                {
+                    "reaction": reaction.fqn,
+                    "lag_ns": lag,
+                    "where": where,
+                    "deadline_ns": reaction.deadline,
+                }
+            )
 
-    def mode_changed(self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode,
-                     history: bool) -> None:
+    def mode_changed(
+        self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
+    ) -> None:
         v = self._view(tag)
         if v is not None:
             v.modes.append((reactor.fqn, old.name if old else None, new.name))
@@ -91,7 +102,7 @@ class _Timeline(Observer):
 
 
 def timeline(trace: Trace, around: int, window: int = 3) -> list[TagView]:
-    """The tags from ``window`` tags before the first tag at or after ``around`` to as many after."""
+    """``window`` tags on either side of the first tag at or after ``around``."""
     tags = [(d.time, d.microstep) for d in trace.digests]
     if not tags:
         return []

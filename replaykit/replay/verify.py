@@ -18,6 +18,7 @@ from ..journal.boundary import JournalDivergence
 from ..journal.records import Digester, port_record
 from ..reactor import Observer, Port, Reaction, Tag
 from ..trace.reader import Trace, read_trace
+from .guard import DeterminismLeak
 from .session import replay
 
 
@@ -43,10 +44,15 @@ class Divergence:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "kind": self.kind, "tag": list(self.tag) if self.tag else None,
-            "message": self.message, "reaction": self.reaction, "port": self.port,
-            "expected": self.expected, "actual": self.actual,
-            "expected_records": self.expected_records, "actual_records": self.actual_records,
+            "kind": self.kind,
+            "tag": list(self.tag) if self.tag else None,
+            "message": self.message,
+            "reaction": self.reaction,
+            "port": self.port,
+            "expected": self.expected,
+            "actual": self.actual,
+            "expected_records": self.expected_records,
+            "actual_records": self.actual_records,
             "inputs": self.inputs,
         }
 
@@ -68,9 +74,13 @@ class VerifyReport:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "path": self.path, "identical": self.identical, "tags": self.tags,
-            "outputs": self.outputs, "final_digest": self.final_digest,
-            "expected_digest": self.expected_digest, "source_changed": self.source_changed,
+            "path": self.path,
+            "identical": self.identical,
+            "tags": self.tags,
+            "outputs": self.outputs,
+            "final_digest": self.final_digest,
+            "expected_digest": self.expected_digest,
+            "source_changed": self.source_changed,
             "recovered_prefix": self.truncated,
             "divergence": self.divergence.to_json() if self.divergence else None,
         }
@@ -99,9 +109,11 @@ class _Comparer(Observer):
         if self.seq >= len(expected) or expected[self.seq].data != data:
             exp = expected[self.seq].record if self.seq < len(expected) else None
             self.divergence = Divergence(
-                kind="output", tag=(tag.time, tag.microstep),
+                kind="output",
+                tag=(tag.time, tag.microstep),
                 message=_output_message(exp, reaction.fqn, port.fqn, value),
-                reaction=reaction.fqn, port=port.fqn,
+                reaction=reaction.fqn,
+                port=port.fqn,
                 expected=None if exp is None else exp.value,
                 actual=json.loads(data)["value"],
                 expected_records=[json.loads(p.data) for p in expected],
@@ -117,9 +129,12 @@ class _Comparer(Observer):
         if self.seq != len(expected):
             missing = expected[self.seq].record
             self.divergence = Divergence(
-                kind="output", tag=(tag.time, tag.microstep),
+                kind="output",
+                tag=(tag.time, tag.microstep),
                 message=f"replay did not write {missing.port} (recorded by {missing.reaction})",
-                reaction=missing.reaction, port=missing.port, expected=missing.value,
+                reaction=missing.reaction,
+                port=missing.port,
+                expected=missing.value,
                 actual="<not written>",
                 expected_records=[json.loads(p.data) for p in expected],
                 actual_records=[json.loads(r) for r in self.digester.records],
@@ -129,7 +144,8 @@ class _Comparer(Observer):
         self.seq = 0
         if self.tag_index >= len(self.digests):
             self.divergence = Divergence(
-                kind="length", tag=(tag.time, tag.microstep),
+                kind="length",
+                tag=(tag.time, tag.microstep),
                 message=f"replay continues past the trace's last tag to {tag}",
             )
             raise _Stop
@@ -137,17 +153,20 @@ class _Comparer(Observer):
         self.tag_index += 1
         if (d.time, d.microstep) != (tag.time, tag.microstep):
             self.divergence = Divergence(
-                kind="length", tag=(tag.time, tag.microstep),
+                kind="length",
+                tag=(tag.time, tag.microstep),
                 message=f"replay processed tag {tag} where the trace has "
-                        f"{Tag(d.time, d.microstep)}",
+                f"{Tag(d.time, d.microstep)}",
             )
             raise _Stop
         if d.digest != digest:
             self.divergence = Divergence(
-                kind="digest", tag=(tag.time, tag.microstep),
+                kind="digest",
+                tag=(tag.time, tag.microstep),
                 message=f"digest differs at tag {tag} though every record matched "
-                        "(the trace's digest chain was altered)",
-                expected=d.digest, actual=digest,
+                "(the trace's digest chain was altered)",
+                expected=d.digest,
+                actual=digest,
             )
             raise _Stop
 
@@ -160,8 +179,15 @@ def _output_message(expected: Any, reaction: str, port: str, value: Any) -> str:
     return f"{port} differs"
 
 
-def verify(path: str, *, strict: bool = False, trace: Trace | None = None) -> VerifyReport:
-    """Verify one trace; raise :class:`TraceError` if it cannot be used."""
+def verify(
+    path: str, *, strict: bool = False, trace: Trace | None = None, guard: bool = True
+) -> VerifyReport:
+    """Verify one trace; raise :class:`TraceError` if it cannot be used.
+
+    With ``guard`` (the default) the replay runs under the determinism guard: a reaction
+    that reads the clock, randomness, the environment or the network outside the journal
+    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak` (exit code 1).
+    """
     trace = trace if trace is not None else read_trace(path)
     spec = programs.get(trace.manifest.program.id)
     source_changed = spec.source_digest() != trace.manifest.program.source_digest
@@ -171,13 +197,19 @@ def verify(path: str, *, strict: bool = False, trace: Trace | None = None) -> Ve
         )
     comparer = _Comparer(trace)
     try:
-        replay(trace, observer=comparer)
+        replay(trace, observer=comparer, guard=guard)
     except _Stop:
         pass
+    except DeterminismLeak:
+        raise
     except JournalDivergence as e:
         comparer.divergence = Divergence(
-            kind="journal", tag=(e.tag.time, e.tag.microstep) if e.tag else None,
-            message=str(e), reaction=e.reaction, expected=e.expected, actual=e.actual,
+            kind="journal",
+            tag=(e.tag.time, e.tag.microstep) if e.tag else None,
+            message=str(e),
+            reaction=e.reaction,
+            expected=e.expected,
+            actual=e.actual,
         )
     except ReplayKitError as e:
         # Anything else the replayed program raised is a divergence from a run that did not.
@@ -185,14 +217,13 @@ def verify(path: str, *, strict: bool = False, trace: Trace | None = None) -> Ve
     if comparer.divergence is None and comparer.tag_index != len(trace.digests):
         nxt = trace.digests[comparer.tag_index]
         comparer.divergence = Divergence(
-            kind="length", tag=(nxt.time, nxt.microstep),
+            kind="length",
+            tag=(nxt.time, nxt.microstep),
             message=f"replay ended before the trace's tag {Tag(nxt.time, nxt.microstep)}",
         )
     div = comparer.divergence
     if div is not None and div.tag is not None:
-        div.inputs = [
-            e.model_dump() for e in trace.entries if (e.time, e.microstep) == div.tag
-        ]
+        div.inputs = [e.model_dump() for e in trace.entries if (e.time, e.microstep) == div.tag]
     expected_digest = trace.final_digest
     return VerifyReport(
         path=path,

@@ -52,12 +52,18 @@ class Counterfactual:
         """Write this run as a trace whose manifest names the edits and filled answers."""
         m = trace.manifest
         manifest = make_manifest(
-            m.program.id, self.config, backend=m.backend, simulated=True, fast=False,
-            timeout=m.timeout_ns, keepalive=m.keepalive, command=command,
-            edits=[{"match": self.source.match}] + [{"edit": label} for label in self.labels]
+            m.program.id,
+            self.config,
+            backend=m.backend,
+            simulated=True,
+            fast=False,
+            timeout=m.timeout_ns,
+            keepalive=m.keepalive,
+            command=command,
+            edits=[{"match": self.source.match}]
+            + [{"edit": label} for label in self.labels]
             + [e.to_json() for e in self.edits]
-            + [{"filled": f.to_json(), "model": self.source.fill_name}
-               for f in self.source.filled],
+            + [{"filled": f.to_json(), "model": self.source.fill_name} for f in self.source.filled],
             origin={"trace": os.path.basename(trace.path), "final_digest": trace.final_digest},
         )
         self.recorder.save(path, manifest)
@@ -80,10 +86,14 @@ class WhatIf:
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "trace": self.path, "edits": self.labels, "fill_model": self.fill_model,
+            "trace": self.path,
+            "edits": self.labels,
+            "fill_model": self.fill_model,
             "filled": [f.to_json() for f in self.filled],
             "first_input_change": list(self.first_change) if self.first_change else None,
-            "diff": self.diff.to_json(), "before": self.before, "after": self.after,
+            "diff": self.diff.to_json(),
+            "before": self.before,
+            "after": self.after,
             "outcome_changes": self.changes,
         }
 
@@ -93,8 +103,9 @@ def _calls_of(trace: Trace, name: str) -> list[Any]:
     return sorted(calls, key=lambda e: (e.time, e.microstep, e.reaction, e.index))
 
 
-def parse_edit(text: str, trace: Trace, spec: ProgramSpec,
-               config: dict[str, Any]) -> tuple[list[Edit], dict[str, Any]]:
+def parse_edit(
+    text: str, trace: Trace, spec: ProgramSpec, config: dict[str, Any]
+) -> tuple[list[Edit], dict[str, Any]]:
     """One ``--set`` edit: the call edits it makes and the (possibly changed) config."""
     if "=" not in text:
         raise EditError(f"edit {text!r}: expected KEY=VALUE (see `replay whatif --help`)")
@@ -113,12 +124,16 @@ def parse_edit(text: str, trace: Trace, spec: ProgramSpec,
             model = latency_model(name)
             rng = random.Random(int(seed) if seed else 0)
             n = 4 * max(1, len(_calls_of(trace, spec.primary_call)))
-            return [Edit(spec.primary_call, k, latency_ns=model.sample_ns(rng), label=text)
-                    for k in range(n)], config
+            return [
+                Edit(spec.primary_call, k, latency_ns=model.sample_ns(rng), label=text)
+                for k in range(n)
+            ], config
         field_name, _, at = key.partition("@")
         if not at:
-            raise EditError(f"edit {text!r}: unknown key {key!r} (deadline, latency-scale, "
-                            "latency-model, [CALL.]latency@T, [CALL.]reply@T, driver@T)")
+            raise EditError(
+                f"edit {text!r}: unknown key {key!r} (deadline, latency-scale, "
+                "latency-model, [CALL.]latency@T, [CALL.]reply@T, driver@T)"
+            )
         call, _, what = field_name.rpartition(".")
         if field_name == "driver":
             call, what = "driver", "reply"
@@ -127,10 +142,15 @@ def parse_edit(text: str, trace: Trace, spec: ProgramSpec,
         recorded = _calls_of(trace, call)
         index = next((k for k, e in enumerate(recorded) if e.time == t), None)
         if index is None:
-            near = ", ".join(Tag(e.time, e.microstep).__str__() for e in recorded
-                             if abs(e.time - t) <= 500_000_000)
-            raise EditError(f"edit {text!r}: no {call} call at {at} in the trace"
-                            + (f" (nearby: {near})" if near else ""))
+            near = ", ".join(
+                Tag(e.time, e.microstep).__str__()
+                for e in recorded
+                if abs(e.time - t) <= 500_000_000
+            )
+            raise EditError(
+                f"edit {text!r}: no {call} call at {at} in the trace"
+                + (f" (nearby: {near})" if near else "")
+            )
         if what == "latency":
             return [Edit(call, index, latency_ns=parse_time(value), label=text)], config
         if what == "reply":
@@ -143,25 +163,39 @@ def parse_edit(text: str, trace: Trace, spec: ProgramSpec,
         raise EditError(f"edit {text!r}: {e}") from None
 
 
-def run_counterfactual(trace: Trace, edits: list[Edit], config: Mapping[str, Any],
-                       labels: list[str], match: str = "request") -> Counterfactual:
+def run_counterfactual(
+    trace: Trace,
+    edits: list[Edit],
+    config: Mapping[str, Any],
+    labels: list[str],
+    match: str = "request",
+) -> Counterfactual:
     """Re-execute ``trace`` with ``edits`` and ``config``, in memory."""
     m = trace.manifest
     spec = programs.get(m.program.id)
     fill = spec.fill(config) if spec.fill is not None else None
-    source = CounterfactualSource(trace.entries, edits, fill,
-                                  fill_name=spec.fill_name,
-                                  match=match)
+    source = CounterfactualSource(trace.entries, edits, fill, fill_name=spec.fill_name, match=match)
     recorder = MemoryRecorder(spec.log_ports)
     outcome = spec.outcome() if spec.outcome is not None else None
     built = spec.build(config, None)
     observer = Observers(recorder, outcome) if outcome is not None else recorder
-    env = Environment(built.main, timeout=built.timeout, keepalive=m.keepalive,
-                      clock=SimulatedClock(), boundary=JournalBoundary(source, recorder.entry),
-                      observer=observer)
+    env = Environment(
+        built.main,
+        timeout=built.timeout,
+        keepalive=m.keepalive,
+        clock=SimulatedClock(),
+        boundary=JournalBoundary(source, recorder.entry),
+        observer=observer,
+    )
     env.run()
-    return Counterfactual(recorder, outcome.summary() if outcome is not None else {}, source,
-                          dict(config), edits, labels)
+    return Counterfactual(
+        recorder,
+        outcome.summary() if outcome is not None else {},
+        source,
+        dict(config),
+        edits,
+        labels,
+    )
 
 
 def original_outcome(trace: Trace) -> dict[str, Any]:
@@ -175,8 +209,9 @@ def original_outcome(trace: Trace) -> dict[str, Any]:
     return result
 
 
-def whatif(trace: Trace, texts: list[str], out: str, command: str = "",
-           match: str = "request") -> WhatIf:
+def whatif(
+    trace: Trace, texts: list[str], out: str, command: str = "", match: str = "request"
+) -> WhatIf:
     """Apply the edits, run, save the new trace to ``out`` and compare it with ``trace``."""
     spec = programs.get(trace.manifest.program.id)
     config = dict(trace.manifest.config)
@@ -189,13 +224,21 @@ def whatif(trace: Trace, texts: list[str], out: str, command: str = "",
     new = read_trace(out)
     before = original_outcome(trace)
     changes = {k: [before.get(k), v] for k, v in cf.outcome.items() if before.get(k) != v}
-    return WhatIf(out, texts, cf.source.filled, cf.source.fill_name,
-                  (cf.source.first_change[0], cf.source.first_change[1])
-                  if cf.source.first_change else None,
-                  diff(trace, new), before, cf.outcome, changes)
+    return WhatIf(
+        out,
+        texts,
+        cf.source.filled,
+        cf.source.fill_name,
+        (cf.source.first_change[0], cf.source.first_change[1]) if cf.source.first_change else None,
+        diff(trace, new),
+        before,
+        cf.outcome,
+        changes,
+    )
 
 
 # ------------------------------------------------------------------------- sweep
+
 
 @dataclass
 class SweepPoint:
@@ -223,16 +266,25 @@ class Sweep:
         return {
             "parameter": self.parameter,
             "critical": list(self.critical) if self.critical else None,
-            "verdict_below": self.below, "verdict_above": self.above,
+            "verdict_below": self.below,
+            "verdict_above": self.above,
             "first_divergence": list(self.first_divergence) if self.first_divergence else None,
             "points": [{"value": p.value, "verdict": p.verdict} for p in self.points],
             "saved": self.saved,
         }
 
 
-def sweep(trace: Trace, parameter: str, lo: float, hi: float, *, tolerance: float,
-          save_dir: str | None = None, progress: Callable[[int], None] | None = None,
-          match: str = "position") -> Sweep:
+def sweep(
+    trace: Trace,
+    parameter: str,
+    lo: float,
+    hi: float,
+    *,
+    tolerance: float,
+    save_dir: str | None = None,
+    progress: Callable[[int], None] | None = None,
+    match: str = "position",
+) -> Sweep:
     """Bisect ``parameter`` (``latency-scale`` or ``deadline`` in ns) over [lo, hi]."""
     spec = programs.get(trace.manifest.program.id)
     if spec.verdict is None:
@@ -243,13 +295,19 @@ def sweep(trace: Trace, parameter: str, lo: float, hi: float, *, tolerance: floa
 
     def evaluate(p: float) -> SweepPoint:
         if parameter == "latency-scale":
-            cf = run_counterfactual(trace, [Edit(spec.primary_call, None, scale=p)], base,
-                                    [f"latency-scale={p:g}"], match)
+            cf = run_counterfactual(
+                trace,
+                [Edit(spec.primary_call, None, scale=p)],
+                base,
+                [f"latency-scale={p:g}"],
+                match,
+            )
         elif parameter == "deadline":
             if spec.with_deadline is None:
                 raise EditError(f"program {spec.id} has no editable deadline")
-            cf = run_counterfactual(trace, [], spec.with_deadline(base, round(p)),
-                                    [f"deadline={round(p)}ns"], match)
+            cf = run_counterfactual(
+                trace, [], spec.with_deadline(base, round(p)), [f"deadline={round(p)}ns"], match
+            )
         else:
             raise EditError(f"cannot sweep {parameter!r} (latency-scale or deadline)")
         runs[p] = cf
@@ -270,8 +328,9 @@ def sweep(trace: Trace, parameter: str, lo: float, hi: float, *, tolerance: floa
             a = mid
         else:
             b = mid
-    result = Sweep(parameter, sorted(points, key=lambda p: p.value), (a.value, b.value),
-                   a.verdict, b.verdict)
+    result = Sweep(
+        parameter, sorted(points, key=lambda p: p.value), (a.value, b.value), a.verdict, b.verdict
+    )
     if save_dir is not None:
         os.makedirs(save_dir, exist_ok=True)
         stem = os.path.splitext(os.path.basename(trace.path))[0]

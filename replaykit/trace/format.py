@@ -41,8 +41,13 @@ CHANNELS: dict[str, type[BaseModel]] = {
 #: Output channels are one per port: ``/port/<fully qualified port name>``.
 PORT_PREFIX = "/port/"
 
+#: Every model with a registered schema.
+MODELS: tuple[type[BaseModel], ...] = (*CHANNELS.values(), PortRecord)
+
 ENTRY_TOPICS = {
-    "clock": "/journal/clock", "call": "/journal/call", "random": "/journal/random",
+    "clock": "/journal/clock",
+    "call": "/journal/call",
+    "random": "/journal/random",
     "physical": "/journal/physical",
 }
 

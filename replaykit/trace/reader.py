@@ -117,8 +117,9 @@ def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
             raise TraceError(path, "not an MCAP file (wrong magic bytes)")
         f.seek(0)
         bounded = _BoundedFile(f, os.fstat(f.fileno()).st_size)
-        reader = StreamReader(bounded, validate_crcs=True, emit_chunks=True,
-                              record_size_limit=MAX_CHUNK_BYTES)
+        reader = StreamReader(
+            bounded, validate_crcs=True, emit_chunks=True, record_size_limit=MAX_CHUNK_BYTES
+        )
         return _consume(path, _records(reader), tolerate_truncation)
 
 
@@ -263,8 +264,14 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
     manifest: Manifest | None = None
     summary: Summary | None = None
     found_footer = False
-    collected: dict[str, list[Any]] = {"entries": [], "ports": [], "digests": [],
-                                       "deadlines": [], "modes": [], "logs": []}
+    collected: dict[str, list[Any]] = {
+        "entries": [],
+        "ports": [],
+        "digests": [],
+        "deadlines": [],
+        "modes": [],
+        "logs": [],
+    }
     counts: Counter[str] = Counter()
     truncated: str | None = None
     while True:
@@ -272,16 +279,30 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
             record = next(it)
         except StopIteration:
             break
-        except (McapError, EOFError, ValueError, OSError, MemoryError, OverflowError,
-                UnicodeDecodeError, KeyError, IndexError, TypeError, struct.error) as e:
+        except (
+            McapError,
+            EOFError,
+            ValueError,
+            OSError,
+            MemoryError,
+            OverflowError,
+            UnicodeDecodeError,
+            KeyError,
+            IndexError,
+            TypeError,
+            struct.error,
+        ) as e:
             # The mcap reader raises many shapes of error on damaged input; all mean the
             # same to a user: this record is unreadable.
             problem = _describe_break(e)
             if tolerate:
                 truncated = problem
                 break
-            hint = "" if isinstance(e, _Unsupported) else (
-                " (if the recording was cut short, try `replay recover`)")
+            hint = (
+                ""
+                if isinstance(e, _Unsupported)
+                else (" (if the recording was cut short, try `replay recover`)")
+            )
             raise TraceError(path, problem + hint) from None
         if isinstance(record, Schema):
             schemas[record.id] = record
@@ -303,8 +324,9 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
             except ValidationError as e:
                 err = e.errors()[0]
                 loc = ".".join(str(x) for x in err["loc"]) or "message"
-                raise TraceError(path, f"message on {topic} violates its schema: {loc}: "
-                                 f"{err['msg']}") from None
+                raise TraceError(
+                    path, f"message on {topic} violates its schema: {loc}: {err['msg']}"
+                ) from None
             counts[topic] += 1
             if topic.startswith(PORT_PREFIX):
                 assert isinstance(parsed, PortRecord)
@@ -335,9 +357,15 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
         if not tolerate:
             raise TraceError(path, "trace is cut short (no footer); try `replay recover`")
     return Trace(
-        path=path, manifest=manifest, summary=summary, entries=collected["entries"],
-        ports=collected["ports"], digests=collected["digests"],
-        deadlines=collected["deadlines"], modes=collected["modes"], logs=collected["logs"],
+        path=path,
+        manifest=manifest,
+        summary=summary,
+        entries=collected["entries"],
+        ports=collected["ports"],
+        digests=collected["digests"],
+        deadlines=collected["deadlines"],
+        modes=collected["modes"],
+        logs=collected["logs"],
         counts=counts,
         truncated=truncated,
     )
@@ -373,8 +401,11 @@ def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
         raise TraceError(path, "manifest is not a JSON object")
     version = data.get("format_version")
     if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION:
-        raise TraceError(path, f"trace format version {version} is newer than this replaykit "
-                         f"reads (up to {FORMAT_VERSION}); upgrade replaykit")
+        raise TraceError(
+            path,
+            f"trace format version {version} is newer than this replaykit "
+            f"reads (up to {FORMAT_VERSION}); upgrade replaykit",
+        )
     return _validate(path, data, "manifest", Manifest)
 
 

@@ -30,7 +30,16 @@ from ..journal.entries import Manifest, PortRecord, Summary
 from ..journal.records import Digester, port_record
 from ..reactor import Environment, Mode, Observer, Port, Reaction, Reactor, Tag
 from ..reactor.tag import SEC
-from .format import CHANNELS, MANIFEST, PORT_PREFIX, PROFILE, SUMMARY, schema_name, schema_text
+from .format import (
+    CHANNELS,
+    MANIFEST,
+    MODELS,
+    PORT_PREFIX,
+    PROFILE,
+    SUMMARY,
+    schema_name,
+    schema_text,
+)
 
 Message = tuple[str, int, bytes]
 
@@ -58,35 +67,83 @@ class TagEncoder:
         self.digester.add(data)
         self.pending.append((PORT_PREFIX + port, tag.time, data))
         if port in self.log_ports and isinstance(value, str) and value:
-            self.pending.append(("/foxglove/log", tag.time, encode({
-                "timestamp": {"sec": tag.time // 1_000_000_000, "nsec": tag.time % 1_000_000_000},
-                "level": 2, "message": value, "name": port, "file": "", "line": 0,
-            })))
+            self.pending.append(
+                (
+                    "/foxglove/log",
+                    tag.time,
+                    encode(
+                        {
+                            "timestamp": {
+                                "sec": tag.time // 1_000_000_000,
+                                "nsec": tag.time % 1_000_000_000,
+                            },
+                            "level": 2,
+                            "message": value,
+                            "name": port,
+                            "file": "",
+                            "line": 0,
+                        }
+                    ),
+                )
+            )
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
         self.pending.append((topic, time, data))
 
-    def deadline(self, tag: Tag, reaction: str, deadline: int | None, lag: int,
-                 where: str) -> None:
-        self.pending.append(("/events/deadline", tag.time, encode({
-            "time": tag.time, "microstep": tag.microstep, "reaction": reaction,
-            "deadline_ns": deadline, "lag_ns": lag, "where": where,
-        })))
+    def deadline(self, tag: Tag, reaction: str, deadline: int | None, lag: int, where: str) -> None:
+        self.pending.append(
+            (
+                "/events/deadline",
+                tag.time,
+                encode(
+                    {
+                        "time": tag.time,
+                        "microstep": tag.microstep,
+                        "reaction": reaction,
+                        "deadline_ns": deadline,
+                        "lag_ns": lag,
+                        "where": where,
+                    }
+                ),
+            )
+        )
 
     def mode(self, tag: Tag, reactor: str, old: str | None, new: str, history: bool) -> None:
-        self.pending.append(("/events/mode", tag.time, encode({
-            "time": tag.time, "microstep": tag.microstep, "reactor": reactor,
-            "previous": old, "mode": new, "history": history,
-        })))
+        self.pending.append(
+            (
+                "/events/mode",
+                tag.time,
+                encode(
+                    {
+                        "time": tag.time,
+                        "microstep": tag.microstep,
+                        "reactor": reactor,
+                        "previous": old,
+                        "mode": new,
+                        "history": history,
+                    }
+                ),
+            )
+        )
 
     def end(self, tag: Tag) -> list[Message]:
         """Close ``tag``: its messages, ending with its digest."""
         digest, records = self.digester.end(tag.time, tag.microstep)
         out = self.pending
-        out.append(("/digest", tag.time, encode({
-            "time": tag.time, "microstep": tag.microstep, "digest": digest,
-            "records": len(records),
-        })))
+        out.append(
+            (
+                "/digest",
+                tag.time,
+                encode(
+                    {
+                        "time": tag.time,
+                        "microstep": tag.microstep,
+                        "digest": digest,
+                        "records": len(records),
+                    }
+                ),
+            )
+        )
         for topic, _, _ in out:
             if topic.startswith(PORT_PREFIX):
                 self.outputs += 1
@@ -103,9 +160,15 @@ class TagEncoder:
         """The summary of everything ended so far; a tag that never ended is dropped."""
         end = self.last_end if self.last_end is not None else Tag(0, 0)
         return Summary(
-            complete=stopped_by == "end", end_time=end.time, end_microstep=end.microstep,
-            tags=self.digester.tags, final_digest=self.digester.digest, outputs=self.outputs,
-            entries=self.entries, deadline_misses=self.misses, stopped_by=stopped_by,
+            complete=stopped_by == "end",
+            end_time=end.time,
+            end_microstep=end.microstep,
+            tags=self.digester.tags,
+            final_digest=self.digester.digest,
+            outputs=self.outputs,
+            entries=self.entries,
+            deadline_misses=self.misses,
+            stopped_by=stopped_by,
         )
 
 
@@ -118,7 +181,7 @@ class TraceWriter:
         self.w.add_metadata(MANIFEST, {"manifest": manifest.model_dump_json()})
         self.schemas = {
             model: self.w.register_schema(schema_name(model), "jsonschema", schema_text(model))
-            for model in (*CHANNELS.values(), PortRecord)
+            for model in MODELS
         }
         self.channels = {
             topic: self.w.register_channel(topic, "json", self.schemas[model])
@@ -131,7 +194,8 @@ class TraceWriter:
             ch = self.channels.get(topic)
             if ch is None:
                 ch = self.channels[topic] = self.w.register_channel(
-                    topic, "json", self.schemas[PortRecord])
+                    topic, "json", self.schemas[PortRecord]
+                )
             self.w.add_message(ch, time, data, time, self.seq)
             self.seq += 1
 
@@ -157,8 +221,13 @@ _STOP = object()
 class Recorder(Observer):
     """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink."""
 
-    def __init__(self, path: str, manifest: Manifest, flush_every: int = SEC,
-                 log_ports: frozenset[str] = frozenset()) -> None:
+    def __init__(
+        self,
+        path: str,
+        manifest: Manifest,
+        flush_every: int = SEC,
+        log_ports: frozenset[str] = frozenset(),
+    ) -> None:
         self.path = path
         self.log_ports = log_ports
         self.manifest = manifest
@@ -171,8 +240,9 @@ class Recorder(Observer):
         self.summary: Summary | None = None
         self.error: BaseException | None = None
         self._stopped = "end"
-        self._thread = threading.Thread(target=self._write_loop, name="replaykit-recorder",
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._write_loop, name="replaykit-recorder", daemon=True
+        )
         self._thread.start()
 
     # ------------------------------------------- reaction-thread side: enqueue only

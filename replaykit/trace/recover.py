@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import os
 
-from mcap.writer import CompressionType, Writer
-
 from ..journal.canonical import encode
-from ..journal.entries import PortRecord, Summary
-from .format import CHANNELS, ENTRY_TOPICS, MANIFEST, PORT_PREFIX, PROFILE, SUMMARY
-from .format import schema_name, schema_text
+from ..journal.entries import Summary
+from .format import ENTRY_TOPICS, PORT_PREFIX
 from .reader import Trace, TraceError, read_trace
+from .recorder import TraceWriter
 
 
 def recover(src: str, dst: str) -> Trace:
@@ -39,59 +37,53 @@ def recover(src: str, dst: str) -> Trace:
     digests = [d for d in trace.digests if keep(d.time, d.microstep)]
     deadlines = [d for d in trace.deadlines if keep(d.time, d.microstep)]
     modes = [m for m in trace.modes if keep(m.time, m.microstep)]
-    logs = [lg for lg in trace.logs
-            if (lg.timestamp.sec * 1_000_000_000 + lg.timestamp.nsec) <= end[0]]
+    logs = [
+        lg for lg in trace.logs if (lg.timestamp.sec * 1_000_000_000 + lg.timestamp.nsec) <= end[0]
+    ]
     summary = Summary(
-        complete=False, end_time=end[0], end_microstep=end[1], tags=len(digests),
-        final_digest=digests[-1].digest, outputs=len(ports), entries=len(entries),
-        deadline_misses=len(deadlines), stopped_by="recovered", recovered=True,
+        complete=False,
+        end_time=end[0],
+        end_microstep=end[1],
+        tags=len(digests),
+        final_digest=digests[-1].digest,
+        outputs=len(ports),
+        entries=len(entries),
+        deadline_misses=len(deadlines),
+        stopped_by="recovered",
+        recovered=True,
     )
     try:
         out = open(dst, "wb")  # noqa: SIM115
     except OSError as e:
         raise TraceError(dst, f"cannot write: {e.strerror}") from None
     with out:
-        w = Writer(out, compression=CompressionType.NONE)
-        w.start(profile=PROFILE, library="replaykit")
-        w.add_metadata(MANIFEST, {"manifest": trace.manifest.model_dump_json()})
-        schemas = {
-            m: w.register_schema(schema_name(m), "jsonschema", schema_text(m))
-            for m in (*CHANNELS.values(), PortRecord)
-        }
-        channels = {t: w.register_channel(t, "json", schemas[m]) for t, m in CHANNELS.items()}
-        seq = 0
-
-        def put(topic: str, time: int, data: bytes) -> None:
-            nonlocal seq
-            ch = channels.get(topic)
-            if ch is None:
-                ch = channels[topic] = w.register_channel(topic, "json", schemas[PortRecord])
-            w.add_message(ch, time, data, time, seq)
-            seq += 1
-
+        writer = TraceWriter(out, trace.manifest)
         # Messages are re-emitted grouped by tag, in the order a replay consumes them.
         by_tag: dict[tuple[int, int], list[tuple[str, int, bytes]]] = {}
-        for e in entries:
-            by_tag.setdefault((e.time, e.microstep), []).append(
-                (ENTRY_TOPICS[e.kind], e.time, encode(e.model_dump())))
+        for entry in entries:
+            by_tag.setdefault((entry.time, entry.microstep), []).append(
+                (ENTRY_TOPICS[entry.kind], entry.time, encode(entry.model_dump()))
+            )
         for p in ports:
             by_tag.setdefault((p.record.time, p.record.microstep), []).append(
-                (PORT_PREFIX + p.record.port, p.record.time, p.data))
+                (PORT_PREFIX + p.record.port, p.record.time, p.data)
+            )
         for ev in deadlines:
             by_tag.setdefault((ev.time, ev.microstep), []).append(
-                ("/events/deadline", ev.time, encode(ev.model_dump())))
+                ("/events/deadline", ev.time, encode(ev.model_dump()))
+            )
         for mv in modes:
             by_tag.setdefault((mv.time, mv.microstep), []).append(
-                ("/events/mode", mv.time, encode(mv.model_dump())))
+                ("/events/mode", mv.time, encode(mv.model_dump()))
+            )
         for lg in logs:
             t = lg.timestamp.sec * 1_000_000_000 + lg.timestamp.nsec
             by_tag.setdefault((t, 0), []).append(("/foxglove/log", t, encode(lg.model_dump())))
         for d in digests:
             by_tag.setdefault((d.time, d.microstep), []).append(
-                ("/digest", d.time, encode(d.model_dump())))
+                ("/digest", d.time, encode(d.model_dump()))
+            )
         for tag in sorted(by_tag):
-            for topic, time, data in by_tag[tag]:
-                put(topic, time, data)
-        w.add_metadata(SUMMARY, {"summary": summary.model_dump_json()})
-        w.finish()
+            writer.write(by_tag[tag])
+        writer.finish(summary)
     return read_trace(dst)

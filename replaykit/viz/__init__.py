@@ -24,8 +24,10 @@ class PlotExtraMissing(ReplayKitError):
     exit_code = 2
 
     def __init__(self) -> None:
-        super().__init__("plotting needs matplotlib, which is not installed: "
-                         "pip install 'replaykit[plot]' (the `plot` extra)")
+        super().__init__(
+            "plotting needs matplotlib, which is not installed: "
+            "pip install 'replaykit[plot]' (the `plot` extra)"
+        )
 
 
 def require_matplotlib() -> None:

@@ -19,6 +19,7 @@ backend), so tests can inspect its artists; each marker series carries a ``gid``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 from . import require_matplotlib
@@ -57,11 +58,15 @@ def coach_figure(series: CoachSeries) -> Figure:
     _velocity_panel(ax_t, series, against="t")
     _latency_panel(ax_l, series)
     handles, labels = ax_d.get_legend_handles_labels()
-    ax_d.legend(handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0),
-                fontsize=9, frameon=False)
+    ax_d.legend(
+        handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False
+    )
     s = series.scenario
-    fig.suptitle(f"{s.name} · driver {series.driver} · model {series.model} · deadline "
-                 f"{series.deadline_ms:g} ms\n{_outcome(series)}", fontsize=12)
+    fig.suptitle(
+        f"{s.name} · driver {series.driver} · model {series.model} · deadline "
+        f"{series.deadline_ms:g} ms\n{_outcome(series)}",
+        fontsize=12,
+    )
     return fig
 
 
@@ -81,14 +86,19 @@ def _outcome(series: CoachSeries) -> str:
     misses = series.misses
     start = sum(m.where == "start" for m in misses)
     point = _POINT[series.scenario.kind]
-    where = (f"{series.offset:.1f} m short of the {point}" if series.offset >= 0
-             else f"{-series.offset:.1f} m past the {point}")
-    return (f"final v {last.v:.2f} m/s, {where} · {len(series.instructions)} instructions, "
-            f"{len(series.actuations)} actuations, {len(misses)} deadline misses "
-            f"({start} at start, {len(misses) - start} mid-reaction)")
+    where = (
+        f"{series.offset:.1f} m short of the {point}"
+        if series.offset >= 0
+        else f"{-series.offset:.1f} m past the {point}"
+    )
+    return (
+        f"final v {last.v:.2f} m/s, {where} · {len(series.instructions)} instructions, "
+        f"{len(series.actuations)} actuations, {len(misses)} deadline misses "
+        f"({start} at start, {len(misses) - start} mid-reaction)"
+    )
 
 
-def _xs(markers: list[Any], against: str) -> list[float]:
+def _xs(markers: Sequence[Any], against: str) -> list[float]:
     return [getattr(m, against) for m in markers]
 
 
@@ -102,8 +112,16 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
         grid = [end * i / 400 for i in range(401)]
         remaining = [max(distance - g, 0.0) for g in grid]
         ax.axvline(distance, color="0.3", linestyle=":", linewidth=1)
-        ax.text(distance, 1.0, f" {_POINT[series.scenario.kind]}", color="0.3", fontsize=8,
-                transform=ax.get_xaxis_transform(), va="top", ha="left")
+        ax.text(
+            distance,
+            1.0,
+            f" {_POINT[series.scenario.kind]}",
+            color="0.3",
+            fontsize=8,
+            transform=ax.get_xaxis_transform(),
+            va="top",
+            ha="left",
+        )
         ax.set_xlabel("distance travelled (m)")
         ax.set_title("velocity against distance travelled", fontsize=10, loc="left")
     else:
@@ -112,10 +130,25 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
         ax.set_xlabel("time (s)")
         ax.set_title("velocity against time", fontsize=10, loc="left")
     band = [series.band(r) for r in remaining]
-    ax.fill_between(grid, [b[0] for b in band], [b[1] for b in band], color=BAND, alpha=0.45,
-                    linewidth=0, label="safety envelope", gid="band")
-    ax.plot(grid, [series.desired(r) for r in remaining], color="0.35", linestyle="--",
-            linewidth=1, label="desired velocity", gid="desired")
+    ax.fill_between(
+        grid,
+        [b[0] for b in band],
+        [b[1] for b in band],
+        color=BAND,
+        alpha=0.45,
+        linewidth=0,
+        label="safety envelope",
+        gid="band",
+    )
+    ax.plot(
+        grid,
+        [series.desired(r) for r in remaining],
+        color="0.35",
+        linestyle="--",
+        linewidth=1,
+        label="desired velocity",
+        gid="desired",
+    )
     ax.plot(x, v, color=BLUE, linewidth=1.8, label="velocity", gid="velocity", zorder=3)
     values = [*v, *(b[0] for b in band), *(b[1] for b in band)] or [0.0, 1.0]
     # Velocities that reach (near) zero keep 0 on the axis; a lane change around 18 m/s
@@ -133,10 +166,14 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
     ax.set_ylabel("velocity (m/s)")
     ax.set_ylim(bottom=lo - _STRIP * span, top=top)
     ticks = [y for y in ax.get_yticks() if lo <= y <= hi]
-    strips = [(lo + _STRIP_CHECK * span, "misses: mid-reaction"),
-              (lo + _STRIP_START * span, "misses: at start"), *extra]
-    ax.set_yticks([y for y, _ in strips] + ticks,
-                  [t for _, t in strips] + [f"{y:g}" for y in ticks])
+    strips = [
+        (lo + _STRIP_CHECK * span, "misses: mid-reaction"),
+        (lo + _STRIP_START * span, "misses: at start"),
+        *extra,
+    ]
+    ax.set_yticks(
+        [y for y, _ in strips] + ticks, [t for _, t in strips] + [f"{y:g}" for y in ticks]
+    )
     for i, label in enumerate(ax.get_yticklabels()[: len(strips)]):
         label.set_color(RED if i < 2 else "0.3")
         label.set_fontsize(8)
@@ -145,8 +182,13 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
 
 
 #: Colours of the steering positions in the lane-change strip (left cool, right warm).
-_STEER_COLOURS = {"Leftmost": "#3b4cc0", "Left": "#8db0fe", "Center": "#dddddd",
-                  "Right": "#f4987a", "Rightmost": "#b40426"}
+_STEER_COLOURS = {
+    "Leftmost": "#3b4cc0",
+    "Left": "#8db0fe",
+    "Center": "#dddddd",
+    "Right": "#f4987a",
+    "Rightmost": "#b40426",
+}
 
 
 def _steer_strip(ax: Axes, series: CoachSeries, against: str, y: float, height: float) -> None:
@@ -159,33 +201,74 @@ def _steer_strip(ax: Axes, series: CoachSeries, against: str, y: float, height: 
         x1 = getattr(positions[i + 1], against) if i + 1 < len(positions) else end
         label = None if p.label in seen else f"steer {p.label}"
         seen.add(p.label)
-        ax.broken_barh([(x0, max(x1 - x0, 1e-6))], (y, height),
-                       facecolors=_STEER_COLOURS.get(p.label, "0.5"), edgecolor="white",
-                       linewidth=0.6, label=label, gid="steer")
+        ax.broken_barh(
+            [(x0, max(x1 - x0, 1e-6))],
+            (y, height),
+            facecolors=_STEER_COLOURS.get(p.label, "0.5"),
+            edgecolor="white",
+            linewidth=0.6,
+            label=label,
+            gid="steer",
+        )
 
 
 def _markers(ax: Axes, series: CoachSeries, against: str, lo: float, span: float) -> None:
-    def plot(items: list[Marker], ys: list[float], gid: str, label: str, **style: Any) -> None:
+    def plot(items: Sequence[Marker], ys: list[float], gid: str, label: str, **style: Any) -> None:
         if items:
-            ax.plot(_xs(items, against), ys, linestyle="none", gid=gid,
-                    label=f"{label} ({len(items)})", zorder=5, **style)
+            ax.plot(
+                _xs(items, against),
+                ys,
+                linestyle="none",
+                gid=gid,
+                label=f"{label} ({len(items)})",
+                zorder=5,
+                **style,
+            )
 
     # Misses go on a strip below zero velocity, one row per cause, so that they do not
     # hide the curve and the other markers (a cascade makes nearly every reaction miss).
     start = [m for m in series.misses if m.where == "start"]
     check = [m for m in series.misses if m.where == "check"]
-    plot(start, [lo + _STRIP_START * span] * len(start), "misses-start",
-         "deadline miss at reaction start (handler ran instead of the body)",
-         marker="x", color=RED, markersize=6, markeredgewidth=1.4)
-    plot(check, [lo + _STRIP_CHECK * span] * len(check), "misses-check",
-         "deadline miss mid-reaction (late reply: handler, then body)",
-         marker="+", color=RED, markersize=8, markeredgewidth=1.6)
-    plot(series.instructions, [m.v for m in series.instructions], "instructions",
-         "coach instruction", marker="^", color=GREEN, markeredgecolor="#145214",
-         markersize=10)
-    plot(series.actuations, [m.v for m in series.actuations], "actuations",
-         "actuation command (placed where it reaches the car)", marker="v", color=ORANGE,
-         markeredgecolor="#8a4500", markersize=10)
+    plot(
+        start,
+        [lo + _STRIP_START * span] * len(start),
+        "misses-start",
+        "deadline miss at reaction start (handler ran instead of the body)",
+        marker="x",
+        color=RED,
+        markersize=6,
+        markeredgewidth=1.4,
+    )
+    plot(
+        check,
+        [lo + _STRIP_CHECK * span] * len(check),
+        "misses-check",
+        "deadline miss mid-reaction (late reply: handler, then body)",
+        marker="+",
+        color=RED,
+        markersize=8,
+        markeredgewidth=1.6,
+    )
+    plot(
+        series.instructions,
+        [m.v for m in series.instructions],
+        "instructions",
+        "coach instruction",
+        marker="^",
+        color=GREEN,
+        markeredgecolor="#145214",
+        markersize=10,
+    )
+    plot(
+        series.actuations,
+        [m.v for m in series.actuations],
+        "actuations",
+        "actuation command (placed where it reaches the car)",
+        marker="v",
+        color=ORANGE,
+        markeredgecolor="#8a4500",
+        markersize=10,
+    )
 
 
 def _latency_panel(ax: Axes, series: CoachSeries) -> None:
@@ -196,34 +279,74 @@ def _latency_panel(ax: Axes, series: CoachSeries) -> None:
     latency = [c.latency_ms for c in calls]
     if calls:
         ax.bar(t, start, width=width, color="0.75", label="lag at reaction start", gid="start-lag")
-        ax.bar(t, latency, width=width, bottom=start, color=BLUE, alpha=0.8,
-               label="LLM latency (bar top: lag at the deadline check)", gid="latency",
-               edgecolor=[RED if c.missed else BLUE for c in calls], linewidth=0.8)
-    ax.axhline(series.deadline_ms, color=RED, linestyle="--", linewidth=1.2,
-               label=f"deadline {series.deadline_ms:g} ms")
-    for where, marker, size, label in (("start", "x", 7, "miss at start (its lag)"),
-                                       ("check", "+", 10, "miss mid-reaction (lag at check)")):
+        ax.bar(
+            t,
+            latency,
+            width=width,
+            bottom=start,
+            color=BLUE,
+            alpha=0.8,
+            label="LLM latency (bar top: lag at the deadline check)",
+            gid="latency",
+            edgecolor=[RED if c.missed else BLUE for c in calls],
+            linewidth=0.8,
+        )
+    ax.axhline(
+        series.deadline_ms,
+        color=RED,
+        linestyle="--",
+        linewidth=1.2,
+        label=f"deadline {series.deadline_ms:g} ms",
+    )
+    for where, marker, size, label in (
+        ("start", "x", 7, "miss at start (its lag)"),
+        ("check", "+", 10, "miss mid-reaction (lag at check)"),
+    ):
         items = [m for m in series.misses if m.where == where]
         if items:
-            ax.plot([m.t for m in items], [m.lag_ms for m in items], linestyle="none",
-                    marker=marker, color=RED, markersize=size, markeredgewidth=1.6,
-                    label=f"{label} ({len(items)})", gid=f"lag-misses-{where}", zorder=5)
+            ax.plot(
+                [m.t for m in items],
+                [m.lag_ms for m in items],
+                linestyle="none",
+                marker=marker,
+                color=RED,
+                markersize=size,
+                markeredgewidth=1.6,
+                label=f"{label} ({len(items)})",
+                gid=f"lag-misses-{where}",
+                zorder=5,
+            )
     if series.cascades:
         c = series.cascades[0]
-        top = next((x.check_lag_ms or x.latency_ms for x in calls if x.t == c.origin_t),
-                   c.origin_latency_ms)
-        ax.plot([c.origin_t], [top], linestyle="none", marker="o", markersize=14,
-                markerfacecolor="none", markeredgecolor="black", markeredgewidth=1.5,
-                gid="cascade-origin", zorder=6,
-                label=f"cascade origin: call at {c.origin_t:.1f} s took "
-                f"{c.origin_latency_ms:.0f} ms;\n{c.length} later executions started late")
+        top = next(
+            (x.check_lag_ms or x.latency_ms for x in calls if x.t == c.origin_t),
+            c.origin_latency_ms,
+        )
+        ax.plot(
+            [c.origin_t],
+            [top],
+            linestyle="none",
+            marker="o",
+            markersize=14,
+            markerfacecolor="none",
+            markeredgecolor="black",
+            markeredgewidth=1.5,
+            gid="cascade-origin",
+            zorder=6,
+            label=f"cascade origin: call at {c.origin_t:.1f} s took "
+            f"{c.origin_latency_ms:.0f} ms;\n{c.length} later executions started late",
+        )
     lat = series.latency_ms
     if lat:
-        slack = ("" if series.min_slack_ms is None
-                 else f" · min slack {series.min_slack_ms:.0f} ms (slack = deadline - lag at check)")
-        title = (f"LLM calls ({len(calls)}): latency min {lat['min']:.0f} · p50 {lat['p50']:.0f}"
-                 f" · p90 {lat['p90']:.0f} · p99 {lat['p99']:.0f} · max {lat['max']:.0f} ms"
-                 + slack)
+        slack = (
+            ""
+            if series.min_slack_ms is None
+            else f" · min slack {series.min_slack_ms:.0f} ms (= deadline - lag at check)"
+        )
+        title = (
+            f"LLM calls ({len(calls)}): latency min {lat['min']:.0f} · p50 {lat['p50']:.0f}"
+            f" · p90 {lat['p90']:.0f} · p99 {lat['p99']:.0f} · max {lat['max']:.0f} ms" + slack
+        )
     else:
         title = "no LLM calls"
     ax.set_title(title, fontsize=10, loc="left")

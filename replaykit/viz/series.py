@@ -47,8 +47,10 @@ class NotACoachTrace(ReplayKitError):
     exit_code = 2
 
     def __init__(self, path: str, program: str) -> None:
-        super().__init__(f"{path}: program {program!r} is not the driving coach "
-                         f"({PROGRAM_ID}); replay plot draws coach traces only")
+        super().__init__(
+            f"{path}: program {program!r} is not the driving coach "
+            f"({PROGRAM_ID}); replay plot draws coach traces only"
+        )
 
 
 @dataclass(frozen=True)
@@ -161,15 +163,22 @@ class CoachSeries:
             "offset": self.offset,
             "velocity": [[s.t, s.travelled, s.v] for s in self.samples],
             "instructions": [_marker(m) for m in self.instructions],
-            "actuations": [{**_marker(a), "sent_t": a.sent_t, "placed_at": "arrival"}
-                           for a in self.actuations],
+            "actuations": [
+                {**_marker(a), "sent_t": a.sent_t, "placed_at": "arrival"} for a in self.actuations
+            ],
             "misses": {
                 "total": len(self.misses),
                 "start": sum(m.where == "start" for m in self.misses),
                 "mid_reaction": sum(m.where == "check" for m in self.misses),
-                "items": [{**_marker(m), "where": m.where, "lag_ms": m.lag_ms,
-                           "origin": list(m.origin) if m.origin else None}
-                          for m in self.misses],
+                "items": [
+                    {
+                        **_marker(m),
+                        "where": m.where,
+                        "lag_ms": m.lag_ms,
+                        "origin": list(m.origin) if m.origin else None,
+                    }
+                    for m in self.misses
+                ],
             },
             "cascades": [asdict(c) for c in self.cascades],
             "calls": [asdict(c) for c in self.calls],
@@ -239,35 +248,51 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
     for key, command in acts:
         arrive = (key[0] + delay, 0)
         s = at(arrive[0] / NS)
-        actuations.append(Actuation(arrive[0] / NS, s.travelled, s.v, command, arrive,
-                                    sent_t=key[0] / NS))
+        actuations.append(
+            Actuation(arrive[0] / NS, s.travelled, s.v, command, arrive, sent_t=key[0] / NS)
+        )
 
     misses = []
     for miss in exp.misses:
         if miss.reaction != LLM_REACTION:
             continue
         s = at(miss.tag[0] / NS)
-        misses.append(MissMarker(
-            miss.tag[0] / NS, s.travelled, s.v, miss.cause, miss.tag, where=miss.where,
-            lag_ms=miss.lag_ns / MS, origin=miss.origin.tag if miss.origin else None,
-        ))
+        misses.append(
+            MissMarker(
+                miss.tag[0] / NS,
+                s.travelled,
+                s.v,
+                miss.cause,
+                miss.tag,
+                where=miss.where,
+                lag_ms=miss.lag_ns / MS,
+                origin=miss.origin.tag if miss.origin else None,
+            )
+        )
 
     missed_tags = {m.tag for m in misses}
     calls = [
         CallPoint(
-            t=c.tag[0] / NS, latency_ms=c.latency_ns / MS,
+            t=c.tag[0] / NS,
+            latency_ms=c.latency_ns / MS,
             start_lag_ms=None if c.start_lag_ns is None else c.start_lag_ns / MS,
             check_lag_ms=None if c.check_lag_ns is None else c.check_lag_ns / MS,
             slack_ms=None if c.slack_ns is None else c.slack_ns / MS,
             missed=c.tag in missed_tags,
         )
-        for c in exp.calls if c.reaction == LLM_REACTION
+        for c in exp.calls
+        if c.reaction == LLM_REACTION
     ]
     by_tag = {c.tag: c for c in exp.calls}
     cascades = sorted(
-        (Cascade(origin[0] / NS, by_tag[origin].latency_ns / MS if origin in by_tag else 0.0,
-                 len(tags))
-         for origin, tags in exp.cascades.items()),
+        (
+            Cascade(
+                origin[0] / NS,
+                by_tag[origin].latency_ns / MS if origin in by_tag else 0.0,
+                len(tags),
+            )
+            for origin, tags in exp.cascades.items()
+        ),
         key=lambda c: (-c.length, c.origin_t),
     )
 
@@ -285,11 +310,20 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
     lat = summary["latency_ns"] or {}
     deadline_ns = exp.deadlines.get(LLM_REACTION) or int(m.backend.get("deadline_ns") or 0)
     return CoachSeries(
-        path=trace.path, scenario=scenario, driver=str(m.config.get("driver", "")),
-        model=str(m.config.get("model", "")), deadline_ms=deadline_ns / MS, samples=samples,
-        instructions=[marker(k, text) for k, text in spoken], actuations=actuations,
-        misses=misses, calls=calls, cascades=cascades, steer_changes=steer_changes,
-        steer_positions=steer_positions, offset=offset,
+        path=trace.path,
+        scenario=scenario,
+        driver=str(m.config.get("driver", "")),
+        model=str(m.config.get("model", "")),
+        deadline_ms=deadline_ns / MS,
+        samples=samples,
+        instructions=[marker(k, text) for k, text in spoken],
+        actuations=actuations,
+        misses=misses,
+        calls=calls,
+        cascades=cascades,
+        steer_changes=steer_changes,
+        steer_positions=steer_positions,
+        offset=offset,
         latency_ms={k: v / MS for k, v in lat.items()},
         min_slack_ms=None if summary["min_slack_ns"] is None else summary["min_slack_ns"] / MS,
     )

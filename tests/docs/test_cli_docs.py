@@ -11,16 +11,26 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def _help(*args: str) -> str:
-    r = subprocess.run([sys.executable, "-m", "replaykit.cli.main", *args, "--help"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=60,
-                       env={"COLUMNS": "200", "PATH": "/usr/bin:/bin"})
+    r = subprocess.run(
+        [sys.executable, "-m", "replaykit.cli.main", *args, "--help"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+        env={"COLUMNS": "200", "PATH": "/usr/bin:/bin"},
+    )
     assert r.returncode == 0, r.stderr
     return r.stdout
 
 
 def test_cli_md_is_generated_from_the_parser() -> None:
-    r = subprocess.run([sys.executable, "tools/gen_cli_docs.py", "--check"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "tools/gen_cli_docs.py", "--check"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
 
 

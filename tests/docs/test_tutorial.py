@@ -29,8 +29,9 @@ def test_tutorial_commands_run_as_written(tmp_path: Path) -> None:
     cmds = commands()
     assert len(cmds) >= 20
     for cmd, expected in cmds:
-        r = subprocess.run(cmd, shell=True, cwd=tmp_path, env=env, capture_output=True,
-                           text=True, timeout=300)
+        r = subprocess.run(
+            cmd, shell=True, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300
+        )
         assert r.returncode == expected, f"{cmd}\n{r.stdout}\n{r.stderr}"
         if expected:
             assert "Traceback" not in r.stderr

@@ -14,13 +14,19 @@ from replaykit.llm import make_backend
 from replaykit.replay.session import RunResult, record
 
 
-def record_coach(path: Path, scenario: str = "stop_sign", driver: str = "beginner",
-                 model: str = "llama3-8b", seed: int = 0) -> RunResult:
+def record_coach(
+    path: Path,
+    scenario: str = "stop_sign",
+    driver: str = "beginner",
+    model: str = "llama3-8b",
+    seed: int = 0,
+) -> RunResult:
     """A fast (simulated-clock) coach run with the policy backend."""
     sc = load_scenario(scenario)
     backend = make_backend("policy", rule=policy_rule(sc), latency=model, seed=seed)
-    return record(PROGRAM_ID, config(sc, driver, model), str(path), live=backend,
-                  backend=backend.describe())
+    return record(
+        PROGRAM_ID, config(sc, driver, model), str(path), live=backend, backend=backend.describe()
+    )
 
 
 @pytest.fixture(scope="session")

@@ -23,8 +23,9 @@ def _raw(path: str) -> dict[str, list[dict[str, Any]]]:
 def test_misses_and_lags_match_raw_clock_readings(stop_trace: RunResult) -> None:
     raw = _raw(stop_trace.path)
     ex = explain(read_trace(stop_trace.path))
-    reads = {(c["time"], c["reason"]): c["value"] for c in raw["/journal/clock"]
-             if c["reaction"] == LLM}
+    reads = {
+        (c["time"], c["reason"]): c["value"] for c in raw["/journal/clock"] if c["reaction"] == LLM
+    }
     events = raw["/events/deadline"]
     assert len(ex.misses) == len(events) == stop_trace.summary.deadline_misses
     for miss, ev in zip(ex.misses, events, strict=True):
@@ -40,10 +41,16 @@ def test_every_cascade_names_its_originating_call(stop_trace: RunResult) -> None
     # Independent recomputation: an LLM execution ends at its mid-reaction clock reading (or,
     # if the handler ran instead of the body, at its start reading); the next execution
     # started late because of it if that end is after its tag; follow the chain back.
-    start = {c["time"]: c["value"] for c in raw["/journal/clock"]
-             if c["reaction"] == LLM and c["reason"] == "deadline"}
-    check = {c["time"]: c["value"] for c in raw["/journal/clock"]
-             if c["reaction"] == LLM and c["reason"] == "check_deadline"}
+    start = {
+        c["time"]: c["value"]
+        for c in raw["/journal/clock"]
+        if c["reaction"] == LLM and c["reason"] == "deadline"
+    }
+    check = {
+        c["time"]: c["value"]
+        for c in raw["/journal/clock"]
+        if c["reaction"] == LLM and c["reason"] == "check_deadline"
+    }
     origin: dict[int, int] = {}
     prev: tuple[int, int] | None = None
     for t in sorted(start):
@@ -75,8 +82,11 @@ def test_slack_and_percentiles(stop_trace: RunResult) -> None:
     assert s["calls"] == len(calls)
     assert s["latency_ns"]["min"] == lat[0] and s["latency_ns"]["max"] == lat[-1]
     assert s["latency_ns"]["p50"] == lat[round(0.5 * (len(lat) - 1))]
-    checks = {c["time"]: c["lag_ns"] for c in raw["/journal/clock"]
-              if c["reaction"] == LLM and c["reason"] == "check_deadline"}
+    checks = {
+        c["time"]: c["lag_ns"]
+        for c in raw["/journal/clock"]
+        if c["reaction"] == LLM and c["reason"] == "check_deadline"
+    }
     assert s["min_slack_ns"] == 250_000_000 - max(checks.values())
     for call in ex.calls:
         assert call.slack_ns == 250_000_000 - checks[call.tag[0]]
@@ -88,8 +98,11 @@ def test_handler_outputs_and_on_time_body(stop_trace: RunResult) -> None:
     assert checked
     for m in checked:
         ports = [p for p, _ in m.body_outputs]
-        assert ports == ["main.coach.llm.latency", "main.coach.llm.control",
-                         "main.coach.llm.instruction"], m.tag
+        assert ports == [
+            "main.coach.llm.latency",
+            "main.coach.llm.control",
+            "main.coach.llm.instruction",
+        ], m.tag
         assert m.call is not None and m.call.name == "llm"
         assert m.cause.startswith("call llm took ")
     assert all("main.coach.planner" in m.modes for m in ex.misses)

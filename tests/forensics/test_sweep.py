@@ -16,8 +16,14 @@ from replaykit.trace.reader import read_trace
 
 
 def test_critical_latency_scale(stop_trace: RunResult, tmp_path: Path) -> None:
-    res = sweep(read_trace(stop_trace.path), "latency-scale", 1.0, 2.0, tolerance=0.01,
-                save_dir=str(tmp_path))
+    res = sweep(
+        read_trace(stop_trace.path),
+        "latency-scale",
+        1.0,
+        2.0,
+        tolerance=0.01,
+        save_dir=str(tmp_path),
+    )
     assert res.critical is not None
     lo, hi = res.critical
     assert 1.0 <= lo < hi <= 2.0 and hi - lo <= 0.01
@@ -30,10 +36,15 @@ def test_critical_latency_scale(stop_trace: RunResult, tmp_path: Path) -> None:
     assert res.first_divergence == diff(a, b).first_output is not None
 
 
-def test_cli_json(stop_trace: RunResult, tmp_path: Path,
-                  capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["sweep", stop_trace.path, "--latency-scale", "1..2", "--save", str(tmp_path),
-                 "--json"]) == 0
+def test_cli_json(
+    stop_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert (
+        main(
+            ["sweep", stop_trace.path, "--latency-scale", "1..2", "--save", str(tmp_path), "--json"]
+        )
+        == 0
+    )
     data = json.loads(capsys.readouterr().out)
     assert data["parameter"] == "latency-scale"
     assert data["critical"][0] < data["critical"][1]

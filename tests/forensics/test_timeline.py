@@ -13,9 +13,9 @@ from replaykit.trace.reader import read_trace
 def test_window_and_segments(stop_trace: RunResult) -> None:
     trace = read_trace(stop_trace.path)
     views = timeline(trace, 2_400_000_000, window=2)
-    assert [v.tag for v in views] == [(t, 0) for t in
-                                      (2_200_000_000, 2_300_000_000, 2_400_000_000,
-                                       2_500_000_000, 2_600_000_000)]
+    assert [v.tag for v in views] == [
+        (t, 0) for t in (2_200_000_000, 2_300_000_000, 2_400_000_000, 2_500_000_000, 2_600_000_000)
+    ]
     for v in views:
         ran = [r for r, _, _ in v.steps]
         assert ran[0] == "main.car.update"

@@ -28,8 +28,11 @@ def test_one_latency_edit_turns_a_miss_on_time(stop_trace: RunResult, tmp_path: 
     ex = explain(trace)
     # A miss caught mid-reaction: the call, started with some lag, was too slow. Give it a
     # latency that fits in what was left of the deadline.
-    miss = next(m for m in ex.misses if m.where == "check" and m.call is not None
-                and (m.call.start_lag_ns or 0) < 200_000_000)
+    miss = next(
+        m
+        for m in ex.misses
+        if m.where == "check" and m.call is not None and (m.call.start_lag_ns or 0) < 200_000_000
+    )
     assert miss.call is not None
     t = miss.tag[0]
     room_ms = (250_000_000 - (miss.call.start_lag_ns or 0)) // 1_000_000 - 10
@@ -40,10 +43,16 @@ def test_one_latency_edit_turns_a_miss_on_time(stop_trace: RunResult, tmp_path: 
     # Everything before the edited tag is identical; the first difference is at it.
     assert w.diff.first_output == (t, 0)
     assert w.first_change == (t, 0)
-    before = {(p.record.time, p.record.microstep, p.record.port): p.data for p in trace.ports
-              if p.record.time < t}
-    after = {(p.record.time, p.record.microstep, p.record.port): p.data for p in new.ports
-             if p.record.time < t}
+    before = {
+        (p.record.time, p.record.microstep, p.record.port): p.data
+        for p in trace.ports
+        if p.record.time < t
+    }
+    after = {
+        (p.record.time, p.record.microstep, p.record.port): p.data
+        for p in new.ports
+        if p.record.time < t
+    }
     assert before == after
     assert w.after["deadline_misses"] < w.before["deadline_misses"]
     m = new.manifest
@@ -65,19 +74,22 @@ def test_filled_answers_are_named_and_recorded(stop_trace: RunResult, tmp_path: 
     assert {c.source for c in calls} <= {"edit", "model:" + w.fill_model}
 
 
-def test_bad_edits_are_one_line_errors(stop_trace: RunResult, tmp_path: Path,
-                                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_edits_are_one_line_errors(
+    stop_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     trace = read_trace(stop_trace.path)
-    with pytest.raises(EditError, match="no llm call at 0.55s"):
+    with pytest.raises(EditError, match=r"no llm call at 0\.55s"):
         whatif(trace, ["latency@0.55s=1ms"], str(tmp_path / "x.mcap"))
-    assert main(["whatif", stop_trace.path, "--set", "bogus=1", "-o",
-                 str(tmp_path / "y.mcap")]) == 2
+    assert (
+        main(["whatif", stop_trace.path, "--set", "bogus=1", "-o", str(tmp_path / "y.mcap")]) == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "unknown key 'bogus'" in err[0]
 
 
-def test_deadline_edit(stop_trace: RunResult, tmp_path: Path,
-                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_deadline_edit(
+    stop_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = str(tmp_path / "d.mcap")
     assert main(["whatif", stop_trace.path, "--set", "deadline=2s", "-o", out]) == 0
     text = capsys.readouterr().out

@@ -19,15 +19,19 @@ ROOT = Path(__file__).resolve().parents[2]
 def oracle_trace(tmp_path_factory: pytest.TempPathFactory) -> RunResult:
     """A 30-tick oracle run on the simulated clock, shared by a module's tests."""
     path = tmp_path_factory.mktemp("oracle") / "oracle.mcap"
-    return record(ORACLE, {"ticks": 30, "deadline_ms": 150, "seed": 3, "median_ms": 90},
-                  str(path))
+    return record(ORACLE, {"ticks": 30, "deadline_ms": 150, "seed": 3, "median_ms": 90}, str(path))
 
 
-def replay_cli(*args: str, env: dict[str, str] | None = None,
-               timeout: float = 60) -> subprocess.CompletedProcess[str]:
+def replay_cli(
+    *args: str, env: dict[str, str] | None = None, timeout: float = 60
+) -> subprocess.CompletedProcess[str]:
     """Run ``python -m replaykit.cli.main ARGS`` in a subprocess."""
     full_env = {**os.environ, **(env or {})}
     return subprocess.run(
-        [sys.executable, "-m", "replaykit.cli.main", *args], capture_output=True, text=True,
-        timeout=timeout, env=full_env, cwd=ROOT,
+        [sys.executable, "-m", "replaykit.cli.main", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=full_env,
+        cwd=ROOT,
     )

@@ -22,9 +22,23 @@ SEC = 1_000_000_000
 
 def _start(path: Path, ticks: int) -> subprocess.Popen[str]:
     return subprocess.Popen(
-        [sys.executable, "-m", "replaykit.cli.main", "run", "oracle", "--realtime",
-         "--ticks", str(ticks), "--echo-tags", "--record", str(path)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+        [
+            sys.executable,
+            "-m",
+            "replaykit.cli.main",
+            "run",
+            "oracle",
+            "--realtime",
+            "--ticks",
+            str(ticks),
+            "--echo-tags",
+            "--record",
+            str(path),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=ROOT,
     )
 
 

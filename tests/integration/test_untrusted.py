@@ -26,28 +26,38 @@ def _one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
     return lines[0]
 
 
-def _corrupt(src: str, dst: Path, offset: int | None = None, data: bytes | None = None,
-             cut: int | None = None) -> str:
+def _corrupt(
+    src: str,
+    dst: Path,
+    offset: int | None = None,
+    data: bytes | None = None,
+    cut: int | None = None,
+) -> str:
     raw = bytearray(Path(src).read_bytes())
     if cut is not None:
         raw = raw[:cut]
     if offset is not None and data is not None:
-        raw[offset:offset + len(data)] = data
+        raw[offset : offset + len(data)] = data
     dst.write_bytes(bytes(raw))
     return str(dst)
 
 
 @pytest.mark.parametrize("command", ["verify", "info"])
-def test_damaged_files(oracle_trace: RunResult, tmp_path: Path, command: str,
-                       capsys: pytest.CaptureFixture[str]) -> None:
+def test_damaged_files(
+    oracle_trace: RunResult, tmp_path: Path, command: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     size = os.path.getsize(oracle_trace.path)
     cases = {
-        "truncated": (_corrupt(oracle_trace.path, tmp_path / "cut.mcap", cut=size // 2),
-                      "cut short"),
+        "truncated": (
+            _corrupt(oracle_trace.path, tmp_path / "cut.mcap", cut=size // 2),
+            "cut short",
+        ),
         "empty": (_corrupt(oracle_trace.path, tmp_path / "empty.mcap", cut=0), "empty file"),
         "random": (str(tmp_path / "random.mcap"), "not an MCAP file"),
-        "magic": (_corrupt(oracle_trace.path, tmp_path / "magic.mcap", 0, b"\x89MCAX"),
-                  "not an MCAP file"),
+        "magic": (
+            _corrupt(oracle_trace.path, tmp_path / "magic.mcap", 0, b"\x89MCAX"),
+            "not an MCAP file",
+        ),
         "missing": (str(tmp_path / "nope.mcap"), "no such file"),
         "directory": (str(tmp_path), "is a directory"),
     }
@@ -58,8 +68,9 @@ def test_damaged_files(oracle_trace: RunResult, tmp_path: Path, command: str,
         assert expected in line, (name, line)
 
 
-def test_flipped_bits_never_traceback(oracle_trace: RunResult, tmp_path: Path,
-                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_flipped_bits_never_traceback(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     raw = Path(oracle_trace.path).read_bytes()
     rng = random.Random(7)
     outcomes: dict[int, int] = {}
@@ -94,8 +105,9 @@ def test_foreign_mcap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert "unknown channel '/robot/pose'" in _one_line_error(capsys)
 
 
-def test_schema_violating_message(oracle_trace: RunResult, tmp_path: Path,
-                                  capsys: pytest.CaptureFixture[str]) -> None:
+def test_schema_violating_message(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     dst = str(tmp_path / "bad.mcap")
 
     def transform(topic: str, msg: dict[str, Any]) -> dict[str, Any]:
@@ -109,8 +121,9 @@ def test_schema_violating_message(oracle_trace: RunResult, tmp_path: Path,
     assert "message on /journal/clock violates its schema: value" in line
 
 
-def test_newer_format_refused(oracle_trace: RunResult, tmp_path: Path,
-                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_newer_format_refused(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     dst = str(tmp_path / "v99.mcap")
 
     def meta(name: str, md: dict[str, str]) -> dict[str, str]:
@@ -120,11 +133,14 @@ def test_newer_format_refused(oracle_trace: RunResult, tmp_path: Path,
 
     rewrite(oracle_trace.path, dst, meta=meta)
     assert main(["info", dst]) == 2
-    assert "format version 99 is newer than this replaykit reads (up to 1)" in _one_line_error(capsys)
+    assert "format version 99 is newer than this replaykit reads (up to 1)" in _one_line_error(
+        capsys
+    )
 
 
-def test_program_outside_allow_list(oracle_trace: RunResult, tmp_path: Path,
-                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_program_outside_allow_list(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     dst = str(tmp_path / "evil.mcap")
 
     def meta(name: str, md: dict[str, str]) -> dict[str, str]:
@@ -139,7 +155,9 @@ def test_program_outside_allow_list(oracle_trace: RunResult, tmp_path: Path,
 
 
 def test_replay_opens_no_socket_and_builds_no_backend(
-    oracle_trace: RunResult, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+    oracle_trace: RunResult,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
     tmp_path: Path,
 ) -> None:
     def refuse(*args: Any, **kwargs: Any) -> None:
@@ -166,4 +184,6 @@ def test_subprocess_error_is_one_line(tmp_path: Path) -> None:
     p.write_bytes(b"garbage")
     r = replay_cli("verify", str(p))
     assert r.returncode == 2
-    assert r.stderr.strip().splitlines() == [f"replay: error: {p}: not an MCAP file (wrong magic bytes)"]
+    assert r.stderr.strip().splitlines() == [
+        f"replay: error: {p}: not an MCAP file (wrong magic bytes)"
+    ]

@@ -17,8 +17,11 @@ from replaykit.replay.verify import verify
 
 from .test_determinism import TIMEOUT, ReactorSpec, build, programs
 
-SETTINGS = settings(max_examples=25, deadline=None,
-                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+SETTINGS = settings(
+    max_examples=25,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
 
 # Generated programs are registered under a key: the trace's config names the key, and the
 # builder (allow-listed in this test process only) looks the specification up.
@@ -52,16 +55,22 @@ def test_generated_programs_record_and_verify(spec: ReactorSpec) -> None:
 
 @SETTINGS
 @given(
-    ticks=st.integers(1, 40), deadline=st.integers(1, 400), seed=st.integers(0, 2**32),
+    ticks=st.integers(1, 40),
+    deadline=st.integers(1, 400),
+    seed=st.integers(0, 2**32),
     median=st.floats(1.0, 400.0),
 )
-def test_generated_journals_record_and_verify(ticks: int, deadline: int, seed: int,
-                                              median: float) -> None:
-    _roundtrip("replaykit.examples.oracle",
-               {"ticks": ticks, "deadline_ms": deadline, "seed": seed, "median_ms": median})
+def test_generated_journals_record_and_verify(
+    ticks: int, deadline: int, seed: int, median: float
+) -> None:
+    _roundtrip(
+        "replaykit.examples.oracle",
+        {"ticks": ticks, "deadline_ms": deadline, "seed": seed, "median_ms": median},
+    )
 
 
 # ---------------------------------------------- timed programs from the semantics suite
+
 
 class _Cascade(Reactor):
     """DeadlineHandledAbove-like: a slow body (modelled duration) makes later tags late."""
@@ -71,8 +80,9 @@ class _Cascade(Reactor):
         self.t = self.timer("t", 0, msec(100))
         self.out = self.output("out")
         self.n = 0
-        self.reaction(self.body, triggers=[self.t], effects=[self.out], deadline=msec(50),
-                      handler=self.late)
+        self.reaction(
+            self.body, triggers=[self.t], effects=[self.out], deadline=msec(50), handler=self.late
+        )
 
     def body(self) -> None:
         self.n += 1
@@ -110,8 +120,13 @@ class _Physical(Reactor):
 
 
 _TIMED: dict[str, Callable[[], Reactor]] = {"cascade": _Cascade, "physical": _Physical}
-register(ProgramSpec("tests.timed", lambda c, live: Built(_TIMED[str(c["name"])]()),
-                     ("tests.property.test_record_verify",)))
+register(
+    ProgramSpec(
+        "tests.timed",
+        lambda c, live: Built(_TIMED[str(c["name"])]()),
+        ("tests.property.test_record_verify",),
+    )
+)
 
 
 def test_timed_programs_record_and_verify() -> None:

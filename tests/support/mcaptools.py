@@ -38,12 +38,15 @@ def raw_messages(path: str) -> list[tuple[str, Message, bytes]]:
 def metadata(path: str) -> dict[str, dict[str, str]]:
     """Every metadata record, by name."""
     with open(path, "rb") as f:
-        return {r.name: dict(r.metadata) for r in StreamReader(f).records
-                if isinstance(r, Metadata)}
+        return {
+            r.name: dict(r.metadata) for r in StreamReader(f).records if isinstance(r, Metadata)
+        }
 
 
 def rewrite(
-    src: str, dst: str, transform: Transform | None = None,
+    src: str,
+    dst: str,
+    transform: Transform | None = None,
     meta: Callable[[str, dict[str, str]], dict[str, str]] | None = None,
 ) -> int:
     """Copy ``src`` to ``dst`` applying ``transform(topic, message_json)`` to each message.
@@ -64,7 +67,8 @@ def rewrite(
                 schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
             elif isinstance(r, Channel):
                 channel_ids[r.id] = w.register_channel(
-                    r.topic, r.message_encoding, schema_ids[r.schema_id], dict(r.metadata))
+                    r.topic, r.message_encoding, schema_ids[r.schema_id], dict(r.metadata)
+                )
                 topics[r.id] = r.topic
             elif isinstance(r, Message):
                 data = r.data
@@ -74,13 +78,15 @@ def rewrite(
                     if new is None:
                         changed += 1
                         continue
-                    encoded = json.dumps(new, sort_keys=True, separators=(",", ":"),
-                                         ensure_ascii=False).encode()
+                    encoded = json.dumps(
+                        new, sort_keys=True, separators=(",", ":"), ensure_ascii=False
+                    ).encode()
                     if encoded != data:
                         changed += 1
                         data = encoded
-                w.add_message(channel_ids[r.channel_id], r.log_time, data, r.publish_time,
-                              r.sequence)
+                w.add_message(
+                    channel_ids[r.channel_id], r.log_time, data, r.publish_time, r.sequence
+                )
             elif isinstance(r, Metadata):
                 md = dict(r.metadata)
                 if meta is not None:

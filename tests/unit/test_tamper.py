@@ -91,7 +91,7 @@ def test_changed_output_value(oracle_trace: RunResult, tmp_path: Path) -> None:
 
 
 def test_dropped_input(oracle_trace: RunResult, tmp_path: Path) -> None:
-    path, hit = _tamper(
+    path, _hit = _tamper(
         oracle_trace,
         tmp_path,
         "/journal/call",

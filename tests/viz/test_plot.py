@@ -14,15 +14,15 @@ import pytest
 
 matplotlib.use("Agg")
 
-from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.lines import Line2D
 
-from replaykit.cli.main import main  # noqa: E402
-from replaykit.trace.reader import read_trace  # noqa: E402
-from replaykit.viz import PlotExtraMissing, plot_trace, require_matplotlib  # noqa: E402
-from replaykit.viz.figure import GREEN, ORANGE, RED  # noqa: E402
-from replaykit.viz.series import ACTUATION, INSTRUCTION  # noqa: E402
+from replaykit.cli.main import main
+from replaykit.trace.reader import read_trace
+from replaykit.viz import PlotExtraMissing, plot_trace, require_matplotlib
+from replaykit.viz.figure import GREEN, ORANGE, RED
+from replaykit.viz.series import ACTUATION, INSTRUCTION
 
-from .conftest import SCENARIOS  # noqa: E402
+SCENARIOS = ("stop_sign", "speed_change", "lane_change")
 
 
 def _lines(ax: Any, gid: str) -> list[Line2D]:
@@ -57,20 +57,28 @@ def test_markers_match_trace(scenario: str, coach_trace: Callable[[str], Path]) 
         assert _points(ax, "misses-start") == want["start"]
         assert _points(ax, "misses-check") == want["check"]
         # The markers are what the paper uses: green and orange triangles, red crosses.
-        for gid, colour, markers in (("instructions", GREEN, "^"), ("actuations", ORANGE, "v"),
-                                     ("misses-start", RED, "x"), ("misses-check", RED, "+")):
+        for gid, colour, markers in (
+            ("instructions", GREEN, "^"),
+            ("actuations", ORANGE, "v"),
+            ("misses-start", RED, "x"),
+            ("misses-check", RED, "+"),
+        ):
             for line in _lines(ax, gid):
                 assert line.get_color() == colour and line.get_marker() in markers
         # Every green/orange/red marker on the panel is one of those series.
-        coloured = sum(len(line.get_xdata()) for line in ax.get_lines()
-                       if line.get_color() in (GREEN, ORANGE, RED))
+        coloured = sum(
+            len(line.get_xdata())
+            for line in ax.get_lines()
+            if line.get_color() in (GREEN, ORANGE, RED)
+        )
         assert coloured == sum(want.values())
     assert _points(ax_l, "lag-misses-start") == want["start"]
     assert _points(ax_l, "lag-misses-check") == want["check"]
     # The latency panel has one bar per LLM call, and percentiles in its title.
     latency_bars = [c for c in ax_l.containers if c.get_label().startswith("LLM latency")]
     assert len(latency_bars) == 1 and len(latency_bars[0]) == len(series.calls)
-    assert "p50" in ax_l.get_title() and "p99" in ax_l.get_title()
+    title = ax_l.get_title(loc="left")
+    assert "p50" in title and "p99" in title and "slack" in title
 
 
 def test_misses_carry_their_cause(coach_trace: Callable[[str], Path]) -> None:
@@ -102,8 +110,9 @@ def test_lane_change_band_and_steer(coach_trace: Callable[[str], Path]) -> None:
     assert len(strip) == len(series.steer_positions) == len(series.steer_changes) + 1
 
 
-def test_cli_writes_png_and_json(coach_trace: Callable[[str], Path], tmp_path: Path,
-                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_writes_png_and_json(
+    coach_trace: Callable[[str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = coach_trace("speed_change")
     out = tmp_path / "fig.png"
     capsys.readouterr()
@@ -122,8 +131,7 @@ def test_not_a_coach_trace(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     from replaykit.replay.session import record
 
     path = tmp_path / "oracle.mcap"
-    record("replaykit.examples.oracle", {"ticks": 5, "deadline_ms": 150, "seed": 1},
-           str(path))
+    record("replaykit.examples.oracle", {"ticks": 5, "deadline_ms": 150, "seed": 1}, str(path))
     assert main(["plot", str(path), "-o", str(tmp_path / "x.png")]) == 2
     assert "not the driving coach" in capsys.readouterr().err
 

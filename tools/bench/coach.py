@@ -67,8 +67,11 @@ def main() -> None:
     shell = []
     for _ in range(5):
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "replaykit.cli.main", "verify", str(GOLDEN)],
-                       check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "replaykit.cli.main", "verify", str(GOLDEN)],
+            check=True,
+            capture_output=True,
+        )
         shell.append(time.perf_counter() - t)
     rows = {
         "stop-sign run, policy, fast, in process": (statistics.median(times) * 1e3, 5.0),
@@ -77,8 +80,11 @@ def main() -> None:
         "verify golden trace, from the shell": (statistics.median(shell) * 1e3, 300.0),
     }
     if args.json:
-        print(json.dumps({k: {"ms": round(v, 2), "target_ms": t} for k, (v, t) in rows.items()},
-                         indent=2))
+        print(
+            json.dumps(
+                {k: {"ms": round(v, 2), "target_ms": t} for k, (v, t) in rows.items()}, indent=2
+            )
+        )
         return
     from rich.console import Console
     from rich.table import Table
@@ -90,8 +96,10 @@ def main() -> None:
         mark = "" if target is None else ("ok" if v <= target else "MISS")
         table.add_row(k, f"{v:.2f}", "" if target is None else f"<= {target:g} ms", mark)
     Console().print(table)
-    print("reference: the xronos-based coach of embodied-ai-lab takes about 20 ms per replay "
-          "(quoted, not measured here)")
+    print(
+        "reference: the xronos-based coach of embodied-ai-lab takes about 20 ms per replay "
+        "(quoted, not measured here)"
+    )
 
 
 if __name__ == "__main__":

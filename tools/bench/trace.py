@@ -103,21 +103,30 @@ def main() -> None:
     shell = []
     for _ in range(3):
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "replaykit.cli.main", "verify", path],
-                       check=True, capture_output=True)
+        subprocess.run(
+            [sys.executable, "-m", "replaykit.cli.main", "verify", path],
+            check=True,
+            capture_output=True,
+        )
         shell.append(time.perf_counter() - t)
     n = len(msgs)
     rows = [
         ("run, not recorded", f"{t_plain * 1e3:.1f} ms", ""),
-        ("run, recorded", f"{t_rec * 1e3:.1f} ms",
-         f"overhead {100 * (t_rec / t_plain - 1):.0f} % (target <= 30 %)"),
+        (
+            "run, recorded",
+            f"{t_rec * 1e3:.1f} ms",
+            f"overhead {100 * (t_rec / t_plain - 1):.0f} % (target <= 30 %)",
+        ),
         ("trace", f"{n} messages, {size / 1024:.0f} KiB", ""),
         ("raw mcap write, same messages", f"{n / t_raw_write / 1e3:.0f} k msg/s", ""),
         ("raw mcap iteration", f"{n / t_raw_read / 1e3:.0f} k msg/s", ""),
         ("raw mcap iteration + json.loads", f"{n / t_raw_json / 1e3:.0f} k msg/s", ""),
-        ("read_trace (parse + validate)", f"{n / t_read / 1e3:.0f} k msg/s",
-         f"{t_read / t_raw_read:.2f}x raw iteration (target <= 1.5x), "
-         f"{t_read / t_raw_json:.2f}x raw + json"),
+        (
+            "read_trace (parse + validate)",
+            f"{n / t_read / 1e3:.0f} k msg/s",
+            f"{t_read / t_raw_read:.2f}x raw iteration (target <= 1.5x), "
+            f"{t_read / t_raw_json:.2f}x raw + json",
+        ),
         ("verify, in process", f"{t_verify * 1e3:.1f} ms", ""),
         ("verify, from the shell", f"{statistics.median(shell) * 1e3:.0f} ms", "median of 3"),
     ]
@@ -127,7 +136,9 @@ def main() -> None:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"trace benchmark: oracle example, {args.ticks} ticks, best of {args.repeat}")
+    table = Table(
+        title=f"trace benchmark: oracle example, {args.ticks} ticks, best of {args.repeat}"
+    )
     for col in ("measure", "value", "note"):
         table.add_column(col)
     for r in rows:

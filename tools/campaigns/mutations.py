@@ -378,15 +378,17 @@ def m_metadata(rng: random.Random, src: Source, dst: str, which: str) -> str:
     return "; ".join(detail) or "no such record"
 
 
+def _kind(topic: str) -> str:
+    """``/port/<fqn>`` -> ``/port``; the fixed topics as they are."""
+    return "/port" if topic.startswith("/port/") else topic
+
+
 def m_message(rng: random.Random, src: Source, dst: str) -> str:
     msgs = [(i, r) for i, r in enumerate(r for r in src.records if isinstance(r, Message))]
     topics: dict[int, str] = {r.id: r.topic for r in src.records if isinstance(r, Channel)}
-    kinds = sorted({topics[m.channel_id].split("/")[1] + "/" + topics[m.channel_id].split("/")[2]
-                    .split(".")[0] for _, m in msgs})
+    kinds = sorted({_kind(topics[m.channel_id]) for _, m in msgs})
     kind = rng.choice(kinds)
-    candidates = [i for i, m in msgs
-                  if (topics[m.channel_id].split("/")[1] + "/" + topics[m.channel_id]
-                      .split("/")[2].split(".")[0]) == kind]
+    candidates = [i for i, m in msgs if _kind(topics[m.channel_id]) == kind]
     target = rng.choice(candidates)
     op = rng.choice(["json", "json", "json", "value", "time", "drop", "duplicate", "move",
                      "raw", "huge", "nested"])

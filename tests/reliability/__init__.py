@@ -1,0 +1,1 @@
+"""Reliability: LLM faults, the determinism guard, cross-process determinism."""
