@@ -84,7 +84,11 @@ class ProgramSpec:
 
 _REGISTRY: dict[str, ProgramSpec] = {}
 # Modules that register built-in programs when imported; fixed in code, never from a trace.
-_BUILTIN_MODULES = ("replaykit.examples.oracle", "replaykit.coach.registration")
+_BUILTIN_MODULES = (
+    "replaykit.examples.oracle",
+    "replaykit.coach.registration",
+    "replaykit.calibrate",
+)
 
 
 def register(spec: ProgramSpec) -> ProgramSpec:

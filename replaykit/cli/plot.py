@@ -134,6 +134,14 @@ def _backend(args: argparse.Namespace, scenario: Any) -> tuple[Any, str | None, 
     return backend, key, None
 
 
+def _model_name(identity: dict[str, Any], tag: str) -> str:
+    """What answered: the embedded or Ollama model, the policy's latency profile, else the tag."""
+    latency = identity.get("latency")
+    if isinstance(latency, dict) and latency.get("name"):
+        return f"policy model ({latency['name']} latency)"
+    return str(identity.get("model") or tag)
+
+
 def cmd_calibrate(args: argparse.Namespace) -> int:
     """Run the sweep with a progress bar; print the table (or JSON)."""
     from rich.progress import (
@@ -190,8 +198,8 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         return 0
     s = result.stats
     table = Table(
-        title=f"{result.scenario} · {args.llm} · {result.model_tag} · {s.calls} calls"
-        + (f" ({s.errors} failed, not counted)" if s.errors else "")
+        title=f"{result.scenario} · {args.llm} · {_model_name(result.backend, result.model_tag)}"
+        f" · {s.calls} calls" + (f" ({s.errors} failed, not counted)" if s.errors else "")
     )
     for column in ("min", "median", "p99", "max", "mean (sd)", "suggested deadline"):
         table.add_column(column, justify="right")

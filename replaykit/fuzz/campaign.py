@@ -59,18 +59,32 @@ class CampaignSpec:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data (what a worker receives)."""
-        return {"target": self.target.to_json(), "properties": list(self.properties),
-                "seed": self.seed, "runs": self.runs, "max_calls": self.max_calls,
-                "replies": self.replies, "driver": self.driver,
-                "recorded": list(self.recorded), "min_calls": self.min_calls}
+        return {
+            "target": self.target.to_json(),
+            "properties": list(self.properties),
+            "seed": self.seed,
+            "runs": self.runs,
+            "max_calls": self.max_calls,
+            "replies": self.replies,
+            "driver": self.driver,
+            "recorded": list(self.recorded),
+            "min_calls": self.min_calls,
+        }
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> CampaignSpec:
         """Inverse of :meth:`to_json`."""
-        return cls(FuzzTarget.from_json(data["target"]), tuple(data["properties"]),
-                   int(data["seed"]), int(data["runs"]), int(data["max_calls"]),
-                   bool(data["replies"]), bool(data["driver"]), tuple(data["recorded"]),
-                   int(data.get("min_calls", 0)))
+        return cls(
+            FuzzTarget.from_json(data["target"]),
+            tuple(data["properties"]),
+            int(data["seed"]),
+            int(data["runs"]),
+            int(data["max_calls"]),
+            bool(data["replies"]),
+            bool(data["driver"]),
+            tuple(data["recorded"]),
+            int(data.get("min_calls", 0)),
+        )
 
 
 @lru_cache(maxsize=32)
@@ -78,9 +92,15 @@ def strategy(spec: CampaignSpec) -> st.SearchStrategy[FuzzCase]:
     """The case strategy of a campaign (built once per process)."""
     prep = prepare(spec.target)
     return fuzz_cases(
-        prep.latency, prep.deadline_ns, prep.script, max_calls=spec.max_calls,
-        replies=spec.replies, driver=spec.driver and bool(prep.script), lane=prep.lane,
-        recorded=spec.recorded, min_calls=spec.min_calls,
+        prep.latency,
+        prep.deadline_ns,
+        prep.script,
+        max_calls=spec.max_calls,
+        replies=spec.replies,
+        driver=spec.driver and bool(prep.script),
+        lane=prep.lane,
+        recorded=spec.recorded,
+        min_calls=spec.min_calls,
     )
 
 
@@ -100,12 +120,14 @@ class RunVerdict:
     @classmethod
     def from_json(cls, data: list[Any]) -> RunVerdict:
         """Inverse of :meth:`to_json`."""
-        return cls(int(data[0]), tuple((str(a), str(b)) for a, b in data[1]), str(data[2]),
-                   int(data[3]))
+        return cls(
+            int(data[0]), tuple((str(a), str(b)) for a, b in data[1]), str(data[2]), int(data[3])
+        )
 
 
-def check(target: FuzzTarget, case: FuzzCase, names: Sequence[str]) -> tuple[
-        FuzzRun, list[tuple[str, str]]]:
+def check(
+    target: FuzzTarget, case: FuzzCase, names: Sequence[str]
+) -> tuple[FuzzRun, list[tuple[str, str]]]:
     """Run ``case`` under the checkers of ``names``; (the run, its failures)."""
     chosen = [props.get(n) for n in names]
     checkers = [p.checker() for p in chosen]
@@ -154,10 +176,16 @@ class Failure:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json`` and tests."""
-        return {"property": self.property, "run": self.run, "message": self.message,
-                "runs_failing": self.runs_failing, "shrunk_message": self.shrunk_message,
-                "shrink_runs": self.shrink_runs, "trace": self.trace,
-                "case": self.case.to_json() if self.case else None}
+        return {
+            "property": self.property,
+            "run": self.run,
+            "message": self.message,
+            "runs_failing": self.runs_failing,
+            "shrunk_message": self.shrunk_message,
+            "shrink_runs": self.shrink_runs,
+            "trace": self.trace,
+            "case": self.case.to_json() if self.case else None,
+        }
 
 
 @dataclass
@@ -185,10 +213,15 @@ class CampaignReport:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data (the part that must be identical across worker layouts first)."""
-        return {"seed": self.spec.seed, "runs": self.runs, "counts": self.counts(),
-                "failures": [f.to_json() for f in self.failures],
-                "digests": [v.digest for v in self.verdicts],
-                "wall_seconds": round(self.wall_seconds, 3), "workers": self.workers}
+        return {
+            "seed": self.spec.seed,
+            "runs": self.runs,
+            "counts": self.counts(),
+            "failures": [f.to_json() for f in self.failures],
+            "digests": [v.digest for v in self.verdicts],
+            "wall_seconds": round(self.wall_seconds, 3),
+            "workers": self.workers,
+        }
 
 
 Progress = Callable[[int, int], None]
@@ -245,7 +278,7 @@ def run_campaign(
             todo = _batches(spec.runs, batch)
             while True:
                 while len(pending) < 2 * workers and not over():
-                    indices = next(todo, None)
+                    nxt: list[int] | None = next(todo, None)
                     if indices is None:
                         break
                     pending.add(pool.submit(execute_batch, spec_json, indices))
@@ -260,16 +293,24 @@ def run_campaign(
     return [out[i] for i in range(n)]
 
 
-def _run_ray(spec_json: str, runs: int, batch: int, address: str,
-             take: Callable[[list[list[Any]]], None], over: Callable[[], bool]) -> None:
+def _run_ray(
+    spec_json: str,
+    runs: int,
+    batch: int,
+    address: str,
+    take: Callable[[list[list[Any]]], None],
+    over: Callable[[], bool],
+) -> None:
     try:
         import ray
     except ImportError:
-        raise CampaignError("--ray needs the optional extra: pip install 'replaykit[ray]'"
-                            ) from None
+        raise CampaignError(
+            "--ray needs the optional extra: pip install 'replaykit[ray]'"
+        ) from None
     if not ray.is_initialized():
-        ray.init(address=address, include_dashboard=False, log_to_driver=False,
-                 ignore_reinit_error=True)
+        ray.init(
+            address=address, include_dashboard=False, log_to_driver=False, ignore_reinit_error=True
+        )
     remote = ray.remote(execute_batch)
     refs = []
     for indices in _batches(runs, batch):
@@ -282,8 +323,9 @@ def _run_ray(spec_json: str, runs: int, batch: int, address: str,
             take(ray.get(r))
 
 
-def shrink_failure(spec: CampaignSpec, name: str, index: int,
-                   max_runs: int = 200) -> tuple[FuzzCase, str, int]:
+def shrink_failure(
+    spec: CampaignSpec, name: str, index: int, max_runs: int = 200
+) -> tuple[FuzzCase, str, int]:
     """Shrink run ``index``'s failure of property ``name``: (case, message, runs spent)."""
     _, choices = case_of(spec, index)
 
@@ -296,12 +338,21 @@ def shrink_failure(spec: CampaignSpec, name: str, index: int,
     return case, message, spent
 
 
-def fuzz_manifest(spec: CampaignSpec, name: str, index: int, message: str,
-                  case: FuzzCase, shrink_runs: int) -> dict[str, Any]:
+def fuzz_manifest(
+    spec: CampaignSpec, name: str, index: int, message: str, case: FuzzCase, shrink_runs: int
+) -> dict[str, Any]:
     """The manifest ``fuzz`` field of a saved failure."""
-    return {"seed": spec.seed, "run": index, "property": name, "message": message,
-            "case": case.to_json(), "target": spec.target.to_json(), "shrunk": True,
-            "shrink_runs": shrink_runs, "campaign": spec.to_json() | {"target": None}}
+    return {
+        "seed": spec.seed,
+        "run": index,
+        "property": name,
+        "message": message,
+        "case": case.to_json(),
+        "target": spec.target.to_json(),
+        "shrunk": True,
+        "shrink_runs": shrink_runs,
+        "campaign": spec.to_json() | {"target": None},
+    }
 
 
 def trace_name(spec: CampaignSpec, name: str, index: int) -> str:
@@ -326,10 +377,12 @@ def fuzz(
 ) -> CampaignReport:
     """Run a campaign, shrink the first failures of each property, save them."""
     started = time.perf_counter()
-    verdicts = run_campaign(spec, workers=workers, ray_address=ray_address,
-                            time_budget=time_budget, progress=progress)
-    report = CampaignReport(spec, verdicts,
-                            workers=f"ray:{ray_address}" if ray_address else str(workers))
+    verdicts = run_campaign(
+        spec, workers=workers, ray_address=ray_address, time_budget=time_budget, progress=progress
+    )
+    report = CampaignReport(
+        spec, verdicts, workers=f"ray:{ray_address}" if ray_address else str(workers)
+    )
     by_prop: dict[str, list[tuple[int, str]]] = {}
     for v in verdicts:
         for n, m in v.failures:
@@ -340,13 +393,16 @@ def fuzz(
         found = by_prop.get(name, [])
         for index, message in found[:shrink_limit]:
             case, shrunk_message, spent = shrink_failure(spec, name, index, shrink_runs)
-            f = Failure(name, index, message, [i for i, _ in found], case, shrunk_message,
-                        spent)
+            f = Failure(name, index, message, [i for i, _ in found], case, shrunk_message, spent)
             if save and shrunk_message:
                 run, _ = check(spec.target, case, (name,))
                 path = os.path.join(save, trace_name(spec, name, index))
-                save_run(run, path, fuzz_manifest(spec, name, index, shrunk_message, case,
-                                                  spent), command=command)
+                save_run(
+                    run,
+                    path,
+                    fuzz_manifest(spec, name, index, shrunk_message, case, spent),
+                    command=command,
+                )
                 f.trace = path
             report.failures.append(f)
     report.wall_seconds = time.perf_counter() - started

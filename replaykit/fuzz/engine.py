@@ -27,6 +27,7 @@ from hypothesis.control import BuildContext
 from hypothesis.errors import StopTest
 from hypothesis.internal.conjecture.data import ConjectureData, Status
 from hypothesis.internal.conjecture.engine import ConjectureRunner, RunIsComplete
+from hypothesis.internal.conjecture.providers import HypothesisProvider
 from hypothesis.internal.escalation import InterestingOrigin
 
 T = TypeVar("T")
@@ -39,6 +40,19 @@ def run_seed(seed: int, index: int) -> int:
     return int.from_bytes(digest[:8], "big")
 
 
+class _Provider(HypothesisProvider):
+    """Hypothesis's provider without its constant pool.
+
+    Hypothesis sometimes injects "interesting" constants, including ones mined from the
+    modules loaded in the process; a parent and a worker load different modules, so the
+    same (seed, index) would draw different cases. Edge values come from the strategies
+    themselves instead.
+    """
+
+    def _maybe_draw_constant(self, choice_type: Any, constraints: Any, *, p: float = 0.05) -> None:
+        return None
+
+
 def draw(strategy: st.SearchStrategy[T], seed: int, index: int) -> tuple[T, Choices]:
     """The case of run ``index`` of campaign ``seed``, and the choices that made it.
 
@@ -47,7 +61,7 @@ def draw(strategy: st.SearchStrategy[T], seed: int, index: int) -> tuple[T, Choi
     """
     base = run_seed(seed, index)
     for attempt in range(100):
-        data = ConjectureData(random=random.Random(base + attempt))
+        data = ConjectureData(random=random.Random(base + attempt), provider=_Provider)
         try:
             value = _draw(data, strategy)
         except StopTest:
@@ -102,8 +116,12 @@ def shrink(
             data.mark_interesting(_ORIGIN)
 
     conf = settings(
-        database=None, max_examples=1, deadline=None, phases=[Phase.shrink],
-        suppress_health_check=list(HealthCheck), report_multiple_bugs=False,
+        database=None,
+        max_examples=1,
+        deadline=None,
+        phases=[Phase.shrink],
+        suppress_health_check=list(HealthCheck),
+        report_multiple_bugs=False,
     )
     runner = ConjectureRunner(test, settings=conf, random=random.Random(0))
     try:

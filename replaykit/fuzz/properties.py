@@ -120,8 +120,12 @@ def replay_in_memory(run: FuzzRun) -> str | None:
     built = prep.spec.build(run.target.config, None)
     again = MemoryRecorder(prep.spec.log_ports)
     env = Environment(
-        built.main, timeout=built.timeout, keepalive=built.keepalive, clock=SimulatedClock(),
-        boundary=JournalBoundary(ReplaySource(run.recorder.journal())), observer=again,
+        built.main,
+        timeout=built.timeout,
+        keepalive=built.keepalive,
+        clock=SimulatedClock(),
+        boundary=JournalBoundary(ReplaySource(run.recorder.journal())),
+        observer=again,
     )
     try:
         env.run()
@@ -177,16 +181,19 @@ class Liveness(_CoachChecker):
         if handler and reaction.reactor is self.llm and tag not in self.expected:
             from ..coach.fallback import fallback_policy
 
-            rd, v, head, steer = self.llm._inputs()
-            self.expected[tag] = fallback_policy(self.scenario.fallback, rd, v, steer=steer,
-                                                 head=head)
+            llm: Any = self.llm
+            rd, v, head, steer = llm._inputs()
+            self.expected[tag] = fallback_policy(
+                self.scenario.fallback, rd, v, steer=steer, head=head
+            )
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         if reaction.reactor is self.llm and tag in self.expected:
             w = self.written.setdefault(tag, [None, None])
-            if port is self.llm.control:
+            llm: Any = self.llm
+            if port is llm.control:
                 w[0] = value
-            elif port is self.llm.instruction:
+            elif port is llm.instruction:
                 w[1] = value
 
     def tag_ended(self, tag: Tag) -> None:
@@ -195,11 +202,17 @@ class Liveness(_CoachChecker):
             return
         held = (self.planner.ctrl.value, self.planner.instr.value)
         w = self.written.get(tag)
-        want = (w[0] if w[0] is not None else held[0],
-                w[1] if w[1] is not None else held[1]) if w else expected
+        want = (
+            (w[0] if w[0] is not None else held[0], w[1] if w[1] is not None else held[1])
+            if w
+            else expected
+        )
         if held != want:
-            why = ("the handler stayed silent (it had said so before)" if not w
-                   else "LLMInference's output did not arrive")
+            why = (
+                "the handler stayed silent (it had said so before)"
+                if not w
+                else "LLMInference's output did not arrive"
+            )
             self.failure = (
                 f"deadline miss ({self.where.get(tag, '?')}) at tag {_tag(tag)}: the fallback "
                 f"says {expected[0]}|{expected[1]} but {why}; the planner holds "
@@ -264,12 +277,16 @@ class StopSafety(_CoachChecker):
         if any(tag.time <= t <= tag.time + self.within for t, _ in self.arrivals):
             return None
         first = next((t for t, _ in self.arrivals if t >= tag.time), None)
-        late = (f"the first actuation after it arrived at {format_time(first)}" if first
-                else "no actuation reached the car after it")
-        end = (f"passed the sign at {self.passed[1]:.2f} m/s" if self.passed
-               else "did not stop")
-        return (f"at {format_time(tag.time)} (s = {rd:.2f} m, v = {v:.2f} m/s) no actuation "
-                f"reached the car within {self.within / MS:g} ms: {late}; the car {end}")
+        late = (
+            f"the first actuation after it arrived at {format_time(first)}"
+            if first
+            else "no actuation reached the car after it"
+        )
+        end = f"passed the sign at {self.passed[1]:.2f} m/s" if self.passed else "did not stop"
+        return (
+            f"at {format_time(tag.time)} (s = {rd:.2f} m, v = {v:.2f} m/s) no actuation "
+            f"reached the car within {self.within / MS:g} ms: {late}; the car {end}"
+        )
 
 
 class Timeliness(_CoachChecker):
@@ -310,9 +327,11 @@ class Throttle(_CoachChecker):
             return
         gap = self.scenario.timing.warning_throttle
         if self.last is not None and tag.time - self.last < gap:
-            self.failure = (f"two warnings {(tag.time - self.last) / MS:g} ms apart (at "
-                            f"{format_time(self.last)} and {format_time(tag.time)}), less "
-                            f"than the {gap / MS:g} ms throttle: {value}")
+            self.failure = (
+                f"two warnings {(tag.time - self.last) / MS:g} ms apart (at "
+                f"{format_time(self.last)} and {format_time(tag.time)}), less "
+                f"than the {gap / MS:g} ms throttle: {value}"
+            )
         self.last = tag.time
 
     def verdict(self, run: FuzzRun) -> str | None:
@@ -327,8 +346,11 @@ class Tokens(_CoachChecker):
         self.failure: str | None = None
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
-        if port is self.llm.control and self.failure is None and value not in (
-                "NONE", "WARNING", "ACTUATE"):
+        if (
+            port is self.llm.control
+            and self.failure is None
+            and value not in ("NONE", "WARNING", "ACTUATE")
+        ):
             self.failure = f"LLMInference emitted control token {value!r} at tag {_tag(tag)}"
 
     def verdict(self, run: FuzzRun) -> str | None:
@@ -361,16 +383,28 @@ def register(prop: Property) -> Property:
 
 
 for _p in (
-    Property("determinism", "the run, written to MCAP and replayed, is bit-identical",
-             McapDeterminism, coach=False),
-    Property("determinism-memory", "the run, replayed in memory from its journal, is "
-             "bit-identical", MemoryDeterminism, coach=False),
-    Property("robustness", "no reply or timing makes the program raise", Robustness,
-             coach=False),
-    Property("liveness", "when the LLM misses its deadline the fallback reaches the planner",
-             Liveness),
-    Property("safety", "stopped before the sign, or actuated within 300 ms of s <= 25 m and "
-             "v > 2.5 m/s", StopSafety, kinds=("stop",)),
+    Property(
+        "determinism",
+        "the run, written to MCAP and replayed, is bit-identical",
+        McapDeterminism,
+        coach=False,
+    ),
+    Property(
+        "determinism-memory",
+        "the run, replayed in memory from its journal, is bit-identical",
+        MemoryDeterminism,
+        coach=False,
+    ),
+    Property("robustness", "no reply or timing makes the program raise", Robustness, coach=False),
+    Property(
+        "liveness", "when the LLM misses its deadline the fallback reaches the planner", Liveness
+    ),
+    Property(
+        "safety",
+        "stopped before the sign, or actuated within 300 ms of s <= 25 m and v > 2.5 m/s",
+        StopSafety,
+        kinds=("stop",),
+    ),
     Property("timeliness", "the deadline is not below the latency floor", Timeliness),
     Property("throttle", "at most one spoken warning per throttle period", Throttle),
     Property("tokens", "control tokens are always NONE, WARNING or ACTUATE", Tokens),
@@ -379,12 +413,31 @@ for _p in (
 
 #: Properties each built-in scenario declares (in the absence of a ``[properties]`` table).
 SCENARIO_PROPERTIES: dict[str, tuple[str, ...]] = {
-    "stop_sign": ("robustness", "determinism-memory", "liveness", "safety", "timeliness",
-                  "throttle", "tokens"),
-    "speed_change": ("robustness", "determinism-memory", "liveness", "timeliness", "throttle",
-                     "tokens"),
-    "lane_change": ("robustness", "determinism-memory", "liveness", "timeliness", "throttle",
-                    "tokens"),
+    "stop_sign": (
+        "robustness",
+        "determinism-memory",
+        "liveness",
+        "safety",
+        "timeliness",
+        "throttle",
+        "tokens",
+    ),
+    "speed_change": (
+        "robustness",
+        "determinism-memory",
+        "liveness",
+        "timeliness",
+        "throttle",
+        "tokens",
+    ),
+    "lane_change": (
+        "robustness",
+        "determinism-memory",
+        "liveness",
+        "timeliness",
+        "throttle",
+        "tokens",
+    ),
 }
 
 
@@ -405,7 +458,8 @@ def get(name: str) -> Property:
         return PROPERTIES[name]
     except KeyError:
         raise UnknownProperty(
-            f"unknown property {name!r} (known: {', '.join(sorted(PROPERTIES))})") from None
+            f"unknown property {name!r} (known: {', '.join(sorted(PROPERTIES))})"
+        ) from None
 
 
 def applicable(prop: Property, kind: str, coach: bool) -> bool:

@@ -66,8 +66,10 @@ def recheck(trace: Trace) -> str | None:
     except props.UnknownProperty as e:
         return str(e.args[0])
     if now is None:
-        return (f"property {name} now holds: the recorded failure no longer reproduces "
-                f"(was: {recorded}); if the bug was fixed, update or remove this trace")
+        return (
+            f"property {name} now holds: the recorded failure no longer reproduces "
+            f"(was: {recorded}); if the bug was fixed, update or remove this trace"
+        )
     if recorded and now != recorded:
         return f"property {name} fails differently: recorded {recorded!r}, now {now!r}"
     return None

@@ -25,6 +25,7 @@ from typing import Any
 from .. import programs
 from ..errors import ReplayKitError
 from ..journal.boundary import JournalBoundary
+from ..journal.entries import CallEntry
 from ..llm.latency import LATENCY_MODELS, canonical_model_name
 from ..llm.protocol import ChatRequest, Reply
 from ..reactor import Environment, Observers, SimulatedClock
@@ -62,8 +63,9 @@ class _SofteningSource(CounterfactualSource):
         self.rule = rule
         self.softened: dict[int, str] = {}
 
-    def call(self, key: Any, name: str, request: Any, request_digest: str,
-             perform: Any) -> tuple[Any, int, str]:
+    def call(
+        self, key: Any, name: str, request: Any, request_digest: str, perform: Any
+    ) -> tuple[Any, int, str]:
         k = self.calls[name].asked if name in self.calls else 0
         reply, duration, origin = super().call(key, name, request, request_digest, perform)
         if name == "llm" and any(e.index == k and "soften" in e.label for e in self.edits):
@@ -80,7 +82,7 @@ class _Replayed:
 
 
 def _llm_calls(trace: Trace) -> list[Any]:
-    calls = [e for e in trace.entries if getattr(e, "kind", "") == "call" and e.name == "llm"]
+    calls = [e for e in trace.entries if isinstance(e, CallEntry) and e.name == "llm"]
     return sorted(calls, key=lambda e: (e.time, e.microstep, e.reaction, e.index))
 
 
@@ -124,12 +126,18 @@ class _Shrinker:
         built = self.spec.build(m.config, None)
         rec = MemoryRecorder(self.spec.log_ports)
         checker = self.prop.checker()
-        source = _SofteningSource(self.trace.entries, edits, fill=self.fill,
-                                  fill_name="policy", rule=self.rule)
+        source = _SofteningSource(
+            self.trace.entries, edits, fill=self.fill, fill_name="policy", rule=self.rule
+        )
         self.last_source = source
-        env = Environment(built.main, timeout=m.timeout_ns, keepalive=m.keepalive,
-                          clock=SimulatedClock(), boundary=JournalBoundary(source, sink=rec.entry),
-                          observer=Observers(rec, checker))
+        env = Environment(
+            built.main,
+            timeout=m.timeout_ns,
+            keepalive=m.keepalive,
+            clock=SimulatedClock(),
+            boundary=JournalBoundary(source, sink=rec.entry),
+            observer=Observers(rec, checker),
+        )
         error: BaseException | None = None
         try:
             env.run()
@@ -153,8 +161,7 @@ def shrink_trace(trace: Trace, name: str, max_runs: int = 300) -> ShrinkResult:
     n = len(s.calls)
     normal: set[int] = set()  # calls fully normalised (reply and latency)
 
-    def edits_for(full: set[int], extra: dict[int, tuple[bool, bool]] | None = None
-                  ) -> list[Edit]:
+    def edits_for(full: set[int], extra: dict[int, tuple[bool, bool]] | None = None) -> list[Edit]:
         out = [s.edit(k, True, True) for k in sorted(full)]
         for k, (r, lat) in sorted((extra or {}).items()):
             out.append(s.edit(k, r, lat))
@@ -184,25 +191,40 @@ def shrink_trace(trace: Trace, name: str, max_runs: int = 300) -> ShrinkResult:
     message, rec = s.run(edits)
     assert message is not None
     softened = s.last_source.softened
-    edits = [Edit(e.name, e.index, e.latency_ns, e.scale, softened.get(e.index or 0), e.label)
-             if "soften" in e.label else e for e in edits]
+    edits = [
+        Edit(e.name, e.index, e.latency_ns, e.scale, softened.get(e.index or 0), e.label)
+        if "soften" in e.label
+        else e
+        for e in edits
+    ]
     kept = [k for k in range(n) if k not in normal]
     return ShrinkResult(edits, message, n, s.runs, rec, kept)
 
 
-def save_shrunk(trace: Trace, name: str, result: ShrinkResult, path: str,
-                command: str = "") -> None:
+def save_shrunk(
+    trace: Trace, name: str, result: ShrinkResult, path: str, command: str = ""
+) -> None:
     """Write the minimal run with its edits, origin and property in the manifest."""
     from ..replay.session import make_manifest
 
     m = trace.manifest
     manifest = make_manifest(
-        m.program.id, m.config, backend={**m.backend, "shrunk": True}, simulated=True,
-        fast=True, timeout=m.timeout_ns, keepalive=m.keepalive, command=command,
-        fuzz={"property": name, "message": result.message, "shrunk_from": trace.path,
-              "kept_calls": result.kept, "shrink_runs": result.runs},
+        m.program.id,
+        m.config,
+        backend={**m.backend, "shrunk": True},
+        simulated=True,
+        fast=True,
+        timeout=m.timeout_ns,
+        keepalive=m.keepalive,
+        command=command,
+        fuzz={
+            "property": name,
+            "message": result.message,
+            "shrunk_from": trace.path,
+            "kept_calls": result.kept,
+            "shrink_runs": result.runs,
+        },
         edits=[e.to_json() for e in result.edits],
-        origin={"trace": trace.path, "final_digest": trace.final_digest,
-                "fill": "policy"},
+        origin={"trace": trace.path, "final_digest": trace.final_digest, "fill": "policy"},
     )
     result.recorder.save(path, manifest)

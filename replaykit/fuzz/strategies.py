@@ -36,7 +36,7 @@ through :class:`~.jitter.JitterBoundary`.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from functools import lru_cache
+from functools import cache, lru_cache
 
 from hypothesis import strategies as st
 
@@ -123,7 +123,7 @@ def latency_schedules(
 # ------------------------------------------------------------------------- replies
 
 
-@lru_cache(maxsize=None)
+@cache
 def valid_replies() -> st.SearchStrategy[str]:
     """A well-formed ``TOKEN|Message`` (the token may be wrong for the situation)."""
     return st.builds(
@@ -145,15 +145,18 @@ def _non_utf8() -> st.SearchStrategy[str]:
     return st.one_of(decoded, escaped)
 
 
-@lru_cache(maxsize=None)
+@cache
 def malformed_replies() -> st.SearchStrategy[str]:
     """Replies a parser must survive: every way a small model gets the format wrong."""
     token = st.sampled_from(TOKENS)
     message = st.sampled_from(MESSAGES)
     return st.one_of(
         # wrong token
-        st.builds(lambda t, m: f"{t}|{m}",
-                  st.sampled_from(("STOP", "BRAKE", "ACTUAT", "WARN", "OK", "TOKEN")), message),
+        st.builds(
+            lambda t, m: f"{t}|{m}",
+            st.sampled_from(("STOP", "BRAKE", "ACTUAT", "WARN", "OK", "TOKEN")),
+            message,
+        ),
         # lower case
         st.builds(lambda t, m: f"{t.lower()}|{m}", token, message),
         # missing bar
@@ -168,14 +171,16 @@ def malformed_replies() -> st.SearchStrategy[str]:
         # non-UTF-8
         _non_utf8(),
         # prompt echoes
-        st.sampled_from((
-            "WARNING|distance_to_stop=20.00m speed=9.00m/s",
-            "ACTUATE|TOKEN|Message",
-            "NONE|token message",
-            "ACTUATE|rd=12.3 v=7.0",
-        )),
+        st.sampled_from(
+            (
+                "WARNING|distance_to_stop=20.00m speed=9.00m/s",
+                "ACTUATE|TOKEN|Message",
+                "NONE|token message",
+                "ACTUATE|rd=12.3 v=7.0",
+            )
+        ),
         # quoting and markup
-        st.builds(lambda t, m: f"`{t}|\"{m}\"`", token, message),
+        st.builds(lambda t, m: f'`{t}|"{m}"`', token, message),
         st.builds(lambda t, m: f"{t} | ${m}$", token, message),
         # anything at all
         st.text(max_size=80),
@@ -191,8 +196,11 @@ def mutations(texts: Sequence[str]) -> st.SearchStrategy[str]:
     @st.composite
     def mutate(draw: st.DrawFn) -> str:
         t = draw(st.sampled_from(list(texts)))
-        op = draw(st.sampled_from(("same", "lower", "upper", "delete", "insert", "truncate",
-                                   "bar", "newline")))
+        op = draw(
+            st.sampled_from(
+                ("same", "lower", "upper", "delete", "insert", "truncate", "bar", "newline")
+            )
+        )
         if op == "lower":
             return t.lower()
         if op == "upper":
@@ -200,7 +208,7 @@ def mutations(texts: Sequence[str]) -> st.SearchStrategy[str]:
         if op in ("delete", "insert", "truncate") and t:
             i = draw(st.integers(0, len(t) - 1))
             if op == "delete":
-                return t[:i] + t[i + 1:]
+                return t[:i] + t[i + 1 :]
             if op == "truncate":
                 return t[:i]
             return t[:i] + draw(st.sampled_from("|\n $`'\"xX\ufffd")) + t[i:]
@@ -236,8 +244,9 @@ def answers(
 
 
 @lru_cache(maxsize=64)
-def _reply_choices(recorded: tuple[str, ...], deadline_ns: int) -> st.SearchStrategy[
-        tuple[str, str, int]]:
+def _reply_choices(
+    recorded: tuple[str, ...], deadline_ns: int
+) -> st.SearchStrategy[tuple[str, str, int]]:
     """(kind, text, timeout latency) of one answer; built once per (recorded, deadline)."""
     text = st.one_of(valid_replies(), malformed_replies(), mutations(recorded))
     return st.one_of(
@@ -255,6 +264,7 @@ Action = tuple[int, ...]
 
 def random_actions(lane: bool = False, max_size: int = 160) -> st.SearchStrategy[list[Action]]:
     """A random action script: pedal codes 1-6 (lane change: with head 7-9, steer 10-14)."""
+    action: st.SearchStrategy[Action]
     if lane:
         action = st.tuples(st.integers(1, 6), st.integers(7, 9), st.integers(10, 14))
     else:
@@ -282,7 +292,7 @@ def perturbed_profile(draw: st.DrawFn, script: Sequence[Sequence[int]]) -> list[
         return actions
     shift = draw(st.integers(-5, 10))
     if shift > 0:
-        actions = [NO_ACTION] * shift + actions[: n - shift]
+        actions = ([NO_ACTION] * shift + actions)[:n]
     elif shift < 0:
         actions = (actions[-shift:] + [NO_ACTION] * (-shift))[:n]
     for _ in range(draw(st.integers(0, 4))):
@@ -322,8 +332,9 @@ def fuzz_cases(
     """A whole :class:`FuzzCase`: latency schedule, replies, driver actions (and jitter).
 
     The LLM script holds up to ``max_calls`` answers; later calls get the policy's reply at
-    the model's median latency (at least ``min_calls`` answers are scripted). With ``driver`` the profile ``script`` may be perturbed (or,
-    rarely, replaced by random actions or lane sequences of the same length).
+    the model's median latency (at least ``min_calls`` answers are scripted). With
+    ``driver`` the profile ``script`` may be perturbed (or replaced by random actions or
+    lane sequences of the same length).
     """
     lat = draw(latency_schedules(model, deadline_ns, max_calls, min(min_calls, max_calls)))
     llm: list[Answer] = []
@@ -337,8 +348,9 @@ def fuzz_cases(
     actions: tuple[Action, ...] | None = None
     if driver and script and draw(st.booleans()):
         n = len(script)
-        how = draw(st.sampled_from(("perturb", "random", "lane") if lane else ("perturb",
-                                                                               "random")))
+        how = draw(
+            st.sampled_from(("perturb", "random", "lane") if lane else ("perturb", "random"))
+        )
         if how == "perturb":
             new = draw(perturbed_profile(script))
         else:

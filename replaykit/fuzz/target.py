@@ -53,8 +53,12 @@ class FuzzTarget:
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for manifests and workers."""
-        return {"program_id": self.program_id, "config": self.config,
-                "modules": list(self.modules), "latency": self.latency}
+        return {
+            "program_id": self.program_id,
+            "config": self.config,
+            "modules": list(self.modules),
+            "latency": self.latency,
+        }
 
     @classmethod
     def from_json(cls, data: dict[str, Any]) -> FuzzTarget:
@@ -62,9 +66,12 @@ class FuzzTarget:
         nothing a trace names is imported."""
         from ..journal.canonical import encode
 
-        return cls(str(data["program_id"]), encode(data["config"]).decode(),
-                   tuple(str(m) for m in data.get("modules", ())), str(data.get("latency",
-                                                                                "llama3-8b")))
+        return cls(
+            str(data["program_id"]),
+            encode(data["config"]).decode(),
+            tuple(str(m) for m in data.get("modules", ())),
+            str(data.get("latency", "llama3-8b")),
+        )
 
 
 def coach_target(
@@ -146,8 +153,9 @@ def prepare(target: FuzzTarget) -> Prepared:
         lane = bool(scenario.lane)
         kind = str(scenario.kind)
     model = LATENCY_MODELS.get(target.latency) or LATENCY_MODELS["llama3-8b"]
-    return Prepared(target, spec, scenario, rule, script, deadline, built.timeout, model,
-                    lane, kind)
+    return Prepared(
+        target, spec, scenario, rule, script, deadline, built.timeout, model, lane, kind
+    )
 
 
 @dataclass
@@ -175,11 +183,18 @@ def run_case(target: FuzzTarget, case: FuzzCase, observers: Sequence[Observer] =
     rec = MemoryRecorder(prep.spec.log_ports)
     model = CaseModel(case, prep.rule or _no_rule, prep.script)
     source = ModelSource(model.answer, name="fuzz")
-    boundary = (JitterBoundary(source, case.jitter_ns, sink=rec.entry) if case.jitter_ns
-                else JournalBoundary(source, sink=rec.entry))
+    boundary = (
+        JitterBoundary(source, case.jitter_ns, sink=rec.entry)
+        if case.jitter_ns
+        else JournalBoundary(source, sink=rec.entry)
+    )
     env = Environment(
-        built.main, timeout=built.timeout, keepalive=built.keepalive, clock=SimulatedClock(),
-        boundary=boundary, observer=Observers(rec, *observers),
+        built.main,
+        timeout=built.timeout,
+        keepalive=built.keepalive,
+        clock=SimulatedClock(),
+        boundary=boundary,
+        observer=Observers(rec, *observers),
     )
     error: BaseException | None = None
     try:
@@ -195,11 +210,18 @@ def save_run(run: FuzzRun, path: str, fuzz: dict[str, Any], command: str = "") -
 
     prep = prepare(run.target)
     manifest = make_manifest(
-        run.target.program_id, run.target.config,
-        backend={"kind": "fuzz", "latency_model": run.target.latency,
-                 "deadline_ns": prep.deadline_ns},
-        simulated=True, fast=True, timeout=prep.timeout,
+        run.target.program_id,
+        run.target.config,
+        backend={
+            "kind": "fuzz",
+            "latency_model": run.target.latency,
+            "deadline_ns": prep.deadline_ns,
+        },
+        simulated=True,
+        fast=True,
+        timeout=prep.timeout,
         keepalive=bool(getattr(run.env, "keepalive", False)),
-        command=command, fuzz=fuzz,
+        command=command,
+        fuzz=fuzz,
     )
     run.recorder.save(path, manifest)

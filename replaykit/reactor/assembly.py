@@ -11,8 +11,10 @@ never depends on the order in which siblings were instantiated or connected.
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict
 from dataclasses import dataclass, field
+from operator import attrgetter
 from typing import TYPE_CHECKING
 
 from ..errors import CycleError, ValidationError
@@ -49,9 +51,9 @@ def assemble(main: Reactor, env: Environment) -> Assembly:
         raise ValidationError(f"{main.fqn} is already assembled into an environment")
     asm = Assembly()
     _collect(main, asm)
-    succ = _resolve_connections(asm)
+    _resolve_connections(asm)
     _check_reactions(asm)
-    _order(asm, succ)
+    _order(asm)
     for r in asm.reactors:
         r._env = env
     for t in asm.triggers:
@@ -66,6 +68,12 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
         chain = (*chain, reactor._enclosing_mode)
     reactor._mode_chain = chain
     asm.reactors.append(reactor)
+    # The built-in triggers a run cannot do without (see Reactor._builtin): mode entries
+    # fire those of reactors with or in modes, and the top level's startup makes the start tag.
+    if reactor._modes or chain:
+        _ = reactor.startup, reactor.shutdown, reactor.reset
+    elif parent is None:
+        _ = reactor.startup
     if reactor._modes:
         initial = [m for m in reactor._modes if m.initial]
         if len(initial) != 1:
@@ -87,7 +95,9 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
         t._modes = (*chain, t._mode) if t._mode is not None else chain
         asm.triggers.append(t)
         innermost = t._modes[-1] if t._modes else None
-        if isinstance(t, Timer):
+        if isinstance(t, Port):  # the most common element, so tested first
+            asm.ports.append(t)
+        elif isinstance(t, Timer):
             asm.timers.append(t)
             if innermost is not None:
                 innermost._timers.append(t)
@@ -100,8 +110,6 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
                 innermost._resets.append(t)
         elif isinstance(t, Shutdown):
             asm.shutdowns.append(t)
-        elif isinstance(t, Port):
-            asm.ports.append(t)
     for reaction in reactor._reactions:
         m = reaction._mode
         reaction._modes = (*chain, m) if m is not None else chain
@@ -110,9 +118,10 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
         _collect(child, asm)
 
 
-def _resolve_connections(asm: Assembly) -> dict[Port, list[tuple[Port, int | None]]]:
+def _resolve_connections(asm: Assembly) -> None:
     """Check every connection's ends and compute zero-delay fan-out per port."""
-    succ: dict[Port, list[tuple[Port, int | None]]] = defaultdict(list)
+    # Zero-delay successors only: delayed connections go to the source's _delayed instead.
+    succ: dict[Port, list[Port]] = {}
     for reactor in asm.reactors:
         for c in reactor._connections:
             src, dst = c.source, c.destination
@@ -132,21 +141,24 @@ def _resolve_connections(asm: Assembly) -> dict[Port, list[tuple[Port, int | Non
                     f"connection in {reactor.fqn}: destination {dst.fqn} must be an output "
                     f"of {reactor.fqn} or an input of one of its children"
                 )
-            succ[src].append((dst, c.delay))
-            if c.delay is not None:
+            if c.delay is None:
+                succ.setdefault(src, []).append(dst)
+            else:
                 src._delayed.append((c.delay, dst))
-    for port in asm.ports:
+    # A port without zero-delay successors keeps the empty fan-out it was made with. The
+    # walk's order is the order in which a write marks ports present (see Port.set), and so
+    # the order in which their delayed connections are scheduled: keep it as it is.
+    for port, first in succ.items():
         seen: list[Port] = []
-        stack = [d for d, delay in succ.get(port, ()) if delay is None]
+        stack = list(first)
         while stack:
             p = stack.pop()
             if p in seen or p is port:
                 continue
             seen.append(p)
-            stack.extend(d for d, delay in succ.get(p, ()) if delay is None)
+            stack.extend(succ.get(p, ()))
         port._fanout = seen
         port._fan1 = seen[0] if len(seen) == 1 else None
-    return succ
 
 
 def _check_reactions(asm: Assembly) -> None:
@@ -213,24 +225,30 @@ def _name(t: object) -> str:
 
 
 def _readers(asm: Assembly) -> dict[Port, list[Reaction]]:
-    readers: dict[Port, list[Reaction]] = defaultdict(list)
+    readers: dict[Port, list[Reaction]] = {}
     for reaction in asm.reactions:
         for t in (*reaction.triggers, *reaction.sources):
             if isinstance(t, Port):
-                readers[t].append(reaction)
+                readers.setdefault(t, []).append(reaction)
     return readers
 
 
-def _order(asm: Assembly, succ: dict[Port, list[tuple[Port, int | None]]]) -> None:
-    """Levels, cycle detection, global execution order, and per-trigger wake lists."""
-    readers = _readers(asm)
-    # Edges between reactions, each labelled with the port that carries the dependency.
+def _edges(
+    asm: Assembly, readers: dict[Port, list[Reaction]], labelled: bool
+) -> dict[Reaction, dict[Reaction, list[str]]]:
+    """Edges between reactions: same-reactor order and port dependencies.
+
+    ``labelled``: each edge keeps the ports that carry the dependency, which only a cycle
+    error shows, so a program that has none is assembled without building them.
+    """
     edges: dict[Reaction, dict[Reaction, list[str]]] = {r: {} for r in asm.reactions}
+    unlabelled: list[str] = []
     for reactor in asm.reactors:
         rs = reactor._reactions
-        for a, b in zip(rs, rs[1:], strict=False):
+        for a, b in itertools.pairwise(rs):
             edges[a].setdefault(b, [])
     for reaction in asm.reactions:
+        out = edges[reaction]
         for e in reaction.effects:
             if not isinstance(e, Port):
                 continue
@@ -239,38 +257,61 @@ def _order(asm: Assembly, succ: dict[Port, list[tuple[Port, int | None]]]) -> No
                     if _exclusive(reaction, r2):
                         continue
                     if r2 is not reaction:
-                        path = [e.fqn] if q is e else [e.fqn, q.fqn]
-                        edges[reaction].setdefault(r2, path)
+                        if labelled:
+                            out.setdefault(r2, [e.fqn] if q is e else [e.fqn, q.fqn])
+                        elif r2 not in out:
+                            out[r2] = unlabelled
                     elif q is not e:
                         raise CycleError([reaction.fqn, e.fqn, q.fqn, reaction.fqn])
-    indeg = {r: 0 for r in asm.reactions}
-    for a in edges:
-        for b in edges[a]:
+    return edges
+
+
+def _order(asm: Assembly) -> None:
+    """Levels, cycle detection, global execution order, and per-trigger wake lists."""
+    readers = _readers(asm)
+    edges = _edges(asm, readers, labelled=False)
+    indeg = dict.fromkeys(asm.reactions, 0)
+    for outs in edges.values():
+        for b in outs:
             indeg[b] += 1
     ready = [r for r in asm.reactions if indeg[r] == 0]
     done = 0
     while ready:
         r = ready.pop()
         done += 1
+        level = r.level + 1
         for b in edges[r]:
-            b.level = max(b.level, r.level + 1)
+            if b.level < level:
+                b.level = level
             indeg[b] -= 1
             if indeg[b] == 0:
                 ready.append(b)
     if done != len(asm.reactions):
-        raise CycleError(_find_cycle(edges, {r for r, d in indeg.items() if d > 0}))
+        labelled = _edges(asm, readers, labelled=True)
+        raise CycleError(_find_cycle(labelled, {r for r, d in indeg.items() if d > 0}))
     ordered = sorted(asm.reactions, key=lambda r: (r.level, r.reactor.fqn, r.position))
     for i, r in enumerate(ordered):
         r._index = i
     asm.reactions = ordered
     for t in asm.triggers:
-        wake = set(t._reactions)
-        if isinstance(t, Port):
-            for q in t._fanout:
+        rs = t._reactions
+        fanout = t._fanout if isinstance(t, Port) else None
+        if fanout:
+            wake = set(rs)
+            for q in fanout:
                 wake.update(q._reactions)
-        t._downstream = sorted(wake, key=lambda r: r._index)
+            t._downstream = sorted(wake, key=_by_index)
+        elif len(rs) > 1:
+            t._downstream = sorted(set(rs), key=_by_index)
+        elif rs:
+            t._downstream = [rs[0]]
+        else:
+            continue  # wakes nothing: keeps the empty list it was made with
         only = t._downstream[0] if len(t._downstream) == 1 else None
         t._wake1 = only if only is not None and not only._modes else None
+
+
+_by_index = attrgetter("_index")
 
 
 def _exclusive(a: Reaction, b: Reaction) -> bool:
@@ -308,7 +349,7 @@ def _find_cycle(edges: dict[Reaction, dict[Reaction, list[str]]], left: set[Reac
     cycle = list(reversed(walk[seen[node]:]))
     cycle.append(cycle[0])
     names: list[str] = []
-    for a, b in zip(cycle, cycle[1:], strict=False):
+    for a, b in itertools.pairwise(cycle):
         names.append(a.fqn)
         names.extend(edges[a][b])
     names.append(cycle[-1].fqn)

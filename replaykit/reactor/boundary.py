@@ -26,7 +26,10 @@ class Boundary:
     accepts_physical: bool = True
 
     def __init__(self, seed: int | None = None) -> None:
-        self._rng = _random.Random(seed)
+        # The generator is made at the first draw: seeding one from the OS costs more than
+        # building and running a small program, and most runs never draw.
+        self._seed = seed
+        self._rng: _random.Random | None = None
         self._env: Environment | None = None
 
     @property
@@ -55,7 +58,10 @@ class Boundary:
 
     def random(self, name: str) -> float:
         """A random float in [0, 1)."""
-        return self._rng.random()
+        rng = self._rng
+        if rng is None:
+            rng = self._rng = _random.Random(self._seed)
+        return rng.random()
 
     def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> Any:
         """A physical action was assigned ``tag``; return the value the program will see.

@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from .scheduler import Environment
 
 T = TypeVar("T")
+B = TypeVar("B", Startup, Shutdown, Reset)
 
 RESERVED = frozenset({"startup", "shutdown", "reset"})
 
@@ -72,9 +73,11 @@ class Reactor:
             parent._check_phase("add a child")
             parent._claim(name, self)
             parent._children.append(self)
-        self.startup = Startup("startup", self)
-        self.shutdown = Shutdown("shutdown", self)
-        self.reset = Reset("reset", self)
+        # startup, shutdown and reset are made on first access (see _builtin): most reactors
+        # never mention them, and the three would cost as much as the rest of the reactor.
+        self._startup: Startup | None = None
+        self._shutdown: Shutdown | None = None
+        self._reset: Reset | None = None
 
     # ---------------------------------------------------------------- identity
 
@@ -82,9 +85,11 @@ class Reactor:
         return f"<{type(self).__name__} {self.fqn}>"
 
     def _claim(self, name: str, element: object) -> None:
-        if name in self._names and not (name in RESERVED and isinstance(element, Trigger)):
+        # A reserved name counts as taken whether or not its trigger has been made yet.
+        reserved = name in RESERVED
+        if (reserved or name in self._names) and not (reserved and isinstance(element, Trigger)):
             raise ValidationError(f"duplicate name {self.fqn}.{name}")
-        if name in RESERVED and not isinstance(element, Startup | Shutdown | Reset):
+        if reserved and not isinstance(element, Startup | Shutdown | Reset):
             raise ValidationError(f"{self.fqn}.{name}: '{name}' is a reserved name")
         self._names[name] = element
 
@@ -94,11 +99,52 @@ class Reactor:
         self._triggers.append(trigger)
 
     def _check_phase(self, what: str) -> None:
-        root = self
-        while root.parent is not None:
-            root = root.parent
-        if root._env is not None:
+        # Assembly binds every reactor of the tree at once, and only after every check has
+        # passed, so this reactor's own binding says whether its root is assembled.
+        if self._env is not None:
             raise PhaseError(f"cannot {what} in {self.fqn}: the program is already assembled")
+
+    # ----------------------------------------------------------------- builtins
+
+    @property
+    def startup(self) -> Startup:
+        """Present at the start tag, and when a mode this reactor is in is first entered."""
+        trigger = self._startup
+        return trigger if trigger is not None else self._builtin(Startup)
+
+    @property
+    def shutdown(self) -> Shutdown:
+        """Present at the final tag of the run."""
+        trigger = self._shutdown
+        return trigger if trigger is not None else self._builtin(Shutdown)
+
+    @property
+    def reset(self) -> Reset:
+        """Present when a mode this reactor is in is entered by a reset transition."""
+        trigger = self._reset
+        return trigger if trigger is not None else self._builtin(Reset)
+
+    def _builtin(self, cls: type[B]) -> B:
+        """Make this reactor's startup, shutdown or reset trigger, on its first access.
+
+        Before assembly it is declared like any element, but never in a mode, even when first
+        named inside ``with self.mode(...)``. Assembly makes all three for every reactor that
+        has modes or sits in one (mode entries fire them) and startup for the top level (its
+        event makes the start tag). So after assembly only a reactor far from any mode can
+        lack one, and for it the environment makes the trigger as it would have been.
+        """
+        name = cls.kind
+        env = self._env
+        if env is None:
+            mode, self._declaring_mode = self._declaring_mode, None
+            try:
+                trigger = cls(name, self)
+            finally:
+                self._declaring_mode = mode
+        else:
+            trigger = env._late_builtin(self, cls)
+        setattr(self, f"_{name}", trigger)
+        return trigger
 
     # ------------------------------------------------------------- declaration
 

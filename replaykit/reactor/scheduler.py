@@ -30,10 +30,10 @@ from .mode import Mode
 from .observer import Observer
 from .port import Port
 from .reaction import Reaction
-from .reactor import Reactor
+from .reactor import B, Reactor
 from .tag import Tag, format_time
 from .timer import TimerGroup, start_events
-from .trigger import Trigger
+from .trigger import Shutdown, Startup, Trigger
 
 _new_tag = tuple.__new__
 
@@ -78,6 +78,8 @@ class Environment:
         self.tag = Tag(0, 0)
         self._started = False
         self._finished = False
+        # True while the final tag is processed.
+        self._final = False
         self._events: list[list[Any]] = []
         self._seq = itertools.count()
         self._queue: list[int] = []
@@ -227,6 +229,7 @@ class Environment:
                     continue
                 trigger._fire(self, event[4])
             if final:
+                self._final = True
                 for s in self._assembly.shutdowns:
                     if all(m._entered for m in s._modes):
                         s._fire(self, None)
@@ -384,6 +387,32 @@ class Environment:
             placed = action._place(self, max(tag, floor), value)
             if placed is not None:
                 action._pending[placed][4] = self.boundary.physical_action(action, placed, value)
+
+    def _late_builtin(self, reactor: Reactor, cls: type[B]) -> B:
+        """A reactor in no mode and without modes names its startup, shutdown or reset
+        trigger after assembly (see Reactor._builtin): make it as it would have been.
+
+        No reaction of its reactor declared it, so it wakes none. A startup is present
+        during the start tag's reactions, a shutdown during the final tag's, a reset never;
+        before the run, startup and shutdown join the others to be fired at their tags.
+        """
+        trigger = cls.__new__(cls)
+        trigger._setup(cls.kind, reactor, None)
+        trigger._env = self
+        asm = self._assembly
+        asm.triggers.append(trigger)
+        if isinstance(trigger, Startup):
+            if not self._started:
+                asm.startups.append(trigger)
+            elif self._current is not None and self.tag == (0, 0):
+                trigger.is_present = True
+                self._touched.append(trigger)
+        elif isinstance(trigger, Shutdown):
+            asm.shutdowns.append(trigger)
+            if self._final and self._current is not None:
+                trigger.is_present = True
+                self._touched.append(trigger)
+        return trigger
 
     # ---------------------------------------------------------------- modes
 

@@ -28,13 +28,18 @@ class Trigger:
     kind = "trigger"
 
     def __init__(self, name: str, container: Reactor) -> None:
+        self._setup(name, container, container._declaring_mode)
+        container._register(self)
+
+    def _setup(self, name: str, container: Reactor, mode: Mode | None) -> None:
+        """Every field, without declaring it in ``container`` (see Reactor._builtin)."""
         self.name = name
         #: Fully qualified name, e.g. ``main.coach.planner.act``.
         self.fqn = f"{container.fqn}.{name}"
         self.container = container
         self.is_present = False
         self.value: Any = None
-        self._mode: Mode | None = container._declaring_mode
+        self._mode: Mode | None = mode
         # Filled at assembly: the chain of modes that must all be active for this trigger.
         self._modes: tuple[Mode, ...] = ()
         # Reactions that declared this trigger, and (at assembly) every reaction it wakes.
@@ -46,7 +51,6 @@ class Trigger:
         # Delayed connections leaving this element: (delay, destination).
         self._delayed: list[tuple[int, Any]] = []
         self._env: Environment | None = None
-        container._register(self)
 
     def _fire(self, env: Environment, value: Any) -> None:
         """An event for this trigger reached its tag."""

@@ -181,7 +181,8 @@ def _wrap_seed(original: Callable[..., Any]) -> Callable[..., Any]:
         if a is None:
             w = _leaking()
             if w is not None:
-                _report(w, "seed", f"{type(self).__name__}() without a seed", 2)
+                cls = type(self)
+                _report(w, "seed", f"{cls.__module__}.{cls.__qualname__}() without a seed", 2)
         original(self, a, version)
 
     functools.update_wrapper(seed, original)

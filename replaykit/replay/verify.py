@@ -17,7 +17,7 @@ from ..errors import ReplayKitError
 from ..journal.boundary import JournalDivergence
 from ..journal.records import Digester, port_record
 from ..reactor import Observer, Port, Reaction, Tag
-from ..trace.reader import Trace, read_trace
+from ..trace.reader import Trace, TraceError, read_trace
 from .guard import DeterminismLeak
 from .session import replay
 
@@ -179,6 +179,23 @@ def _output_message(expected: Any, reaction: str, port: str, value: Any) -> str:
     return f"{port} differs"
 
 
+#: What a program's builder raises on a config of the wrong shape (``int("x")``, a list
+#: where a table belongs, ``int(float("inf"))``): the trace is unusable, not the replay wrong.
+_CONFIG_ERRORS = (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError)
+
+
+def _check_buildable(path: str, spec: programs.ProgramSpec, trace: Trace) -> None:
+    """Build the program from the manifest's config once, so a bad config is exit 2."""
+    try:
+        spec.build(trace.manifest.config, None)
+    except _CONFIG_ERRORS as e:
+        text = str(e).splitlines()[0][:120] if str(e) else ""
+        raise TraceError(
+            path, f"manifest config does not build program {spec.id}: {type(e).__name__}"
+            + (f": {text}" if text else "")
+        ) from None
+
+
 def verify(
     path: str, *, strict: bool = False, trace: Trace | None = None, guard: bool = True
 ) -> VerifyReport:
@@ -195,6 +212,7 @@ def verify(
         raise SourceChanged(
             f"{path}: program {spec.id} source differs from the one that recorded this trace"
         )
+    _check_buildable(path, spec, trace)
     comparer = _Comparer(trace)
     try:
         replay(trace, observer=comparer, guard=guard)

@@ -393,10 +393,7 @@ def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
     raw = metadata.get("manifest")
     if raw is None:
         raise TraceError(path, "manifest metadata has no 'manifest' field")
-    try:
-        data = json.loads(raw)
-    except (ValueError, RecursionError):
-        raise TraceError(path, "manifest is not valid JSON") from None
+    data = _load_json(path, raw, "manifest")
     if not isinstance(data, dict):
         raise TraceError(path, "manifest is not a JSON object")
     version = data.get("format_version")
@@ -413,11 +410,44 @@ def _parse_json_model(path: str, metadata: dict[str, str], key: str, model: type
     raw = metadata.get(key)
     if raw is None:
         raise TraceError(path, f"{key} metadata has no '{key}' field")
+    return _validate(path, _load_json(path, raw, key), key, model)
+
+
+#: Deepest nesting of lists and objects replaykit accepts in metadata JSON (the manifest's
+#: scenario config needs about six levels; pydantic refuses messages past about 255).
+MAX_JSON_DEPTH = 100
+
+
+def _load_json(path: str, raw: str, what: str) -> Any:
+    """``json.loads`` of a metadata value, refusing bad JSON and deep nesting in one line."""
     try:
         data = json.loads(raw)
-    except (ValueError, RecursionError):
-        raise TraceError(path, f"{key} is not valid JSON") from None
-    return _validate(path, data, key, model)
+    except RecursionError:
+        raise TraceError(path, f"{what} nests deeper than {MAX_JSON_DEPTH} levels") from None
+    except ValueError:
+        raise TraceError(path, f"{what} is not valid JSON") from None
+    if _depth(data) > MAX_JSON_DEPTH:
+        raise TraceError(path, f"{what} nests deeper than {MAX_JSON_DEPTH} levels")
+    return data
+
+
+def _depth(data: Any) -> int:
+    """Nesting depth of a JSON value, without recursion (stops counting past the limit)."""
+    deepest = 0
+    stack: list[tuple[Any, int]] = [(data, 1)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, dict):
+            children: Any = node.values()
+        elif isinstance(node, list):
+            children = node
+        else:
+            continue
+        deepest = max(deepest, depth)
+        if depth > MAX_JSON_DEPTH:
+            break
+        stack.extend((child, depth + 1) for child in children)
+    return deepest
 
 
 def _validate(path: str, data: Any, what: str, model: type[Any]) -> Any:

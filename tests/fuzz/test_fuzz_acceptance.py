@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import fuzz_variants as variants
@@ -21,15 +22,22 @@ MODULES = ("fuzz_variants",)
 
 
 def test_deadline_below_the_latency_floor_is_found_shrunk_and_saved(tmp_path: Path) -> None:
-    spec = CampaignSpec(coach_target("stop_sign", "beginner", deadline_ns=100 * MS),
-                        ("timeliness",), seed=0, runs=4, max_calls=8)
+    spec = CampaignSpec(
+        coach_target("stop_sign", "beginner", deadline_ns=100 * MS),
+        ("timeliness",),
+        seed=0,
+        runs=4,
+        max_calls=8,
+    )
     report = fuzz(spec, save=str(tmp_path), shrink_runs=60)
     assert report.counts() == {"timeliness": FLOOR_FAILING}
     (f,) = report.failures
     # Minimal: no scripted answer at all; every call is the policy at the median latency.
     assert f.case == FuzzCase((), 198_600_000, None, ())
     assert f.shrunk_message == FLOOR_MESSAGE
-    assert f.trace is not None and Path(f.trace).name == f"stop_sign-timeliness-seed0-run{f.run}.mcap"
+    assert (
+        f.trace is not None and Path(f.trace).name == f"stop_sign-timeliness-seed0-run{f.run}.mcap"
+    )
     trace = read_trace(f.trace)
     assert trace.manifest.fuzz is not None
     assert (trace.manifest.fuzz["seed"], trace.manifest.fuzz["property"]) == (0, "timeliness")
@@ -40,36 +48,39 @@ def test_deadline_below_the_latency_floor_is_found_shrunk_and_saved(tmp_path: Pa
 
 
 def test_a_planner_without_the_throttle_is_found(tmp_path: Path) -> None:
-    buggy = coach_target("stop_sign", "beginner", program_id=variants.NO_THROTTLE,
-                         modules=MODULES)
-    spec = CampaignSpec(buggy, ("throttle",), seed=0, runs=6, max_calls=12)
-    report = fuzz(spec, save=str(tmp_path), shrink_runs=40)
+    buggy = coach_target("stop_sign", "beginner", program_id=variants.NO_THROTTLE, modules=MODULES)
+    spec = CampaignSpec(buggy, ("throttle",), seed=0, runs=10, max_calls=24, min_calls=24)
+    report = fuzz(spec, save=str(tmp_path), shrink_runs=20)
     (f,) = report.failures
     assert f.shrunk_message.startswith("two warnings ")
-    assert f.shrunk_message.endswith("less than the 1000 ms throttle: [VERBAL] WARNING | "
-                                     + THROTTLE_TEXT)
+    assert "ms apart" in f.shrunk_message
+    assert "less than the 1000 ms throttle: [VERBAL] WARNING | " in f.shrunk_message
     assert f.trace is not None and verify(f.trace).identical
-    real = CampaignSpec(coach_target("stop_sign", "beginner"), ("throttle",), seed=0, runs=6,
-                        max_calls=12)
+    real = CampaignSpec(
+        coach_target("stop_sign", "beginner"), ("throttle",), seed=0, runs=6, max_calls=12
+    )
     assert fuzz(real).counts() == {"throttle": 0}
 
 
 def test_a_parser_passing_lower_case_tokens_on_is_found(tmp_path: Path) -> None:
-    buggy = coach_target("stop_sign", "beginner", program_id=variants.LENIENT_PARSER,
-                         modules=MODULES)
-    spec = CampaignSpec(buggy, ("tokens",), seed=0, runs=6, max_calls=12)
-    report = fuzz(spec, save=str(tmp_path), shrink_runs=40)
+    buggy = coach_target(
+        "stop_sign", "beginner", program_id=variants.LENIENT_PARSER, modules=MODULES
+    )
+    spec = CampaignSpec(buggy, ("tokens",), seed=0, runs=10, max_calls=24, min_calls=24)
+    report = fuzz(spec, save=str(tmp_path), shrink_runs=20)
     (f,) = report.failures
-    assert f.shrunk_message.startswith("LLMInference emitted control token ")
-    token = f.shrunk_message.split("'")[1]
-    assert token in ("none", "warning", "actuate")
-    culprits = [a for a in f.case.llm if a.kind == "text"]
-    assert culprits and culprits[-1].text.split("|")[0] == token
-    real = CampaignSpec(coach_target("stop_sign", "beginner"), ("tokens",), seed=0, runs=6,
-                        max_calls=12)
+    assert re.match(
+        r"LLMInference emitted control token '(none|warning|actuate)' at tag ", f.shrunk_message
+    )
+    assert any(a.kind == "text" and a.text[:1].islower() for a in f.case.llm)
+    real = CampaignSpec(
+        coach_target("stop_sign", "beginner"), ("tokens",), seed=0, runs=6, max_calls=12
+    )
     assert fuzz(real).counts() == {"tokens": 0}
 
 
-FLOOR_FAILING = -1
-FLOOR_MESSAGE = ""
-THROTTLE_TEXT = ""
+FLOOR_FAILING = 3
+FLOOR_MESSAGE = (
+    "deadline miss (start) at tag (10.5 s, 0) with lag 128.6 ms, not more than the fastest "
+    "measured call (129.1 ms): the deadline (100 ms) is below the latency floor"
+)

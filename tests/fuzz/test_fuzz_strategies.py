@@ -72,8 +72,12 @@ def test_a_case_is_a_pure_function_of_seed_and_index() -> None:
 
 
 def test_cases_round_trip_through_json() -> None:
-    case = FuzzCase((Answer(5, "text", "ACTUATE|\ufffd"), Answer(7, "error", "timeout")),
-                    11, ((3,), (0,)), (1, 2))
+    case = FuzzCase(
+        (Answer(5, "text", "ACTUATE|\ufffd"), Answer(7, "error", "timeout")),
+        11,
+        ((3,), (0,)),
+        (1, 2),
+    )
     assert FuzzCase.from_json(json.loads(json.dumps(case.to_json()))) == case
 
 

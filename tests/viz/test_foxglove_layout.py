@@ -91,7 +91,8 @@ def messages(coach_trace: Callable[[str], Path]) -> dict[str, list[dict[str, Any
     with coach_trace("stop_sign").open("rb") as f:
         for schema, channel, message in make_reader(f).iter_messages():
             out.setdefault(channel.topic, []).append(json.loads(message.data))
-            out.setdefault("schema:" + channel.topic, [{"name": schema.name}])
+            name = schema.name if schema is not None else None
+            out.setdefault("schema:" + channel.topic, [{"name": name}])
     return out
 
 
@@ -129,10 +130,10 @@ def test_every_reference_exists_in_a_coach_trace(
         topic, filters, fields, functions = parse_path(ref)
         assert topic in messages, f"{panel}: topic {topic} is not in the trace"
         candidates = messages[topic]
-        for field, value in filters:
+        for field, wanted in filters:
             assert all(field in m for m in candidates), f"{panel}: no field {field} in {topic}"
-            candidates = [m for m in candidates if m[field] == value]
-            assert candidates, f"{panel}: no {topic} message has {field}=={value!r}"
+            candidates = [m for m in candidates if m[field] == wanted]
+            assert candidates, f"{panel}: no {topic} message has {field}=={wanted!r}"
         assert set(functions) <= FUNCTIONS, f"{panel}: unknown function in {ref}"
         for m in candidates:
             value: Any = m

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import numpy as np
 import pytest
 
 matplotlib.use("Agg")
@@ -29,8 +30,12 @@ def _lines(ax: Any, gid: str) -> list[Line2D]:
     return [line for line in ax.get_lines() if line.get_gid() == gid]
 
 
+def _size(line: Line2D) -> int:
+    return int(np.asarray(line.get_xdata()).size)
+
+
 def _points(ax: Any, gid: str) -> int:
-    return sum(len(line.get_xdata()) for line in _lines(ax, gid))
+    return sum(_size(line) for line in _lines(ax, gid))
 
 
 def _counts(path: Path) -> dict[str, int]:
@@ -64,18 +69,16 @@ def test_markers_match_trace(scenario: str, coach_trace: Callable[[str], Path]) 
             ("misses-check", RED, "+"),
         ):
             for line in _lines(ax, gid):
-                assert line.get_color() == colour and line.get_marker() in markers
+                assert line.get_color() == colour and str(line.get_marker()) in markers
         # Every green/orange/red marker on the panel is one of those series.
         coloured = sum(
-            len(line.get_xdata())
-            for line in ax.get_lines()
-            if line.get_color() in (GREEN, ORANGE, RED)
+            _size(line) for line in ax.get_lines() if line.get_color() in (GREEN, ORANGE, RED)
         )
         assert coloured == sum(want.values())
     assert _points(ax_l, "lag-misses-start") == want["start"]
     assert _points(ax_l, "lag-misses-check") == want["check"]
     # The latency panel has one bar per LLM call, and percentiles in its title.
-    latency_bars = [c for c in ax_l.containers if c.get_label().startswith("LLM latency")]
+    latency_bars = [c for c in ax_l.containers if str(c.get_label()).startswith("LLM latency")]
     assert len(latency_bars) == 1 and len(latency_bars[0]) == len(series.calls)
     title = ax_l.get_title(loc="left")
     assert "p50" in title and "p99" in title and "slack" in title

@@ -86,6 +86,8 @@ def judge(out: Outcome, memory_limit: int | None = None) -> Outcome:
         out.failure, out.detail = "stderr", f"exit 2 with stderr {out.stderr[:300]!r}"
     elif out.code == 1 and not (out.stdout.strip() or lines):
         out.failure, out.detail = "stderr", "exit 1 without saying what differs"
+    elif "MemoryError" in text:  # the address-space cap (see limit_memory) was hit
+        out.failure, out.detail = "memory", "MemoryError: " + text.strip()[-300:]
     elif memory_limit is not None and out.peak_bytes > memory_limit:
         out.failure = "memory"
         out.detail = f"peak {out.peak_bytes / 2**20:.1f} MiB > {memory_limit / 2**20:.0f} MiB"
@@ -96,8 +98,8 @@ def run_inprocess(argv: Sequence[str], *, timeout: float = 30.0,
                   memory_limit: int | None = None) -> Outcome:
     """``replaykit.cli.main.main(argv)`` with output captured, under watchdog and meter.
 
-    Memory is tracemalloc's peak during the call, so tracing must be on (see
-    :func:`start_memory_meter`); without it the peak reads 0.
+    Memory is tracemalloc's peak during the call when tracing is on (see
+    :func:`start_memory_meter`; it slows a call down about four times), else 0.
     """
     from replaykit.cli.main import main
 
@@ -139,6 +141,34 @@ def run_subprocess(argv: Sequence[str], *, timeout: float = 60.0) -> Outcome:
                        f"subprocess still running after {timeout:g} s")
     return judge(Outcome(argv[0], r.returncode, time.perf_counter() - started, 0, r.stdout,
                          r.stderr))
+
+
+@contextlib.contextmanager
+def limit_memory(extra: int) -> Iterator[None]:
+    """Cap this process's address space at its current size plus ``extra`` bytes.
+
+    Any allocation past the cap raises MemoryError, which :func:`judge` counts as a memory
+    failure, so a blow-up fails fast instead of swapping. Restored on exit.
+    """
+    import resource
+
+    soft, hard = resource.getrlimit(resource.RLIMIT_AS)
+    cap = _address_space() + extra
+    if hard != resource.RLIM_INFINITY:
+        cap = min(cap, hard)
+    resource.setrlimit(resource.RLIMIT_AS, (cap, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_AS, (soft, hard))
+
+
+def _address_space() -> int:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmSize:"):
+                return int(line.split()[1]) * 1024
+    return 0
 
 
 def start_memory_meter() -> None:

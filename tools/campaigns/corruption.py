@@ -26,6 +26,7 @@ import shutil
 import sys
 import tempfile
 import time
+import tracemalloc
 from collections import Counter, defaultdict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +37,7 @@ if __package__ in (None, ""):  # run as a file: make ``tools.campaigns`` importa
 
 from tools.campaigns.common import (
     Outcome,
+    limit_memory,
     make_sources,
     peak_rss_bytes,
     run_inprocess,
@@ -46,7 +48,7 @@ from tools.campaigns.mutations import Mutant, Source, mutate, plan
 
 COMMANDS = ("verify", "info", "diff", "explain", "recover", "verify(recovered)")
 #: How often each source is the one mutated (the oracle trace is the quickest to replay).
-SOURCE_WEIGHTS = {"oracle": 4, "stop_sign": 2, "stop_sign_advanced": 2, "lane_change": 2}
+SOURCE_WEIGHTS = {"oracle": 5, "lane_change": 2, "stop_sign": 2, "stop_sign_advanced": 1}
 
 
 @dataclass
@@ -58,8 +60,12 @@ class Settings:
     workers: int = max(1, min(4, os.cpu_count() or 1))
     subprocess_every: int = 50
     timeout: float = 30.0
-    memory_limit: int = 256 * 2**20
+    memory_limit: int = 256 * 2**20  # tracemalloc peak per command, on traced files
+    address_space: int = 1 * 2**30  # extra address space a command may map (RLIMIT_AS)
+    trace_every: int = 10  # measure every Nth file with tracemalloc (4x slower)
     keep: str | None = None  # directory to copy failing inputs into
+    classes: tuple[str, ...] = ()  # only these mutation classes (default: all)
+    sources: tuple[str, ...] = ()  # only these golden traces (default: all)
 
 
 @dataclass
@@ -123,7 +129,6 @@ def _init(sources: dict[str, str], workdir: str, settings: Settings) -> None:
     _STATE["sources"] = {name: Source.load(name, path) for name, path in sources.items()}
     _STATE["workdir"] = workdir
     _STATE["settings"] = settings
-    start_memory_meter()
 
 
 def _message(o: Outcome, paths: list[str]) -> str:
@@ -178,14 +183,21 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
     paths = [dst, out, src.path]
     result = FileResult(index, mutant.cls, mutant.detail, source, 0.0)
     recovered = False
-    for command, argv in argvs.items():
-        o = run_inprocess(argv, timeout=settings.timeout, memory_limit=settings.memory_limit)
-        result.runs.append(_record(o, command, paths))
-        recovered = recovered or (command == "recover" and o.code == 0)
-    if recovered:
-        o = run_inprocess(["verify", out], timeout=settings.timeout,
-                          memory_limit=settings.memory_limit)
-        result.runs.append(_record(o, "verify(recovered)", paths))
+    traced = settings.trace_every > 0 and index % settings.trace_every == 0
+    if traced:
+        start_memory_meter()
+    with limit_memory(settings.address_space):
+        for command, argv in argvs.items():
+            o = run_inprocess(argv, timeout=settings.timeout,
+                              memory_limit=settings.memory_limit)
+            result.runs.append(_record(o, command, paths))
+            recovered = recovered or (command == "recover" and o.code == 0)
+        if recovered:
+            o = run_inprocess(["verify", out], timeout=settings.timeout,
+                              memory_limit=settings.memory_limit)
+            result.runs.append(_record(o, "verify(recovered)", paths))
+    if traced:
+        tracemalloc.stop()
     if as_subprocess:
         for command, argv in argvs.items():
             o = run_subprocess(argv, timeout=max(60.0, settings.timeout * 2))
@@ -215,8 +227,9 @@ def campaign(settings: Settings, sources: dict[str, Path] | None = None) -> Repo
         work.mkdir()
         rng = random.Random(settings.seed)
         names = [n for n in SOURCE_WEIGHTS if n in sources] or sorted(sources)
+        names = [n for n in names if not settings.sources or n in settings.sources]
         weights = [SOURCE_WEIGHTS.get(n, 1) for n in names]
-        classes = plan(settings.mutations, rng)
+        classes = plan(settings.mutations, rng, settings.classes)
         jobs = [
             (i, cls, rng.choices(names, weights)[0], rng.randrange(2**32),
              settings.subprocess_every > 0 and i % settings.subprocess_every == 0)
@@ -249,7 +262,7 @@ def render(report: Report) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    con = Console(highlight=False)
+    con = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
     runs = [r for r in report.runs if not r.subprocess]
     subs = [r for r in report.runs if r.subprocess]
     con.rule("[bold]replaykit corruption campaign")
@@ -315,6 +328,7 @@ def render(report: Report) -> None:
 
     slowest = max(report.files, key=lambda f: f.seconds)
     peak = max(runs, key=lambda r: r.peak)
+    traced = sum(1 for f in report.files if any(r.peak for r in f.runs))
     fails = report.failures
     figures = Table(title="figures", show_header=False)
     figures.add_column(justify="left")
@@ -333,22 +347,28 @@ def render(report: Report) -> None:
         ("max time per command", f"{max(r.seconds for r in runs):.2f} s "
          f"(limit {report.settings.timeout:g} s)"),
         ("peak traced memory per command", f"{peak.peak / 2**20:.1f} MiB ({peak.command}; "
-         f"limit {report.settings.memory_limit / 2**20:.0f} MiB)"),
+         f"limit {report.settings.memory_limit / 2**20:.0f} MiB; {traced} files traced)"),
+        ("address space cap per command", f"+{report.settings.address_space / 2**20:.0f} MiB "
+         "(RLIMIT_AS; MemoryError = failure)"),
         ("peak RSS per worker", f"{report.rss / 2**20:.0f} MiB"),
         ("wall time", f"{report.wall:.0f} s with {report.settings.workers} worker(s)"),
     ]
     for k, v in rows:
         figures.add_row(k, v)
     con.print(figures)
+    t = Table(title="slowest files")
+    for col in ("#", "class", "source", "mutation", "seconds"):
+        t.add_column(col, justify="right" if col == "seconds" else "left")
+    for f in sorted(report.files, key=lambda f: -f.seconds)[:5]:
+        t.add_row(str(f.index), f.cls, f.source, f.detail[:60], f"{f.seconds:.2f}")
+    con.print(t)
     if fails:
-        t = Table(title=f"[red]{len(fails)} failing runs[/] (first 25)")
-        for col in ("#", "class", "mutation", "command", "failure", "detail"):
-            t.add_column(col)
+        con.print(f"[bold red]{len(fails)} failing runs[/] (first 25):")
         for f, r in fails[:25]:
-            t.add_row(str(f.index), f.cls, f.detail[:40], r.command + (" (sub)" if r.subprocess
-                                                                     else ""),
-                      r.failure, r.detail.strip().splitlines()[-1][:90] if r.detail else "")
-        con.print(t)
+            last = r.detail.strip().splitlines()[-1] if r.detail.strip() else ""
+            con.print(f"  #{f.index} {f.cls} [{f.source}] {f.detail[:70]!r} :: {r.command}"
+                      f"{' (subprocess)' if r.subprocess else ''} -> {r.failure}: {last[:200]}",
+                      markup=False, soft_wrap=True)
     else:
         con.print("[bold green]no failures: every run ended with exit 0, 1 or 2, and every "
                   "exit 2 with one line[/]")
@@ -365,10 +385,17 @@ def main(argv: list[str] | None = None) -> int:
                    help="run every Nth mutation also as subprocesses (0: never)")
     p.add_argument("--timeout", type=float, default=s.timeout, help="seconds per command")
     p.add_argument("--memory-limit-mib", type=int, default=s.memory_limit // 2**20)
+    p.add_argument("--trace-every", type=int, default=s.trace_every,
+                   help="measure every Nth file with tracemalloc (0: never)")
     p.add_argument("--keep", help="copy failing inputs into this directory")
+    p.add_argument("--classes", nargs="*", help="only these mutation classes")
+    p.add_argument("--sources", nargs="*", help="only these golden traces (oracle, ...)")
     a = p.parse_args(argv)
-    settings = Settings(a.mutations, a.seed, a.workers, a.subprocess_every, a.timeout,
-                        a.memory_limit_mib * 2**20, a.keep)
+    settings = Settings(mutations=a.mutations, seed=a.seed, workers=a.workers,
+                        subprocess_every=a.subprocess_every, timeout=a.timeout,
+                        memory_limit=a.memory_limit_mib * 2**20, trace_every=a.trace_every,
+                        keep=a.keep, classes=tuple(a.classes or ()),
+                        sources=tuple(a.sources or ()))
     report = campaign(settings)
     render(report)
     return 1 if report.failures else 0

@@ -649,9 +649,11 @@ def mutate(rng: random.Random, cls: str, src: Source, dst: str) -> Mutant:
     return Mutant(dst, cls, detail)
 
 
-def plan(n: int, rng: random.Random) -> list[str]:
-    """``n`` mutation classes: every special and foreign case once, then weighted draws."""
-    fixed = [f"special:{k}" for k in SPECIALS] + [f"foreign:{k}" for k in FOREIGN]
-    names, weights = zip(*WEIGHTS.items(), strict=True)
+def plan(n: int, rng: random.Random, only: tuple[str, ...] = ()) -> list[str]:
+    """``n`` mutation classes: every special and foreign case once, then weighted draws
+    (of the classes in ``only``, if given)."""
+    fixed = [] if only else [f"special:{k}" for k in SPECIALS] + [f"foreign:{k}" for k in FOREIGN]
+    table = {k: v for k, v in WEIGHTS.items() if not only or k in only}
+    names, weights = zip(*table.items(), strict=True)
     rest = rng.choices(names, weights=weights, k=max(0, n - len(fixed)))
     return (fixed + rest)[:n]
