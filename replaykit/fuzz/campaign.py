@@ -279,9 +279,9 @@ def run_campaign(
             while True:
                 while len(pending) < 2 * workers and not over():
                     nxt: list[int] | None = next(todo, None)
-                    if indices is None:
+                    if nxt is None:
                         break
-                    pending.add(pool.submit(execute_batch, spec_json, indices))
+                    pending.add(pool.submit(execute_batch, spec_json, nxt))
                 if not pending:
                     break
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)

@@ -29,7 +29,7 @@ _new_tag = tuple.__new__
 class Action(Trigger):
     """Common part of logical and physical actions."""
 
-    __slots__ = ("min_delay", "min_spacing", "policy", "_last", "_pending")
+    __slots__ = ("_last", "_pending", "min_delay", "min_spacing", "policy")
 
     def __init__(
         self,
@@ -114,7 +114,16 @@ class LogicalAction(Action):
         time, micro = env.tag
         # Tag.delay without the Python-level NamedTuple __new__ (same values).
         tag = _new_tag(Tag, (time + delay, 0) if delay > 0 else (time, micro + 1))
-        return self._place(env, tag, value)
+        pending = self._pending
+        if self.min_spacing or (pending and tag in pending):
+            return self._place(env, tag, value)
+        # _place when there is no spacing to honour and the tag is free, inlined: this is
+        # the hot path of a program driven by its own actions.
+        self._last = tag
+        event = [tag[0], tag[1], next(env._seq), self, value]
+        heappush(env._events, event)
+        pending[tag] = event
+        return tag
 
 
 class PhysicalAction(Action):

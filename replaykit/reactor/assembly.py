@@ -41,6 +41,8 @@ class Assembly:
     startups: list[Startup] = field(default_factory=list)
     shutdowns: list[Shutdown] = field(default_factory=list)
     ports: list[Port] = field(default_factory=list)
+    #: Whether any connection is delayed (if not, a tag's clean-up need not look for one).
+    delayed: bool = False
 
 
 def assemble(main: Reactor, env: Environment) -> Assembly:
@@ -145,6 +147,7 @@ def _resolve_connections(asm: Assembly) -> None:
                 succ.setdefault(src, []).append(dst)
             else:
                 src._delayed.append((c.delay, dst))
+                asm.delayed = True
     # A port without zero-delay successors keeps the empty fan-out it was made with. The
     # walk's order is the order in which a write marks ports present (see Port.set), and so
     # the order in which their delayed connections are scheduled: keep it as it is.
@@ -252,9 +255,9 @@ def _edges(
         for e in reaction.effects:
             if not isinstance(e, Port):
                 continue
-            for q in (e, *e._fanout):
+            for q in (e, *e._fanout) if e._fanout else (e,):
                 for r2 in readers.get(q, ()):
-                    if _exclusive(reaction, r2):
+                    if r2.reactor is reaction.reactor and _exclusive(reaction, r2):
                         continue
                     if r2 is not reaction:
                         if labelled:
@@ -294,21 +297,20 @@ def _order(asm: Assembly) -> None:
         r._index = i
     asm.reactions = ordered
     for t in asm.triggers:
-        rs = t._reactions
-        fanout = t._fanout if isinstance(t, Port) else None
-        if fanout:
-            wake = set(rs)
-            for q in fanout:
-                wake.update(q._reactions)
-            t._downstream = sorted(wake, key=_by_index)
-        elif len(rs) > 1:
-            t._downstream = sorted(set(rs), key=_by_index)
-        elif rs:
-            t._downstream = [rs[0]]
-        else:
+        # What a trigger wakes: its own readers, and for a port those of its fan-out.
+        wake = t._reactions
+        if isinstance(t, Port) and t._fanout:
+            wake = [*wake, *(r for q in t._fanout for r in q._reactions)]
+        if not wake:
             continue  # wakes nothing: keeps the empty list it was made with
-        only = t._downstream[0] if len(t._downstream) == 1 else None
-        t._wake1 = only if only is not None and not only._modes else None
+        if len(wake) == 1:
+            only = wake[0]
+            t._downstream = [only]
+            t._wake1 = only if not only._modes else None
+        else:
+            t._downstream = sorted(set(wake), key=_by_index)
+            if len(t._downstream) == 1 and not t._downstream[0]._modes:
+                t._wake1 = t._downstream[0]
 
 
 _by_index = attrgetter("_index")

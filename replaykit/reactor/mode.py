@@ -21,8 +21,18 @@ class Mode:
     """A mode of a reactor; also a context manager that collects what is declared in it."""
 
     __slots__ = (
-        "name", "fqn", "reactor", "initial", "_active", "_entered", "_suspended", "_timers",
-        "_states", "_children", "_startups", "_resets",
+        "_active",
+        "_children",
+        "_entered",
+        "_resets",
+        "_startups",
+        "_states",
+        "_suspended",
+        "_timers",
+        "fqn",
+        "initial",
+        "name",
+        "reactor",
     )
 
     def __init__(self, name: str, reactor: Reactor, initial: bool) -> None:

@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 class Port(Trigger):
     """A port; see :class:`Input` and :class:`Output`."""
 
-    __slots__ = ("_fanout", "_fan1", "_fed_by")
+    __slots__ = ("_fan1", "_fanout", "_fed_by")
 
     def __init__(self, name: str, container: Any) -> None:
         super().__init__(name, container)

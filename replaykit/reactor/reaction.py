@@ -22,8 +22,22 @@ class Reaction:
     """
 
     __slots__ = (
-        "reactor", "name", "fqn", "body", "triggers", "sources", "effects", "deadline", "handler",
-        "position", "level", "_mode", "_modes", "_effect_set", "_index", "_queued",
+        "_effect_set",
+        "_index",
+        "_mode",
+        "_modes",
+        "_queued",
+        "body",
+        "deadline",
+        "effects",
+        "fqn",
+        "handler",
+        "level",
+        "name",
+        "position",
+        "reactor",
+        "sources",
+        "triggers",
     )
 
     def __init__(
@@ -57,7 +71,8 @@ class Reaction:
         self._queued = False
 
     def _active(self) -> bool:
-        for mode in self._modes:
+        # A loop, not all(...): called per wake of a reaction in a mode; a generator costs more.
+        for mode in self._modes:  # noqa: SIM110
             if not mode._active:
                 return False
         return True

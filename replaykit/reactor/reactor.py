@@ -34,7 +34,7 @@ RESERVED = frozenset({"startup", "shutdown", "reset"})
 class Connection:
     """A connection declared in a container: ``source -> destination [after delay]``."""
 
-    __slots__ = ("container", "source", "destination", "delay")
+    __slots__ = ("container", "delay", "destination", "source")
 
     def __init__(self, container: Reactor, source: Port, destination: Port, delay: int | None):
         self.container = container
@@ -94,7 +94,8 @@ class Reactor:
         self._names[name] = element
 
     def _register(self, trigger: Trigger) -> None:
-        self._check_phase(f"declare {trigger.name}")
+        if self._env is not None:  # tested here so the message is only built when raised
+            self._check_phase(f"declare {trigger.name}")
         self._claim(trigger.name, trigger)
         self._triggers.append(trigger)
 
@@ -210,7 +211,7 @@ class Reactor:
         rname = name or getattr(body, "__name__", None) or f"reaction_{position}"
         if not rname.isidentifier() or rname == "<lambda>":
             rname = f"reaction_{position}"
-        if any(r.name == rname for r in self._reactions):
+        if self._reactions and any(r.name == rname for r in self._reactions):
             rname = f"{rname}_{position}"
         reaction = Reaction(
             self, rname, body, triggers, sources, effects, deadline, handler, position
@@ -220,7 +221,8 @@ class Reactor:
 
     def connect(self, source: Port, destination: Port, *, after: int | None = None) -> None:
         """Connect two ports; ``after`` (ns) delays delivery, ``after=0`` by one microstep."""
-        self._check_phase(f"connect {source.fqn} -> {destination.fqn}")
+        if self._env is not None:  # tested here so the message is only built when raised
+            self._check_phase(f"connect {source.fqn} -> {destination.fqn}")
         if after is not None and after < 0:
             raise ValidationError(f"{source.fqn} -> {destination.fqn}: negative delay")
         if destination._fed_by is not None:

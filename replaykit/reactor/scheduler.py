@@ -196,6 +196,7 @@ class Environment:
         touched = self._touched
         reactions = self._reactions
         seq = self._seq
+        delayed = self._assembly.delayed
         fast = self.fast
         next_tag = self._next_tag
         while True:
@@ -267,15 +268,19 @@ class Environment:
                     self.reactions_executed += executed
             # 4. Clean up: clear presence, send the tag's final values down delayed
             # connections (Tag.delay, inlined), apply mode transitions.
-            for t in touched:
-                t.is_present = False
-                if t._delayed:
-                    value = t.value
-                    for delay, dest in t._delayed:
-                        if delay > 0:
-                            heappush(events, [time + delay, 0, next(seq), dest, value])
-                        else:
-                            heappush(events, [time, micro + 1, next(seq), dest, value])
+            if delayed:
+                for t in touched:
+                    t.is_present = False
+                    if t._delayed:
+                        value = t.value
+                        for delay, dest in t._delayed:
+                            if delay > 0:
+                                heappush(events, [time + delay, 0, next(seq), dest, value])
+                            else:
+                                heappush(events, [time, micro + 1, next(seq), dest, value])
+            else:
+                for t in touched:
+                    t.is_present = False
             touched.clear()
             if self._transitions:
                 self._apply_transitions(tag)
@@ -316,10 +321,12 @@ class Environment:
                     nxt, final = stop, True
             if self.fast:
                 return nxt, final
+
+            def interrupted(stop: Tag | None = stop) -> bool:
+                return bool(self._inbox) or self._stop_tag != stop
+
             with self._cond:
-                reached = self.clock.wait_until(
-                    nxt.time, self._cond, lambda: bool(self._inbox) or self._stop_tag != stop
-                )
+                reached = self.clock.wait_until(nxt.time, self._cond, interrupted)
             if reached:
                 if self._inbox:
                     self._drain_inbox()
@@ -505,7 +512,8 @@ class Environment:
 
 
 def _active(element: Trigger | TimerGroup) -> bool:
-    for mode in element._modes:
+    # A loop, not all(...): called per event and per wake, and a generator costs more.
+    for mode in element._modes:  # noqa: SIM110
         if not mode._active:
             return False
     return True

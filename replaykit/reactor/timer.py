@@ -55,7 +55,7 @@ class TimerGroup:
     present and queues reactions, which then run by index whatever the order of queueing).
     """
 
-    __slots__ = ("timers", "offset", "period", "_modes")
+    __slots__ = ("_modes", "offset", "period", "timers")
 
     def __init__(self, timers: list[Timer]) -> None:
         # By the index of the first reaction each wakes, so queueing them appends in order

@@ -20,8 +20,18 @@ class Trigger:
     """Base of every element that can be present at a tag."""
 
     __slots__ = (
-        "name", "fqn", "container", "is_present", "value", "_mode", "_modes", "_reactions",
-        "_downstream", "_wake1", "_delayed", "_env",
+        "_delayed",
+        "_downstream",
+        "_env",
+        "_mode",
+        "_modes",
+        "_reactions",
+        "_wake1",
+        "container",
+        "fqn",
+        "is_present",
+        "name",
+        "value",
     )
 
     #: A word used in error messages and traces.

@@ -327,6 +327,7 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
                 raise TraceError(
                     path, f"message on {topic} violates its schema: {loc}: {err['msg']}"
                 ) from None
+            _check_fields(path, topic, parsed)
             counts[topic] += 1
             if topic.startswith(PORT_PREFIX):
                 assert isinstance(parsed, PortRecord)
@@ -369,6 +370,33 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
         counts=counts,
         truncated=truncated,
     )
+
+
+#: Integers in a trace are nanoseconds, counts and indexes: they fit MCAP's 64 bits.
+_INT_RANGE = range(-(2**63), 2**63)
+
+
+def _check_fields(path: str, topic: str, parsed: BaseModel) -> None:
+    """What the models' types do not say: 64-bit integers, a port record's value present.
+
+    An integer past 64 bits would overflow float arithmetic on the clock; a port record
+    without ``value`` would validate (it defaults to None) while its bytes lack the field
+    every consumer of the raw record reads.
+    """
+    for name, value in parsed:
+        if type(value) is int and value not in _INT_RANGE:
+            raise TraceError(
+                path, f"message on {topic} violates its schema: {name}: outside the 64-bit range"
+            )
+    if isinstance(parsed, FoxgloveLog):
+        stamp = parsed.timestamp
+        if stamp.sec * 1_000_000_000 + stamp.nsec not in _INT_RANGE:
+            raise TraceError(
+                path, f"message on {topic} violates its schema: timestamp: outside the 64-bit "
+                "range"
+            )
+    if isinstance(parsed, PortRecord) and "value" not in parsed.model_fields_set:
+        raise TraceError(path, f"message on {topic} violates its schema: value: Field required")
 
 
 def _describe_break(e: BaseException) -> str:

@@ -52,6 +52,7 @@ def test_one_and_two_workers_give_identical_results(tmp_path: Path) -> None:
 CAMPAIGN_COUNTS = {"robustness": 0, "liveness": 7, "safety": 0, "tokens": 0}
 
 
+@pytest.mark.slow
 def test_two_hundred_fuzzed_runs_replay_bit_identically() -> None:
     spec = CampaignSpec(
         coach_target("stop_sign", "beginner"),

@@ -189,10 +189,12 @@ def make_sources(directory: Path, kinds: Sequence[str] = ("oracle", "stop_sign",
                                                           "lane_change")) -> dict[str, Path]:
     """Record golden traces with ``replay run`` (simulated clock, no network) into ``directory``.
 
-    ``oracle`` is the 30-tick example; the others use the policy LLM backend.
+    ``oracle`` is the 30-tick example (``oracle_short``: 8 ticks); the others use the
+    policy LLM backend.
     """
     argv = {
         "oracle": ["run", "oracle"],
+        "oracle_short": ["run", "oracle", "--ticks", "8"],
         "stop_sign": ["run", "stop_sign", "--llm", "policy"],
         "stop_sign_advanced": ["run", "stop_sign", "--llm", "policy", "--driver", "advanced"],
         "lane_change": ["run", "lane_change", "--llm", "policy"],

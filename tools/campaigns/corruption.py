@@ -10,7 +10,7 @@ line on stderr; a traceback, exit 3 (internal error), a hang or a memory blow-up
 campaign.
 
 Sizes: the full campaign (this script's default) tries 5,000 mutations and runs every
-50th as subprocesses; ``tests/slow/test_corruption.py`` tries 300 in the normal suite.
+100th as subprocesses; ``tests/slow/test_corruption.py`` tries 300 in the normal suite.
 
     python -m tools.campaigns.corruption [--mutations N] [--seed S] [--workers W]
 """
@@ -48,7 +48,8 @@ from tools.campaigns.mutations import Mutant, Source, mutate, plan
 
 COMMANDS = ("verify", "info", "diff", "explain", "recover", "verify(recovered)")
 #: How often each source is the one mutated (the oracle trace is the quickest to replay).
-SOURCE_WEIGHTS = {"oracle": 5, "lane_change": 2, "stop_sign": 2, "stop_sign_advanced": 1}
+SOURCE_WEIGHTS = {"oracle": 5, "lane_change": 2, "stop_sign": 2, "stop_sign_advanced": 1,
+                  "oracle_short": 8}
 
 
 @dataclass
@@ -58,7 +59,7 @@ class Settings:
     mutations: int = 5000
     seed: int = 1
     workers: int = max(1, min(4, os.cpu_count() or 1))
-    subprocess_every: int = 50
+    subprocess_every: int = 100
     timeout: float = 30.0
     memory_limit: int = 256 * 2**20  # tracemalloc peak per command, on traced files
     address_space: int = 1 * 2**30  # extra address space a command may map (RLIMIT_AS)
