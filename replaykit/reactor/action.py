@@ -109,7 +109,10 @@ class LogicalAction(Action):
         """Schedule at now + min_delay + ``extra_delay``; return the tag (None if dropped)."""
         if extra_delay < 0:
             raise ValueError(f"{self.fqn}: negative delay {extra_delay}")
-        env = self._check_effect()
+        env = self._env
+        if env is None or env._current is None or self not in env._current._effect_set:
+            self._check_effect()  # raises the error that applies
+        assert env is not None
         delay = self.min_delay + extra_delay
         time, micro = env.tag
         # Tag.delay without the Python-level NamedTuple __new__ (same values).

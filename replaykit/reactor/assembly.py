@@ -72,10 +72,16 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
     asm.reactors.append(reactor)
     # The built-in triggers a run cannot do without (see Reactor._builtin): mode entries
     # fire those of reactors with or in modes, and the top level's startup makes the start tag.
+    # Through _builtin rather than the properties, which a subclass may have shadowed.
     if reactor._modes or chain:
-        _ = reactor.startup, reactor.shutdown, reactor.reset
-    elif parent is None:
-        _ = reactor.startup
+        if reactor._startup is None:
+            reactor._builtin(Startup)
+        if reactor._shutdown is None:
+            reactor._builtin(Shutdown)
+        if reactor._reset is None:
+            reactor._builtin(Reset)
+    elif parent is None and reactor._startup is None:
+        reactor._builtin(Startup)
     if reactor._modes:
         initial = [m for m in reactor._modes if m.initial]
         if len(initial) != 1:

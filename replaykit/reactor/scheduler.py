@@ -489,13 +489,15 @@ class Environment:
             if _active(timer):
                 self._push(tag.delay(timer.offset), timer, None)
         owner = mode.reactor
+        # A modal reactor's startup and reset always exist after assembly (Reactor._builtin).
+        assert owner._startup is not None and owner._reset is not None
         entries: list[tuple[Trigger, Mode | None]] = []
         if first:
             entries += [(t, None) for t in mode._startups]
-            entries.append((owner.startup, mode))
+            entries.append((owner._startup, mode))
         if reset:
             entries += [(t, None) for t in mode._resets]
-            entries.append((owner.reset, mode))
+            entries.append((owner._reset, mode))
         for trigger, only in entries:
             if _active(trigger):
                 self._push(tag.delay(0), trigger, only)

@@ -191,8 +191,9 @@ def _check_buildable(path: str, spec: programs.ProgramSpec, trace: Trace) -> Non
     except _CONFIG_ERRORS as e:
         text = str(e).splitlines()[0][:120] if str(e) else ""
         raise TraceError(
-            path, f"manifest config does not build program {spec.id}: {type(e).__name__}"
-            + (f": {text}" if text else "")
+            path,
+            f"manifest config does not build program {spec.id}: {type(e).__name__}"
+            + (f": {text}" if text else ""),
         ) from None
 
 

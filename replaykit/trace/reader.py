@@ -347,6 +347,7 @@ def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
                 manifest = _parse_manifest(path, record.metadata)
             elif record.name == SUMMARY:
                 summary = _parse_json_model(path, record.metadata, "summary", Summary)
+                _check_summary(path, summary)
         elif isinstance(record, Footer):
             found_footer = True
         elif isinstance(record, Chunk | DataEnd):
@@ -392,11 +393,17 @@ def _check_fields(path: str, topic: str, parsed: BaseModel) -> None:
         stamp = parsed.timestamp
         if stamp.sec * 1_000_000_000 + stamp.nsec not in _INT_RANGE:
             raise TraceError(
-                path, f"message on {topic} violates its schema: timestamp: outside the 64-bit "
-                "range"
+                path, f"message on {topic} violates its schema: timestamp: outside the 64-bit range"
             )
     if isinstance(parsed, PortRecord) and "value" not in parsed.model_fields_set:
         raise TraceError(path, f"message on {topic} violates its schema: value: Field required")
+
+
+def _check_summary(path: str, summary: Summary) -> None:
+    """Counts and the end tag of a summary are non-negative 64-bit integers."""
+    for name, value in summary:
+        if type(value) is int and value not in range(2**63):
+            raise TraceError(path, f"summary.{name}: not a non-negative 64-bit integer")
 
 
 def _describe_break(e: BaseException) -> str:

@@ -35,6 +35,8 @@ def recover(src: str, dst: str) -> Trace:
     entries = [e for e in trace.entries if keep(e.time, e.microstep)]
     ports = [p for p in trace.ports if keep(p.record.time, p.record.microstep)]
     digests = [d for d in trace.digests if keep(d.time, d.microstep)]
+    if not digests:  # a summary claiming an end before the first tag
+        raise TraceError(src, "no complete tag survived; nothing to recover")
     deadlines = [d for d in trace.deadlines if keep(d.time, d.microstep)]
     modes = [m for m in trace.modes if keep(m.time, m.microstep)]
     logs = [

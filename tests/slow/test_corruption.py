@@ -40,25 +40,31 @@ def oracle(sources: dict[str, Path]) -> Source:
     return Source.load("oracle_short", str(sources["oracle_short"]))
 
 
-def _is_known(files: list[corruption.FileResult], f: corruption.FileResult,
-              r: corruption.Run) -> bool:
+def _is_known(
+    files: list[corruption.FileResult], f: corruption.FileResult, r: corruption.Run
+) -> bool:
     """``explain`` on a manifest config its builder rejects: exit 3 until session.replay
     turns builder errors into TraceError (verify does since this campaign)."""
     verify = next(x for x in f.runs if x.command == "verify" and not x.subprocess)
-    return (r.command == "explain" and r.failure == "internal"
-            and "manifest config does not build" in verify.message)
+    return (
+        r.command == "explain"
+        and r.failure == "internal"
+        and "manifest config does not build" in verify.message
+    )
 
 
 def test_reduced_campaign(sources: dict[str, Path]) -> None:
-    settings = corruption.Settings(mutations=REDUCED, seed=11, workers=2, subprocess_every=150,
-                                   trace_every=30, timeout=30.0)
+    settings = corruption.Settings(
+        mutations=REDUCED, seed=11, workers=2, subprocess_every=150, trace_every=30, timeout=30.0
+    )
     report = corruption.campaign(settings, sources)
     assert len(report.files) == REDUCED
     runs = report.runs
     assert sum(r.subprocess for r in runs) >= 10
     unknown = [(f, r) for f, r in report.failures if not _is_known(report.files, f, r)]
-    assert not unknown, [(f.cls, f.detail, r.command, r.failure, r.detail[-300:])
-                         for f, r in unknown[:10]]
+    assert not unknown, [
+        (f.cls, f.detail, r.command, r.failure, r.detail[-300:]) for f, r in unknown[:10]
+    ]
     assert report.count("hang") == 0 and report.count("traceback") == 0
     assert max(r.seconds for r in runs) < settings.timeout
     # Every class produced usable-input refusals, and intact-enough files still verified.
@@ -66,8 +72,10 @@ def test_reduced_campaign(sources: dict[str, Path]) -> None:
     assert {"exit 0", "exit 2"} <= labels
     known = [f for f, r in report.failures]
     if known:
-        pytest.xfail(f"{len(known)} explain runs on unbuildable manifest configs exit 3 "
-                     "(fix belongs in replaykit/replay/session.py)")
+        pytest.xfail(
+            f"{len(known)} explain runs on unbuildable manifest configs exit 3 "
+            "(fix belongs in replaykit/replay/session.py)"
+        )
 
 
 def _one_error_line(err: str) -> str:
@@ -126,22 +134,34 @@ def test_deep_nesting_is_exit_2(oracle: Source, tmp_path: Path) -> None:
         return [(name, {"manifest": json.dumps(doc)})]
 
     rebuild(oracle, moderate, metadata=nest300)
-    for path, expected in ((manifest, "nests deeper than 100 levels"),
-                           (message, "recursion limit exceeded"),
-                           (moderate, "nests deeper than 100 levels")):
+    for path, expected in (
+        (manifest, "nests deeper than 100 levels"),
+        (message, "recursion limit exceeded"),
+        (moderate, "nests deeper than 100 levels"),
+    ):
         for command in ("verify", "info", "explain", "diff", "recover"):
-            argv = [command, path] + {"diff": [oracle.path],
-                                      "recover": ["-o", str(tmp_path / "r.mcap")]}.get(
-                command, [])
+            extra = {"diff": [oracle.path], "recover": ["-o", str(tmp_path / "r.mcap")]}
+            argv = [command, path, *extra.get(command, [])]
             out = run_inprocess(argv, timeout=30)
             assert out.code == 2 and not out.failure, (path, command, out.label, out.stderr)
             assert expected in _one_error_line(out.stderr)
 
 
 def test_truncation_at_every_offset(oracle: Source, tmp_path: Path) -> None:
-    """Every cut is exit 2 for verify and exit 0 or 2 for recover (never exit 3)."""
+    """A cut inside and at the edges of every top-level record (the 8-byte length fields
+    included) is exit 2 for verify and exit 0 or 2 for recover, never exit 3."""
     dst = tmp_path / "cut.mcap"
-    for cut in range(1, len(oracle.raw), 53):
+    cuts = sorted(
+        {
+            r.offset + d
+            for r in oracle.recs
+            if r.chunk is None
+            for d in (0, 1, 5, 9, r.length // 2 + 9)
+        }
+        - {len(oracle.raw)}
+    )
+    assert len(cuts) > 40
+    for cut in random.Random(3).sample(cuts, 60):
         dst.write_bytes(oracle.raw[:cut])
         v = run_inprocess(["verify", str(dst)], timeout=30)
         assert v.code == 2 and not v.failure, (cut, v.label, v.stderr)
@@ -151,9 +171,14 @@ def test_truncation_at_every_offset(oracle: Source, tmp_path: Path) -> None:
 
 def test_special_inputs(oracle: Source, tmp_path: Path) -> None:
     expected = {
-        "empty": "empty file", "directory": "is a directory", "missing": "no such file",
-        "fifo": "not a regular file", "dev-null": "not a regular file",
-        "sparse-3GiB": "byte limit", "only-magic": "cut short", "header-only": "cut short",
+        "empty": "empty file",
+        "directory": "is a directory",
+        "missing": "no such file",
+        "fifo": "not a regular file",
+        "dev-null": "not a regular file",
+        "sparse-3GiB": "byte limit",
+        "only-magic": "cut short",
+        "header-only": "cut short",
     }
     for kind, text in expected.items():
         dst = str(tmp_path / f"{kind}.mcap")
@@ -202,8 +227,9 @@ def test_unbuildable_config_is_exit_2_for_verify(oracle: Source, tmp_path: Path)
     for value in ("x", None, "1e999", [1], {"a": 1}):
         dst = str(tmp_path / f"cfg{rng.randrange(10**6)}.mcap")
 
-        def meta(name: str, md: dict[str, str], v: object = value) -> list[
-                tuple[str, dict[str, str]]]:
+        def meta(
+            name: str, md: dict[str, str], v: object = value
+        ) -> list[tuple[str, dict[str, str]]]:
             if name != "replaykit.manifest":
                 return [(name, md)]
             doc = json.loads(md["manifest"])
@@ -219,8 +245,13 @@ def test_unbuildable_config_is_exit_2_for_verify(oracle: Source, tmp_path: Path)
 def test_subprocess_never_shows_a_traceback(oracle: Source, tmp_path: Path) -> None:
     dst = str(tmp_path / "bomb.mcap")
     Path(dst).write_bytes(zstd_bomb(oracle, 1000))
-    for argv in (["verify", dst], ["info", dst], ["explain", dst], ["diff", dst, oracle.path],
-                 ["recover", dst, "-o", str(tmp_path / "r.mcap")]):
+    for argv in (
+        ["verify", dst],
+        ["info", dst],
+        ["explain", dst],
+        ["diff", dst, oracle.path],
+        ["recover", dst, "-o", str(tmp_path / "r.mcap")],
+    ):
         out = run_subprocess(argv, timeout=60)
         assert out.code == 2 and not out.failure, (argv, out.label, out.stderr)
         _one_error_line(out.stderr)

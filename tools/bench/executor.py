@@ -5,6 +5,7 @@ Run from the repository root::
     python tools/bench/executor.py            # full run (about a minute)
     python tools/bench/executor.py --quick    # reduced sizes, one repeat
     python tools/bench/executor.py --json     # machine-readable results
+    python tools/bench/executor.py --cpu      # CPU time instead of wall time
 
 Workloads, each implemented the same way on every backend (bodies do the same arithmetic,
 and each run checks its result so a broken port cannot look fast):
@@ -23,6 +24,10 @@ mode; its figures include its assembly, which happens inside ``execute()``.
 
 A pure-Python heapq loop (pop an event, call it, push its successor) is printed as a floor:
 no discrete-event executor in Python can beat it by much.
+
+``--cpu`` times with this process's CPU time rather than the wall clock: on a shared, loaded
+machine it is much steadier, since time spent descheduled is not counted (it counts every
+thread of the process, which matters only for a peer that computes on several).
 
 ``--replaykit PATH`` benchmarks the replaykit found under PATH instead of this checkout (used
 to measure a patched copy of the executor without touching the repository).
@@ -48,6 +53,9 @@ from types import ModuleType
 from typing import Any
 
 MS = 1_000_000  # ns
+
+#: What every measurement reads: wall time, or with ``--cpu`` this process's CPU time.
+_clock: Callable[[], float] = time.perf_counter
 
 
 # --------------------------------------------------------------------------- results
@@ -141,9 +149,9 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
     def chain(ticks: int) -> tuple[int, float, bool]:
         main = Chain()
         env = Environment(main, timeout=100 * MS * (ticks - 1), fast=True)
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.run()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return env.reactions_executed, dt, main.sink.last == ticks + 3
 
     class Ping(Reactor):  # type: ignore[misc, valid-type]
@@ -193,9 +201,9 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
     def pingpong(pings: int) -> tuple[int, float, bool]:
         main = PingPong(pings)
         env = Environment(main, fast=True)
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.run()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return env.reactions_executed, dt, main.pong.count == pings
 
     class Leaf(Reactor):  # type: ignore[misc, valid-type]
@@ -216,20 +224,20 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
     def timers(n: int, tags: int) -> tuple[int, float, bool]:
         main = Timers(n)
         env = Environment(main, timeout=100 * MS * (tags - 1), fast=True)
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.run()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         ok = env.reactions_executed == n * tags and all(x.count == tags for x in main.leaves)
         return env.reactions_executed, dt, ok
 
     def build(programs: int) -> tuple[int, float, bool]:
         ok = True
-        t0 = time.perf_counter()
+        t0 = _clock()
         for _ in range(programs):
             main = Chain()
             Environment(main, timeout=100 * MS * 9, fast=True).run()
             ok = ok and main.sink.last == 13
-        return programs, time.perf_counter() - t0, ok
+        return programs, _clock() - t0, ok
 
     return {"chain": chain, "pingpong": pingpong, "timers": timers, "build": build}
 
@@ -303,9 +311,9 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
     def chain(ticks: int) -> tuple[int, float, bool]:
         env, sink = make_chain(ticks)
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.execute()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return 5 * ticks, dt, sink.last == ticks + 3
 
     class Ping(Reactor):
@@ -379,9 +387,9 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
         env.connect(ping.send, pong.receive)
         env.connect(pong.send, ping.receive)
         counter["reactions"] = 0
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.execute()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return 3 * pings + counter["reactions"], dt, pong.count == pings
 
     class Leaf(Reactor):
@@ -403,19 +411,19 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
     def timers(n: int, tags: int) -> tuple[int, float, bool]:
         env = xronos.Environment(fast=True, timeout=td(milliseconds=100 * (tags - 1)))
         leaves = [env.create_reactor(f"leaf{i}", Leaf) for i in range(n)]
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.execute()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return n * tags, dt, all(x.count == tags for x in leaves)
 
     def build(programs: int) -> tuple[int, float, bool]:
         ok = True
-        t0 = time.perf_counter()
+        t0 = _clock()
         for _ in range(programs):
             env, sink = make_chain(10)
             env.execute()
             ok = ok and sink.last == 13
-        return programs, time.perf_counter() - t0, ok
+        return programs, _clock() - t0, ok
 
     return {"chain": chain, "pingpong": pingpong, "timers": timers, "build": build}
 
@@ -470,9 +478,9 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
 
     def chain(ticks: int) -> tuple[int, float, bool]:
         env, sink = build_chain(ticks)
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.run()
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return 5 * ticks, dt, sink["last"] == ticks + 3
 
     def pingpong(pings: int) -> tuple[int, float, bool]:
@@ -496,9 +504,9 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
 
         env.process(pong())
         done = env.process(ping())
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.run(until=done)
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return 3 * pings, dt, state["pongs"] == pings
 
     def timers(n: int, tags: int) -> tuple[int, float, bool]:
@@ -512,19 +520,19 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
 
         for i in range(n):
             env.process(leaf(i))
-        t0 = time.perf_counter()
+        t0 = _clock()
         env.run(until=100 * (tags - 1) + 1)
-        dt = time.perf_counter() - t0
+        dt = _clock() - t0
         return n * tags, dt, all(c == tags for c in counts)
 
     def build(programs: int) -> tuple[int, float, bool]:
         ok = True
-        t0 = time.perf_counter()
+        t0 = _clock()
         for _ in range(programs):
             env, sink = build_chain(10)
             env.run()
             ok = ok and sink["last"] == 13
-        return programs, time.perf_counter() - t0, ok
+        return programs, _clock() - t0, ok
 
     return {"chain": chain, "pingpong": pingpong, "timers": timers, "build": build}
 
@@ -542,12 +550,12 @@ def heapq_floor(events: int) -> tuple[int, float, bool]:
     heap: list[tuple[int, int, Callable[[], None]]] = [(i, i, callback) for i in range(5)]
     heapq.heapify(heap)
     pop, push = heapq.heappop, heapq.heappush
-    t0 = time.perf_counter()
+    t0 = _clock()
     for seq in range(5, events + 5):
         t, _, fn = pop(heap)
         fn()
         push(heap, (t + 5, seq, fn))
-    dt = time.perf_counter() - t0
+    dt = _clock() - t0
     return events, dt, count[0] == events
 
 
@@ -723,7 +731,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="reduced sizes, one repeat")
     parser.add_argument("--json", action="store_true", help="print results as JSON")
     parser.add_argument("--replaykit", metavar="PATH", help="benchmark the replaykit under PATH")
+    parser.add_argument("--cpu", action="store_true", help="time with process CPU time")
     args = parser.parse_args(argv)
+    if args.cpu:
+        global _clock
+        _clock = time.process_time
     root = Path(args.replaykit) if args.replaykit else Path(__file__).resolve().parents[2]
     sys.path.insert(0, str(root))
     rk = importlib.import_module("replaykit.reactor")
@@ -738,7 +750,8 @@ def main(argv: list[str] | None = None) -> int:
     by_key = {f"{r.workload}/{r.backend}": r for r in results}
     header = (
         f"replaykit executor ({Path(str(rk.__file__)).parent}) vs peers; "
-        f"{'quick' if args.quick else 'full'} run, best of {sizes['repeats']}; "
+        f"{'quick' if args.quick else 'full'} run, best of {sizes['repeats']}"
+        f"{', CPU time' if args.cpu else ''}; "
         f"Python {platform.python_version()} on {platform.machine()}"
     )
     if args.json:

@@ -17,8 +17,8 @@ import signal
 import subprocess
 import sys
 import time
-import tracemalloc
 import traceback
+import tracemalloc
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -94,8 +94,9 @@ def judge(out: Outcome, memory_limit: int | None = None) -> Outcome:
     return out
 
 
-def run_inprocess(argv: Sequence[str], *, timeout: float = 30.0,
-                  memory_limit: int | None = None) -> Outcome:
+def run_inprocess(
+    argv: Sequence[str], *, timeout: float = 30.0, memory_limit: int | None = None
+) -> Outcome:
     """``replaykit.cli.main.main(argv)`` with output captured, under watchdog and meter.
 
     Memory is tracemalloc's peak during the call when tracing is on (see
@@ -123,8 +124,7 @@ def run_inprocess(argv: Sequence[str], *, timeout: float = 30.0,
         detail = "".join(traceback.format_exception(e))[-3000:]
     seconds = time.perf_counter() - started
     peak = tracemalloc.get_traced_memory()[1] if tracing else 0
-    result = Outcome(argv[0], code, seconds, peak, out.getvalue(), err.getvalue(), failure,
-                     detail)
+    result = Outcome(argv[0], code, seconds, peak, out.getvalue(), err.getvalue(), failure, detail)
     return judge(result, memory_limit)
 
 
@@ -133,14 +133,27 @@ def run_subprocess(argv: Sequence[str], *, timeout: float = 60.0) -> Outcome:
     started = time.perf_counter()
     try:
         r = subprocess.run(
-            [sys.executable, "-m", "replaykit.cli.main", *argv], capture_output=True,
-            text=True, timeout=timeout, cwd=ROOT, env={**os.environ, "COLUMNS": "120"},
+            [sys.executable, "-m", "replaykit.cli.main", *argv],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            cwd=ROOT,
+            env={**os.environ, "COLUMNS": "120"},
         )
     except subprocess.TimeoutExpired:
-        return Outcome(argv[0], None, time.perf_counter() - started, 0, "", "", "hang",
-                       f"subprocess still running after {timeout:g} s")
-    return judge(Outcome(argv[0], r.returncode, time.perf_counter() - started, 0, r.stdout,
-                         r.stderr))
+        return Outcome(
+            argv[0],
+            None,
+            time.perf_counter() - started,
+            0,
+            "",
+            "",
+            "hang",
+            f"subprocess still running after {timeout:g} s",
+        )
+    return judge(
+        Outcome(argv[0], r.returncode, time.perf_counter() - started, 0, r.stdout, r.stderr)
+    )
 
 
 @contextlib.contextmanager
@@ -184,9 +197,10 @@ def peak_rss_bytes() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-def make_sources(directory: Path, kinds: Sequence[str] = ("oracle", "stop_sign",
-                                                          "stop_sign_advanced",
-                                                          "lane_change")) -> dict[str, Path]:
+def make_sources(
+    directory: Path,
+    kinds: Sequence[str] = ("oracle", "stop_sign", "stop_sign_advanced", "lane_change"),
+) -> dict[str, Path]:
     """Record golden traces with ``replay run`` (simulated clock, no network) into ``directory``.
 
     ``oracle`` is the 30-tick example (``oracle_short``: 8 ticks); the others use the

@@ -48,8 +48,13 @@ from tools.campaigns.mutations import Mutant, Source, mutate, plan
 
 COMMANDS = ("verify", "info", "diff", "explain", "recover", "verify(recovered)")
 #: How often each source is the one mutated (the oracle trace is the quickest to replay).
-SOURCE_WEIGHTS = {"oracle": 5, "lane_change": 2, "stop_sign": 2, "stop_sign_advanced": 1,
-                  "oracle_short": 8}
+SOURCE_WEIGHTS = {
+    "oracle": 6,
+    "lane_change": 2,
+    "stop_sign": 1,
+    "stop_sign_advanced": 1,
+    "oracle_short": 8,
+}
 
 
 @dataclass
@@ -63,9 +68,10 @@ class Settings:
     timeout: float = 30.0
     memory_limit: int = 256 * 2**20  # tracemalloc peak per command, on traced files
     address_space: int = 1 * 2**30  # extra address space a command may map (RLIMIT_AS)
-    trace_every: int = 10  # measure every Nth file with tracemalloc (4x slower)
+    trace_every: int = 25  # measure every Nth file with tracemalloc (4x slower)
     keep: str | None = None  # directory to copy failing inputs into
     classes: tuple[str, ...] = ()  # only these mutation classes (default: all)
+    progress: int = 0  # print a progress line to stderr every N files (0: never)
     sources: tuple[str, ...] = ()  # only these golden traces (default: all)
 
 
@@ -136,15 +142,23 @@ def _message(o: Outcome, paths: list[str]) -> str:
     lines = [ln for ln in o.stderr.splitlines() if ln.startswith("replay: error: ")]
     if not lines:
         return ""
-    text = lines[0][len("replay: error: "):]
+    text = lines[0][len("replay: error: ") :]
     for p in paths:
         text = text.replace(p, "<file>")
     return re.sub(r"\d{3,}", "N", text)[:110]
 
 
 def _record(o: Outcome, command: str, paths: list[str], sub: bool = False) -> Run:
-    return Run(command, o.label, o.seconds, o.peak_bytes, o.failure, o.detail,
-               _message(o, paths) if o.code == 2 else "", sub)
+    return Run(
+        command,
+        o.label,
+        o.seconds,
+        o.peak_bytes,
+        o.failure,
+        o.detail,
+        _message(o, paths) if o.code == 2 else "",
+        sub,
+    )
 
 
 def _cleanup(path: str) -> None:
@@ -178,8 +192,11 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
     except Exception as e:  # a bug in the campaign itself, not in replaykit
         raise RuntimeError(f"mutation {index} ({cls}) failed: {e!r}") from e
     argvs = {
-        "verify": ["verify", dst], "info": ["info", dst], "diff": ["diff", dst, src.path],
-        "explain": ["explain", dst], "recover": ["recover", dst, "-o", out],
+        "verify": ["verify", dst],
+        "info": ["info", dst],
+        "diff": ["diff", dst, src.path],
+        "explain": ["explain", dst],
+        "recover": ["recover", dst, "-o", out],
     }
     paths = [dst, out, src.path]
     result = FileResult(index, mutant.cls, mutant.detail, source, 0.0)
@@ -189,13 +206,13 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
         start_memory_meter()
     with limit_memory(settings.address_space):
         for command, argv in argvs.items():
-            o = run_inprocess(argv, timeout=settings.timeout,
-                              memory_limit=settings.memory_limit)
+            o = run_inprocess(argv, timeout=settings.timeout, memory_limit=settings.memory_limit)
             result.runs.append(_record(o, command, paths))
             recovered = recovered or (command == "recover" and o.code == 0)
         if recovered:
-            o = run_inprocess(["verify", out], timeout=settings.timeout,
-                              memory_limit=settings.memory_limit)
+            o = run_inprocess(
+                ["verify", out], timeout=settings.timeout, memory_limit=settings.memory_limit
+            )
             result.runs.append(_record(o, "verify(recovered)", paths))
     if traced:
         tracemalloc.stop()
@@ -232,8 +249,13 @@ def campaign(settings: Settings, sources: dict[str, Path] | None = None) -> Repo
         weights = [SOURCE_WEIGHTS.get(n, 1) for n in names]
         classes = plan(settings.mutations, rng, settings.classes)
         jobs = [
-            (i, cls, rng.choices(names, weights)[0], rng.randrange(2**32),
-             settings.subprocess_every > 0 and i % settings.subprocess_every == 0)
+            (
+                i,
+                cls,
+                rng.choices(names, weights)[0],
+                rng.randrange(2**32),
+                settings.subprocess_every > 0 and i % settings.subprocess_every == 0,
+            )
             for i, cls in enumerate(classes)
         ]
         init_args = ({n: str(p) for n, p in sources.items()}, str(work), settings)
@@ -244,7 +266,17 @@ def campaign(settings: Settings, sources: dict[str, Path] | None = None) -> Repo
         else:
             ctx = multiprocessing.get_context("fork")
             with ctx.Pool(settings.workers, _init, init_args) as pool:
-                files = list(pool.imap_unordered(run_file, jobs, chunksize=4))
+                files = []
+                for done in pool.imap_unordered(run_file, jobs, chunksize=4):
+                    files.append(done)
+                    if settings.progress and len(files) % settings.progress == 0:
+                        bad = sum(1 for f in files for r in f.runs if r.failure)
+                        print(
+                            f"{len(files)}/{len(jobs)} files, {bad} failing runs, "
+                            f"{time.perf_counter() - started:.0f} s",
+                            file=sys.stderr,
+                            flush=True,
+                        )
                 rss = max(pool.map(_rss, range(settings.workers * 4)))
         files.sort(key=lambda f: f.index)
         sizes = {n: p.stat().st_size for n, p in sources.items()}
@@ -283,13 +315,24 @@ def render(report: Report) -> None:
     for cls in sorted(per_cls, key=lambda c: -per_cls[c]):
         c = by_cls[cls]
         bad = sum(v for k, v in c.items() if k not in labels)
-        t.add_row(cls, str(per_cls[cls]), *(str(c[k]) for k in labels),
-                  f"[red]{bad}[/]" if bad else "0")
+        t.add_row(
+            cls, str(per_cls[cls]), *(str(c[k]) for k in labels), f"[red]{bad}[/]" if bad else "0"
+        )
     con.print(t)
 
     t = Table(title="outcomes by command")
-    cols = ("command", "runs", *labels, "internal", "traceback", "hang", "memory", "stderr",
-            "max s", "max MiB")
+    cols = (
+        "command",
+        "runs",
+        *labels,
+        "internal",
+        "traceback",
+        "hang",
+        "memory",
+        "stderr",
+        "max s",
+        "max MiB",
+    )
     for col in cols:
         t.add_column(col, justify="left" if col == "command" else "right")
     for group, name in ((runs, ""), (subs, " [subprocess]")):
@@ -298,11 +341,14 @@ def render(report: Report) -> None:
             if not rs:
                 continue
             c = Counter(r.label for r in rs)
-            t.add_row(command + name, str(len(rs)), *(str(c[k]) for k in labels),
-                      *(str(c[k]) for k in ("internal", "traceback", "hang", "memory",
-                                            "stderr")),
-                      f"{max(r.seconds for r in rs):.2f}",
-                      f"{max(r.peak for r in rs) / 2**20:.1f}" if not name else "-")
+            t.add_row(
+                command + name,
+                str(len(rs)),
+                *(str(c[k]) for k in labels),
+                *(str(c[k]) for k in ("internal", "traceback", "hang", "memory", "stderr")),
+                f"{max(r.seconds for r in rs):.2f}",
+                f"{max(r.peak for r in rs) / 2**20:.1f}" if not name else "-",
+            )
     con.print(t)
 
     flips: dict[str, Counter[str]] = defaultdict(Counter)
@@ -315,8 +361,12 @@ def render(report: Report) -> None:
         t.add_column(col, justify="left" if col == "record type" else "right")
     for kind in sorted(flips):
         c = flips[kind]
-        t.add_row(kind, str(sum(c.values())), *(str(c[k]) for k in labels),
-                  str(sum(v for k, v in c.items() if k not in labels)))
+        t.add_row(
+            kind,
+            str(sum(c.values())),
+            *(str(c[k]) for k in labels),
+            str(sum(v for k, v in c.items() if k not in labels)),
+        )
     con.print(t)
 
     messages = Counter(r.message for r in runs if r.message)
@@ -345,12 +395,19 @@ def render(report: Report) -> None:
         ("stderr contract broken", str(report.count("stderr"))),
         ("other exit codes", str(report.count("exit"))),
         ("max time per file", f"{slowest.seconds:.2f} s ({slowest.cls}, {slowest.source})"),
-        ("max time per command", f"{max(r.seconds for r in runs):.2f} s "
-         f"(limit {report.settings.timeout:g} s)"),
-        ("peak traced memory per command", f"{peak.peak / 2**20:.1f} MiB ({peak.command}; "
-         f"limit {report.settings.memory_limit / 2**20:.0f} MiB; {traced} files traced)"),
-        ("address space cap per command", f"+{report.settings.address_space / 2**20:.0f} MiB "
-         "(RLIMIT_AS; MemoryError = failure)"),
+        (
+            "max time per command",
+            f"{max(r.seconds for r in runs):.2f} s (limit {report.settings.timeout:g} s)",
+        ),
+        (
+            "peak traced memory per command",
+            f"{peak.peak / 2**20:.1f} MiB ({peak.command}; "
+            f"limit {report.settings.memory_limit / 2**20:.0f} MiB; {traced} files traced)",
+        ),
+        (
+            "address space cap per command",
+            f"+{report.settings.address_space / 2**20:.0f} MiB (RLIMIT_AS; MemoryError = failure)",
+        ),
         ("peak RSS per worker", f"{report.rss / 2**20:.0f} MiB"),
         ("wall time", f"{report.wall:.0f} s with {report.settings.workers} worker(s)"),
     ]
@@ -367,12 +424,17 @@ def render(report: Report) -> None:
         con.print(f"[bold red]{len(fails)} failing runs[/] (first 25):")
         for f, r in fails[:25]:
             last = r.detail.strip().splitlines()[-1] if r.detail.strip() else ""
-            con.print(f"  #{f.index} {f.cls} [{f.source}] {f.detail[:70]!r} :: {r.command}"
-                      f"{' (subprocess)' if r.subprocess else ''} -> {r.failure}: {last[:200]}",
-                      markup=False, soft_wrap=True)
+            con.print(
+                f"  #{f.index} {f.cls} [{f.source}] {f.detail[:70]!r} :: {r.command}"
+                f"{' (subprocess)' if r.subprocess else ''} -> {r.failure}: {last[:200]}",
+                markup=False,
+                soft_wrap=True,
+            )
     else:
-        con.print("[bold green]no failures: every run ended with exit 0, 1 or 2, and every "
-                  "exit 2 with one line[/]")
+        con.print(
+            "[bold green]no failures: every run ended with exit 0, 1 or 2, and every "
+            "exit 2 with one line[/]"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -382,21 +444,37 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--mutations", type=int, default=s.mutations)
     p.add_argument("--seed", type=int, default=s.seed)
     p.add_argument("--workers", type=int, default=s.workers)
-    p.add_argument("--subprocess-every", type=int, default=s.subprocess_every,
-                   help="run every Nth mutation also as subprocesses (0: never)")
+    p.add_argument(
+        "--subprocess-every",
+        type=int,
+        default=s.subprocess_every,
+        help="run every Nth mutation also as subprocesses (0: never)",
+    )
     p.add_argument("--timeout", type=float, default=s.timeout, help="seconds per command")
     p.add_argument("--memory-limit-mib", type=int, default=s.memory_limit // 2**20)
-    p.add_argument("--trace-every", type=int, default=s.trace_every,
-                   help="measure every Nth file with tracemalloc (0: never)")
+    p.add_argument(
+        "--trace-every",
+        type=int,
+        default=s.trace_every,
+        help="measure every Nth file with tracemalloc (0: never)",
+    )
     p.add_argument("--keep", help="copy failing inputs into this directory")
     p.add_argument("--classes", nargs="*", help="only these mutation classes")
     p.add_argument("--sources", nargs="*", help="only these golden traces (oracle, ...)")
     a = p.parse_args(argv)
-    settings = Settings(mutations=a.mutations, seed=a.seed, workers=a.workers,
-                        subprocess_every=a.subprocess_every, timeout=a.timeout,
-                        memory_limit=a.memory_limit_mib * 2**20, trace_every=a.trace_every,
-                        keep=a.keep, classes=tuple(a.classes or ()),
-                        sources=tuple(a.sources or ()))
+    settings = Settings(
+        mutations=a.mutations,
+        seed=a.seed,
+        workers=a.workers,
+        subprocess_every=a.subprocess_every,
+        timeout=a.timeout,
+        memory_limit=a.memory_limit_mib * 2**20,
+        trace_every=a.trace_every,
+        keep=a.keep,
+        classes=tuple(a.classes or ()),
+        sources=tuple(a.sources or ()),
+        progress=250,
+    )
     report = campaign(settings)
     render(report)
     return 1 if report.failures else 0

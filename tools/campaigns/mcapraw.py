@@ -16,10 +16,21 @@ from dataclasses import dataclass
 MAGIC = b"\x89MCAP0\r\n"
 
 OPCODES: dict[int, str] = {
-    0x01: "Header", 0x02: "Footer", 0x03: "Schema", 0x04: "Channel", 0x05: "Message",
-    0x06: "Chunk", 0x07: "MessageIndex", 0x08: "ChunkIndex", 0x09: "Attachment",
-    0x0A: "AttachmentIndex", 0x0B: "Statistics", 0x0C: "Metadata", 0x0D: "MetadataIndex",
-    0x0E: "SummaryOffset", 0x0F: "DataEnd",
+    0x01: "Header",
+    0x02: "Footer",
+    0x03: "Schema",
+    0x04: "Channel",
+    0x05: "Message",
+    0x06: "Chunk",
+    0x07: "MessageIndex",
+    0x08: "ChunkIndex",
+    0x09: "Attachment",
+    0x0A: "AttachmentIndex",
+    0x0B: "Statistics",
+    0x0C: "Metadata",
+    0x0D: "MetadataIndex",
+    0x0E: "SummaryOffset",
+    0x0F: "DataEnd",
 }
 CHUNK, DATA_END, FOOTER = 0x06, 0x0F, 0x02
 
@@ -173,15 +184,19 @@ def set_chunk_compression(raw: bytes, name: str) -> bytes:
     for rec in scan(raw):
         if rec.chunk is not None:
             continue
-        out += raw[pos:rec.offset]
+        out += raw[pos : rec.offset]
         if rec.opcode == CHUNK:
             c = rec.content
             comp_len = _u32(raw, c + _CHUNK_COMPRESSION)
-            content = (raw[c:c + _CHUNK_COMPRESSION] + struct.pack("<I", len(name))
-                       + name.encode() + raw[c + _CHUNK_COMPRESSION + 4 + comp_len:rec.end])
+            content = (
+                raw[c : c + _CHUNK_COMPRESSION]
+                + struct.pack("<I", len(name))
+                + name.encode()
+                + raw[c + _CHUNK_COMPRESSION + 4 + comp_len : rec.end]
+            )
             out += bytes([CHUNK]) + struct.pack("<Q", len(content)) + content
         else:
-            out += raw[rec.offset:rec.end]
+            out += raw[rec.offset : rec.end]
         pos = rec.end
     out += raw[pos:]
     return bytes(out)

@@ -27,15 +27,43 @@ from . import mcapraw
 
 #: Mutation classes and their weights in a random campaign.
 WEIGHTS: dict[str, int] = {
-    "bitflip": 22, "bitflip+crc": 14, "truncate": 8, "zero-range": 4, "zero-range+crc": 3,
-    "chunk-order": 5, "magic": 2, "length-field": 8, "schema": 4, "manifest": 9,
-    "summary": 4, "message": 11, "channel": 2, "foreign": 2, "random-bytes": 2,
+    "bitflip": 22,
+    "bitflip+crc": 14,
+    "truncate": 8,
+    "zero-range": 4,
+    "zero-range+crc": 3,
+    "chunk-order": 5,
+    "magic": 2,
+    "length-field": 8,
+    "schema": 4,
+    "manifest": 9,
+    "summary": 4,
+    "message": 11,
+    "channel": 2,
+    "foreign": 2,
+    "random-bytes": 2,
 }
 
 #: Values of the wrong type (or absurd) for any JSON field.
 WRONG: list[Any] = [
-    None, "x", "", -1, 0, 1.5, True, [], {}, [1, 2], {"a": 1}, 10**30, -(10**30),
-    "9" * 500, "\u0000", "\udfff"[:0] + "é" * 10, 1e308, [[[[[[[[]]]]]]]],
+    None,
+    "x",
+    "",
+    -1,
+    0,
+    1.5,
+    True,
+    [],
+    {},
+    [1, 2],
+    {"a": 1},
+    10**30,
+    -(10**30),
+    "9" * 500,
+    "\u0000",
+    "\udfff"[:0] + "é" * 10,
+    1e308,
+    [[[[[[[[]]]]]]]],
 ]
 
 NESTED = "[" * 100_000 + "]" * 100_000
@@ -65,8 +93,11 @@ class Source:
         """Read ``path`` (a valid trace)."""
         raw = Path(path).read_bytes()
         with open(path, "rb") as f:
-            records = [r for r in StreamReader(f).records
-                       if isinstance(r, Schema | Channel | Message | Metadata)]
+            records = [
+                r
+                for r in StreamReader(f).records
+                if isinstance(r, Schema | Channel | Message | Metadata)
+            ]
         # A chunk repeats no records; the summary section repeats schemas and channels.
         seen: set[tuple[str, int]] = set()
         unique: list[Schema | Channel | Message | Metadata] = []
@@ -86,7 +117,9 @@ MessageEdit = Callable[[str, Message], list[tuple[int, bytes]] | None]
 
 
 def rebuild(
-    src: Source, dst: str, *,
+    src: Source,
+    dst: str,
+    *,
     metadata: Callable[[str, dict[str, str]], list[tuple[str, dict[str, str]]]] | None = None,
     schema: Callable[[Schema], tuple[str, str, bytes]] | None = None,
     channel: Callable[[str, str], tuple[str, str]] | None = None,
@@ -111,21 +144,30 @@ def rebuild(
                 name, enc, data = schema(r) if schema else (r.name, r.encoding, r.data)
                 schema_ids[r.id] = w.register_schema(name, enc, data)
             elif isinstance(r, Channel):
-                topic, enc = channel(r.topic, r.message_encoding) if channel else (
-                    r.topic, r.message_encoding)
+                topic, enc = (
+                    channel(r.topic, r.message_encoding)
+                    if channel
+                    else (r.topic, r.message_encoding)
+                )
                 channel_ids[r.id] = w.register_channel(
-                    topic, enc, schema_ids.get(r.schema_id, 0), dict(r.metadata))
+                    topic, enc, schema_ids.get(r.schema_id, 0), dict(r.metadata)
+                )
                 topics[r.id] = r.topic
             elif isinstance(r, Message):
-                items = ([(r.log_time, r.data)] if message is None
-                         else message(index, topics[r.channel_id], r))
+                items = (
+                    [(r.log_time, r.data)]
+                    if message is None
+                    else message(index, topics[r.channel_id], r)
+                )
                 index += 1
                 for log_time, data in items:
-                    w.add_message(channel_ids[r.channel_id], log_time, data, log_time,
-                                  r.sequence)
+                    w.add_message(channel_ids[r.channel_id], log_time, data, log_time, r.sequence)
             elif isinstance(r, Metadata):
-                items_md = [(r.name, dict(r.metadata))] if metadata is None else metadata(
-                    r.name, dict(r.metadata))
+                items_md = (
+                    [(r.name, dict(r.metadata))]
+                    if metadata is None
+                    else metadata(r.name, dict(r.metadata))
+                )
                 for name, md in items_md:
                     w.add_metadata(name, md)
         w.finish()
@@ -213,7 +255,7 @@ def m_zero(rng: random.Random, src: Source, dst: str, crc: bool) -> str:
     buf = bytearray(src.raw)
     start = rng.randrange(0, len(buf))
     n = rng.choice([1, 4, 8, 64, 512, 4096, 65536])
-    buf[start:start + n] = bytes(min(n, len(buf) - start))
+    buf[start : start + n] = bytes(min(n, len(buf) - start))
     if crc:
         mcapraw.fix_crcs(buf)
     Path(dst).write_bytes(bytes(buf))
@@ -224,9 +266,10 @@ def m_chunk_order(rng: random.Random, src: Source, dst: str) -> str:
     raw = src.raw
     top = [r for r in src.recs if r.chunk is None]
     chunks = [r for r in top if r.opcode == mcapraw.CHUNK]
-    pieces = [raw[r.offset:r.end] for r in chunks]
-    op = rng.choice(["swap", "duplicate", "drop", "reverse"] if len(chunks) > 1
-                    else ["duplicate", "drop"])
+    pieces = [raw[r.offset : r.end] for r in chunks]
+    op = rng.choice(
+        ["swap", "duplicate", "drop", "reverse"] if len(chunks) > 1 else ["duplicate", "drop"]
+    )
     detail = op
     if op == "swap":
         i, j = rng.sample(range(len(chunks)), 2)
@@ -271,12 +314,27 @@ def m_length(rng: random.Random, src: Source, dst: str) -> str:
     rec = rng.choice(src.recs)
     fields = mcapraw.length_fields(buf, rec)
     name, at, width = rng.choice(fields)
-    old = int.from_bytes(buf[at:at + width], "little")
-    limit = 2**(8 * width) - 1
-    value = rng.choice([2**31, 2**31 - 1, 2**32 - 1, 2**40, 2**63, 2**64 - 1, 16 * 2**20 + 1,
-                        0, 1, 21, old - 1, old + 1, old * 2])
+    old = int.from_bytes(buf[at : at + width], "little")
+    limit = 2 ** (8 * width) - 1
+    value = rng.choice(
+        [
+            2**31,
+            2**31 - 1,
+            2**32 - 1,
+            2**40,
+            2**63,
+            2**64 - 1,
+            16 * 2**20 + 1,
+            0,
+            1,
+            21,
+            old - 1,
+            old + 1,
+            old * 2,
+        ]
+    )
     value = max(0, min(value, limit))
-    buf[at:at + width] = value.to_bytes(width, "little")
+    buf[at : at + width] = value.to_bytes(width, "little")
     crc = rec.chunk is not None and rng.random() < 0.6
     if crc:
         mcapraw.fix_crcs(buf)
@@ -286,8 +344,17 @@ def m_length(rng: random.Random, src: Source, dst: str) -> str:
 
 def m_schema(rng: random.Random, src: Source, dst: str) -> str:
     target = rng.choice([r.id for r in src.records if isinstance(r, Schema)])
-    what = rng.choice(["text-garbage", "text-empty", "text-nested", "text-not-utf8",
-                       "text-other-schema", "name", "encoding"])
+    what = rng.choice(
+        [
+            "text-garbage",
+            "text-empty",
+            "text-nested",
+            "text-not-utf8",
+            "text-other-schema",
+            "name",
+            "encoding",
+        ]
+    )
 
     def edit(s: Schema) -> tuple[str, str, bytes]:
         if s.id != target:
@@ -310,13 +377,29 @@ def m_schema(rng: random.Random, src: Source, dst: str) -> str:
     return what
 
 
-def _metadata_edit(rng: random.Random, which: str) -> tuple[
-        Callable[[str, dict[str, str]], list[tuple[str, dict[str, str]]]], list[str]]:
+def _metadata_edit(
+    rng: random.Random, which: str
+) -> tuple[Callable[[str, dict[str, str]], list[tuple[str, dict[str, str]]]], list[str]]:
     detail: list[str] = []
     key = "manifest" if which == "replaykit.manifest" else "summary"
-    op = rng.choice(["field", "field", "field", "field", "config", "not-json", "not-object",
-                     "nested", "no-key", "renamed", "duplicated", "extra-key", "version",
-                     "program"])
+    op = rng.choice(
+        [
+            "field",
+            "field",
+            "field",
+            "field",
+            "config",
+            "not-json",
+            "not-object",
+            "nested",
+            "no-key",
+            "renamed",
+            "duplicated",
+            "extra-key",
+            "version",
+            "program",
+        ]
+    )
 
     def edit(name: str, md: dict[str, str]) -> list[tuple[str, dict[str, str]]]:
         if name != which:
@@ -330,8 +413,18 @@ def _metadata_edit(rng: random.Random, which: str) -> tuple[
         if op == "config":
             cfg = doc.setdefault("config", {})
             field = rng.choice(sorted(cfg) or ["x"])
-            value = rng.choice([*WRONG, "/etc/passwd", "stop_sign", "nan", "-5", 10**12,
-                                {"name": "x"}, float("nan")])
+            value = rng.choice(
+                [
+                    *WRONG,
+                    "/etc/passwd",
+                    "stop_sign",
+                    "nan",
+                    "-5",
+                    10**12,
+                    {"name": "x"},
+                    float("nan"),
+                ]
+            )
             cfg[field] = value
             detail.append(f"config.{field} = {json.dumps(value)[:30]}")
             return [(name, {key: _dumps(doc)})]
@@ -362,8 +455,9 @@ def _metadata_edit(rng: random.Random, which: str) -> tuple[
             doc["format_version"] = v
             detail.append(f"format_version = {json.dumps(v)}")
             return [(name, {key: _dumps(doc)})]
-        prog = rng.choice(["replaykit.examples.oracle", "replaykit.coach", "os:system", "",
-                           "../../etc/passwd"])
+        prog = rng.choice(
+            ["replaykit.examples.oracle", "replaykit.coach", "os:system", "", "../../etc/passwd"]
+        )
         if isinstance(doc.get("program"), dict):
             doc["program"]["id"] = prog
         detail.append(f"program.id = {prog!r}")
@@ -390,8 +484,21 @@ def m_message(rng: random.Random, src: Source, dst: str) -> str:
     kind = rng.choice(kinds)
     candidates = [i for i, m in msgs if _kind(topics[m.channel_id]) == kind]
     target = rng.choice(candidates)
-    op = rng.choice(["json", "json", "json", "value", "time", "drop", "duplicate", "move",
-                     "raw", "huge", "nested"])
+    op = rng.choice(
+        [
+            "json",
+            "json",
+            "json",
+            "value",
+            "time",
+            "drop",
+            "duplicate",
+            "move",
+            "raw",
+            "huge",
+            "nested",
+        ]
+    )
     detail = [f"{kind} #{target}: {op}"]
     moved: list[tuple[int, bytes]] = []
 
@@ -406,13 +513,32 @@ def m_message(rng: random.Random, src: Source, dst: str) -> str:
             detail.append(d)
             return [(m.log_time, _dumps(doc).encode())]
         if op == "value":
-            field = rng.choice([k for k in ("value", "digest", "reply", "request_digest",
-                                            "duration_ns", "lag_ns", "index", "seq",
-                                            "reaction", "port", "name") if k in doc]
-                               or sorted(doc))
+            field = rng.choice(
+                [
+                    k
+                    for k in (
+                        "value",
+                        "digest",
+                        "reply",
+                        "request_digest",
+                        "duration_ns",
+                        "lag_ns",
+                        "index",
+                        "seq",
+                        "reaction",
+                        "port",
+                        "name",
+                    )
+                    if k in doc
+                ]
+                or sorted(doc)
+            )
             old = doc[field]
-            doc[field] = (old + rng.choice([1, -1, 10**9, 10**18]) if isinstance(old, int)
-                          and not isinstance(old, bool) else rng.choice(WRONG))
+            doc[field] = (
+                old + rng.choice([1, -1, 10**9, 10**18])
+                if isinstance(old, int) and not isinstance(old, bool)
+                else rng.choice(WRONG)
+            )
             detail.append(f"{field}: {json.dumps(old)[:20]} -> {json.dumps(doc[field])[:20]}")
             return [(m.log_time, _dumps(doc).encode())]
         if op == "time":
@@ -428,9 +554,20 @@ def m_message(rng: random.Random, src: Source, dst: str) -> str:
             moved.append((m.log_time, m.data))
             return []
         if op == "raw":
-            data = rng.choice([b"", b"{", b"[]", b"null", b"\xff\xfe\x00", b"NaN",
-                               b'{"time": NaN}', m.data + b"garbage", m.data[:-1],
-                               m.data.replace(b"{", b"{\"time\":1,", 1)])
+            data = rng.choice(
+                [
+                    b"",
+                    b"{",
+                    b"[]",
+                    b"null",
+                    b"\xff\xfe\x00",
+                    b"NaN",
+                    b'{"time": NaN}',
+                    m.data + b"garbage",
+                    m.data[:-1],
+                    m.data.replace(b"{", b'{"time":1,', 1),
+                ]
+            )
             detail.append(repr(data[:20]))
             return [(m.log_time, data)]
         if op == "huge":
@@ -441,7 +578,8 @@ def m_message(rng: random.Random, src: Source, dst: str) -> str:
         field = rng.choice(sorted(doc))
         depth = rng.choice([100, 240, 260, 1000, 100_000])
         text = _dumps({**doc, field: 0}).replace(
-            f'"{field}":0', f'"{field}":' + "[" * depth + "]" * depth, 1)
+            f'"{field}":0', f'"{field}":' + "[" * depth + "]" * depth, 1
+        )
         detail.append(f"{field} nested {depth} deep")
         return [(m.log_time, text.encode())]
 
@@ -462,10 +600,13 @@ def m_channel(rng: random.Random, src: Source, dst: str) -> str:
         Path(dst).write_bytes(bytes(raw))
         return "message on an undeclared channel id"
     if op == "schema-missing":
+
         def no_schema(s: Schema) -> tuple[str, str, bytes]:
             return s.name, s.encoding, s.data
-        rebuild(src, dst, schema=no_schema,
-                channel=lambda t, e: (t, e))  # schema ids stay; then break one below
+
+        rebuild(
+            src, dst, schema=no_schema, channel=lambda t, e: (t, e)
+        )  # schema ids stay; then break one below
         raw = bytearray(Path(dst).read_bytes())
         chans = [r for r in mcapraw.scan(raw) if r.name.endswith("Channel")]
         rec = rng.choice(chans)
@@ -478,23 +619,36 @@ def m_channel(rng: random.Random, src: Source, dst: str) -> str:
         if topic != target:
             return topic, enc
         if op == "topic":
-            return rng.choice(["/robot/pose", "", "/port/", "/journal/clockx", "/digest/x",
-                               "/port/" + "x" * 5000]), enc
+            return rng.choice(
+                ["/robot/pose", "", "/port/", "/journal/clockx", "/digest/x", "/port/" + "x" * 5000]
+            ), enc
         return topic, rng.choice(["protobuf", "cbor", "", "JSON"])
 
     rebuild(src, dst, channel=edit)
     return f"{target}: {op}"
 
 
-FOREIGN = ("robot", "empty-mcap", "metadata-only", "channels-no-manifest", "lz4", "zstd",
-           "unknown-compression", "zstd-bomb", "attachment", "unchunked", "ros1")
+FOREIGN = (
+    "robot",
+    "empty-mcap",
+    "metadata-only",
+    "channels-no-manifest",
+    "lz4",
+    "zstd",
+    "unknown-compression",
+    "zstd-bomb",
+    "attachment",
+    "unchunked",
+    "ros1",
+)
 
 
 def m_foreign(rng: random.Random, src: Source, dst: str, kind: str | None = None) -> str:
     kind = kind or rng.choice(FOREIGN)
     if kind in ("lz4", "zstd", "unchunked"):
         comp = {"lz4": CompressionType.LZ4, "zstd": CompressionType.ZSTD}.get(
-            kind, CompressionType.NONE)
+            kind, CompressionType.NONE
+        )
         rebuild(src, dst, compression=comp, chunked=kind != "unchunked")
         return kind
     if kind == "unknown-compression":
@@ -519,8 +673,7 @@ def m_foreign(rng: random.Random, src: Source, dst: str, kind: str | None = None
             w.add_message(ch, 0, b'{"time":0,"microstep":0,"digest":"00","records":0}', 0)
         elif kind == "attachment":
             w.add_attachment(0, 0, "blob.bin", "application/octet-stream", b"\x00" * 1000)
-            for name, md in ((r.name, r.metadata) for r in src.records
-                             if isinstance(r, Metadata)):
+            for name, md in ((r.name, r.metadata) for r in src.records if isinstance(r, Metadata)):
                 w.add_metadata(name, dict(md))
         elif kind == "ros1":
             sid = w.register_schema("std_msgs/String", "ros1msg", b"string data")
@@ -535,14 +688,18 @@ def zstd_bomb(src: Source, claim: int) -> bytes:
     claims ``claim`` uncompressed bytes."""
     import zstandard
 
-    data = zstandard.ZstdCompressor(level=3, write_content_size=False).compress(
-        bytes(64 * 2**20))
+    data = zstandard.ZstdCompressor(level=3, write_content_size=False).compress(bytes(64 * 2**20))
     comp = b"zstd"
-    content = (struct.pack("<QQQI", 0, 0, claim, 0) + struct.pack("<I", len(comp)) + comp
-               + struct.pack("<Q", len(data)) + data)
+    content = (
+        struct.pack("<QQQI", 0, 0, claim, 0)
+        + struct.pack("<I", len(comp))
+        + comp
+        + struct.pack("<Q", len(data))
+        + data
+    )
     chunk = bytes([mcapraw.CHUNK]) + struct.pack("<Q", len(content)) + content
     first = next(r for r in src.recs if r.opcode == mcapraw.CHUNK)
-    return src.raw[: first.offset] + chunk + src.raw[first.offset:]
+    return src.raw[: first.offset] + chunk + src.raw[first.offset :]
 
 
 def m_random(rng: random.Random, src: Source, dst: str) -> str:
@@ -562,8 +719,19 @@ def m_random(rng: random.Random, src: Source, dst: str) -> str:
     return f"{op} ({len(data)} bytes)"
 
 
-SPECIALS = ("empty", "directory", "missing", "fifo", "dev-null", "sparse-3GiB", "only-magic",
-            "header-only", "nested-manifest", "2GiB-record", "nested-message")
+SPECIALS = (
+    "empty",
+    "directory",
+    "missing",
+    "fifo",
+    "dev-null",
+    "sparse-3GiB",
+    "only-magic",
+    "header-only",
+    "nested-manifest",
+    "2GiB-record",
+    "nested-message",
+)
 
 
 def m_special(kind: str, src: Source, dst: str) -> str:
@@ -586,22 +754,27 @@ def m_special(kind: str, src: Source, dst: str) -> str:
     elif kind == "header-only":
         Path(dst).write_bytes(src.raw[: src.recs[0].end])
     elif kind == "nested-manifest":
-        rebuild(src, dst, metadata=lambda n, md: [(n, {"manifest": NESTED} if n.endswith(
-            "manifest") else md)])
+        rebuild(
+            src,
+            dst,
+            metadata=lambda n, md: [(n, {"manifest": NESTED} if n.endswith("manifest") else md)],
+        )
     elif kind == "2GiB-record":
         buf = bytearray(src.raw)
         chunk = next(r for r in src.recs if r.opcode == mcapraw.CHUNK)
         for name, at, width in mcapraw.length_fields(buf, chunk):
             if name == "chunk.records-length":
-                buf[at:at + width] = (2 * 2**30).to_bytes(width, "little")
+                buf[at : at + width] = (2 * 2**30).to_bytes(width, "little")
         Path(dst).write_bytes(bytes(buf))
     elif kind == "nested-message":
+
         def nest(i: int, topic: str, m: Message) -> list[tuple[int, bytes]]:
             if topic.startswith("/port/") and i % 3 == 0:
                 doc = json.loads(m.data)
                 text = _dumps({**doc, "value": 0}).replace('"value":0', '"value":' + NESTED)
                 return [(m.log_time, text.encode())]
             return [(m.log_time, m.data)]
+
         rebuild(src, dst, message=nest)
     return kind
 
