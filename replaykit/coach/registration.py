@@ -31,13 +31,16 @@ def config(
     }
 
 
+BUILTIN_SCENARIOS = ("stop_sign", "speed_change", "lane_change")
+
+
 def build(cfg: Mapping[str, Any], live: Any) -> Built:
-    """Build from :func:`config` output (``scenario`` may also be a name or a path)."""
-    raw = cfg.get("scenario")
-    if isinstance(raw, Mapping):
-        scenario = parse_scenario(dict(raw), "manifest config")
-    else:
-        scenario = load_scenario(str(raw))
+    """Build from :func:`config` output (``scenario`` may also be a built-in name).
+
+    The config comes from a trace, which is untrusted: a scenario is the embedded table or
+    the name of a built-in one, never a path to read.
+    """
+    scenario = _scenario(cfg)
     deadline = cfg.get("deadline_ns")
     program = build_program(
         scenario,
@@ -102,6 +105,8 @@ def _scenario(cfg: Mapping[str, Any]) -> Scenario:
     raw = cfg.get("scenario")
     if isinstance(raw, Mapping):
         return parse_scenario(dict(raw), "manifest config")
+    if raw not in BUILTIN_SCENARIOS:
+        raise ValueError(f"scenario must be an embedded table or one of {BUILTIN_SCENARIOS}")
     return load_scenario(str(raw))
 
 

@@ -125,9 +125,16 @@ def _leaking() -> _Watch | None:
 
 def _report(w: _Watch, kind: str, call: str, frame_depth: int) -> None:
     """Raise (and remember) the leak, unless the caller is an allowed module."""
-    caller = sys._getframe(frame_depth).f_globals.get("__name__", "")
-    if any(caller == m or caller.startswith(m + ".") for m in ALLOWED_CALLERS):
-        return
+    # Any allowed module on the way up counts: logging may reach the clock through a record
+    # factory or handler that another library installed.
+    frame: Any = sys._getframe(frame_depth)
+    for _ in range(12):
+        if frame is None:
+            break
+        caller = frame.f_globals.get("__name__", "")
+        if any(caller == m or caller.startswith(m + ".") for m in ALLOWED_CALLERS):
+            return
+        frame = frame.f_back
     reaction = w.env._current
     assert reaction is not None
     leak = DeterminismLeak(reaction.fqn, reaction.reactor.fqn, w.env.tag, kind, call)

@@ -19,7 +19,7 @@ from ..journal.boundary import JournalBoundary, LiveSource, ReplaySource, Source
 from ..journal.entries import Manifest, Program, Summary
 from ..reactor import Environment, Observer, Observers, RealClock, SimulatedClock, Tag
 from ..trace.format import FORMAT_VERSION
-from ..trace.reader import Trace
+from ..trace.reader import Trace, TraceError
 from ..trace.recorder import Recorder
 from .guard import guarded
 
@@ -152,7 +152,13 @@ def replay(
     """
     m = trace.manifest
     spec = programs.get(m.program.id)
-    built = spec.build(config if config is not None else m.config, None)
+    try:
+        built = spec.build(config if config is not None else m.config, None)
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError) as e:
+        raise TraceError(
+            trace.path,
+            f"manifest config does not build program {spec.id}: {type(e).__name__}: {e}",
+        ) from None
     boundary = JournalBoundary(source or ReplaySource(trace.entries))
     env = Environment(
         built.main,

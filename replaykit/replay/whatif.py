@@ -177,7 +177,10 @@ def run_counterfactual(
     source = CounterfactualSource(trace.entries, edits, fill, fill_name=spec.fill_name, match=match)
     recorder = MemoryRecorder(spec.log_ports)
     outcome = spec.outcome() if spec.outcome is not None else None
-    built = spec.build(config, None)
+    try:
+        built = spec.build(config, None)
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError) as e:
+        raise EditError(f"the edited config does not build program {spec.id}: {e}") from None
     observer = Observers(recorder, outcome) if outcome is not None else recorder
     env = Environment(
         built.main,

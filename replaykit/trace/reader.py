@@ -17,7 +17,7 @@ import zlib
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import IO, Any
+from typing import IO, Any, cast
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
@@ -118,7 +118,10 @@ def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
         f.seek(0)
         bounded = _BoundedFile(f, os.fstat(f.fileno()).st_size)
         reader = StreamReader(
-            bounded, validate_crcs=True, emit_chunks=True, record_size_limit=MAX_CHUNK_BYTES
+            cast(IO[bytes], bounded),  # it only ever calls read()
+            validate_crcs=True,
+            emit_chunks=True,
+            record_size_limit=MAX_CHUNK_BYTES,
         )
         return _consume(path, _records(reader), tolerate_truncation)
 
@@ -226,7 +229,7 @@ def _inflate(chunk: Chunk) -> bytes:
             raise _Unsupported(f"zstd chunk does not decompress: {e}") from None
     elif chunk.compression == "lz4":
         try:
-            import lz4.frame
+            import lz4.frame  # type: ignore[import-untyped]
         except ImportError:
             raise _Unsupported("lz4-compressed chunks need the lz4 package") from None
         try:

@@ -300,7 +300,8 @@ class Recorder(Observer):
         # moment leaves a file that identifies its program.
         out.flush()
         enc = TagEncoder(self.log_ports)
-        next_flush = self.flush_every
+        # The first tag is flushed at once, then at least once per logical second.
+        next_flush = 0
         get = self._q.get
         while True:
             item = get()

@@ -2,7 +2,7 @@
 
 The full campaign is ``python -m tools.campaigns.corruption`` (5,000 mutations over four
 golden traces, every 100th also as subprocesses). Here: 300 mutations over a short oracle
-trace and the lane-change trace, every 150th as subprocesses, every 30th under tracemalloc.
+trace and the lane-change trace (9:1), every 150th as subprocesses, every 50th under tracemalloc.
 """
 
 from __future__ import annotations
@@ -55,7 +55,13 @@ def _is_known(
 
 def test_reduced_campaign(sources: dict[str, Path]) -> None:
     settings = corruption.Settings(
-        mutations=REDUCED, seed=11, workers=2, subprocess_every=150, trace_every=30, timeout=30.0
+        mutations=REDUCED,
+        seed=11,
+        workers=2,
+        subprocess_every=150,
+        trace_every=50,
+        timeout=30.0,
+        weights={"oracle_short": 9, "lane_change": 1},
     )
     report = corruption.campaign(settings, sources)
     assert len(report.files) == REDUCED

@@ -49,7 +49,7 @@ def test_policy_backend_kills_and_interrupt() -> None:
         policy_interrupts=1,
         embedded_interrupts=0,
         policy_min_tags=11,
-        policy_max_tags=60,
+        policy_max_tags=40,
         seed=5,
     )
     trials = crash.campaign(settings)

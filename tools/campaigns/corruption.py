@@ -72,6 +72,7 @@ class Settings:
     keep: str | None = None  # directory to copy failing inputs into
     classes: tuple[str, ...] = ()  # only these mutation classes (default: all)
     progress: int = 0  # print a progress line to stderr every N files (0: never)
+    weights: dict[str, int] = field(default_factory=lambda: dict(SOURCE_WEIGHTS))
     sources: tuple[str, ...] = ()  # only these golden traces (default: all)
 
 
@@ -246,7 +247,7 @@ def campaign(settings: Settings, sources: dict[str, Path] | None = None) -> Repo
         rng = random.Random(settings.seed)
         names = [n for n in SOURCE_WEIGHTS if n in sources] or sorted(sources)
         names = [n for n in names if not settings.sources or n in settings.sources]
-        weights = [SOURCE_WEIGHTS.get(n, 1) for n in names]
+        weights = [settings.weights.get(n, 1) for n in names]
         classes = plan(settings.mutations, rng, settings.classes)
         jobs = [
             (

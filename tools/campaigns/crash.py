@@ -301,8 +301,8 @@ def render(trials: list[Trial], wall: float) -> None:
     con = Console(highlight=False, width=None if sys.stdout.isatty() else 120)
     con.rule("[bold]replaykit crash campaign")
     t = Table(title="trials")
-    cols = ("#", "backend", "signal", "after tag", "tags seen", "last seen", "prefix ends")
-    cols += ("lost", "recovered", "verified", "result")
+    cols: tuple[str, ...] = ("#", "backend", "signal", "after tag", "tags seen", "last seen")
+    cols += ("prefix ends", "lost", "recovered", "verified", "result")
     for col in cols:
         t.add_column(col, justify="left" if col in ("backend", "signal", "result") else "right")
     for i, tr in enumerate(trials):
@@ -330,16 +330,16 @@ def render(trials: list[Trial], wall: float) -> None:
         ints = [tr for tr in mine if tr.signal == "SIGINT"]
         if not mine:
             continue
-        lost = [tr.lost_ns / SEC for tr in kills if tr.lost_ns is not None]
+        losses = [tr.lost_ns / SEC for tr in kills if tr.lost_ns is not None]
         figures.add_row(f"[bold]{backend}[/]", "")
         figures.add_row("  kills", str(len(kills)))
         figures.add_row("  recovered", str(sum(tr.recovered for tr in kills)))
         figures.add_row("  verified", str(sum(tr.verified for tr in kills)))
         figures.add_row("  empty prefix (killed < 1 s)", str(sum(tr.empty for tr in kills)))
-        if lost:
+        if losses:
             figures.add_row(
                 "  lost logical time max / median",
-                f"{max(lost):.2f} s / {statistics.median(lost):.2f} s",
+                f"{max(losses):.2f} s / {statistics.median(losses):.2f} s",
             )
         figures.add_row(
             "  SIGINT: complete and verified",

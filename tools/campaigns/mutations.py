@@ -61,7 +61,7 @@ WRONG: list[Any] = [
     -(10**30),
     "9" * 500,
     "\u0000",
-    "\udfff"[:0] + "é" * 10,
+    "é" * 10,
     1e308,
     [[[[[[[[]]]]]]]],
 ]
@@ -600,13 +600,7 @@ def m_channel(rng: random.Random, src: Source, dst: str) -> str:
         Path(dst).write_bytes(bytes(raw))
         return "message on an undeclared channel id"
     if op == "schema-missing":
-
-        def no_schema(s: Schema) -> tuple[str, str, bytes]:
-            return s.name, s.encoding, s.data
-
-        rebuild(
-            src, dst, schema=no_schema, channel=lambda t, e: (t, e)
-        )  # schema ids stay; then break one below
+        rebuild(src, dst)  # then point one channel at a schema id that does not exist
         raw = bytearray(Path(dst).read_bytes())
         chans = [r for r in mcapraw.scan(raw) if r.name.endswith("Channel")]
         rec = rng.choice(chans)
