@@ -89,8 +89,9 @@ def cmd_verify(args: argparse.Namespace) -> int:
             if not args.json:
                 render.divergence(con, path, rep.divergence.to_json())
             tag = render.tag_text(rep.divergence.tag)
-            print(f"replay: {path}: diverges at tag {tag}: {rep.divergence.message}",
-                  file=sys.stderr)
+            print(
+                f"replay: {path}: diverges at tag {tag}: {rep.divergence.message}", file=sys.stderr
+            )
     if args.json:
         render.print_json(reports if len(reports) != 1 else reports[0])
     return worst
@@ -186,8 +187,11 @@ def cmd_diff(args: argparse.Namespace) -> int:
 
     rep = diff(read_trace(args.a), read_trace(args.b), context=args.context)
     if not rep.same_outputs:
-        print(f"replay: outputs differ from tag {render.tag_text(rep.first_output)} on "
-              f"({rep.differing_tags} tags)", file=sys.stderr)
+        print(
+            f"replay: outputs differ from tag {render.tag_text(rep.first_output)} on "
+            f"({rep.differing_tags} tags)",
+            file=sys.stderr,
+        )
     if args.json:
         render.print_json(rep.to_json())
         return 0 if rep.same_outputs else 1

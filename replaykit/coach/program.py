@@ -88,9 +88,7 @@ class Driver(Reactor):
         if not self.tick.is_present or self.index >= len(self.script):
             return
         scripted = self.script[self.index]
-        action = tuple(self.call(
-            DRIVER_CALL, {"tick": self.index}, lambda: (list(scripted), 0)
-        ))
+        action = tuple(self.call(DRIVER_CALL, {"tick": self.index}, lambda: (list(scripted), 0)))
         self.index += 1
         pedal = action[0]
         if pedal in ACCELERATOR:

@@ -21,15 +21,26 @@ if _typing.TYPE_CHECKING:
 # Backends pull in heavy clients (ollama -> httpx, llama.cpp); a replay needs none of them,
 # so names are resolved on first use.
 _LAZY = {
-    "COACH_GRAMMAR": ".embedded", "EmbeddedBackend": ".embedded",
+    "COACH_GRAMMAR": ".embedded",
+    "EmbeddedBackend": ".embedded",
     "default_model_path": ".embedded",
-    "BackendConfigError": ".errors", "BackendUnavailableError": ".errors",
-    "FailureKind": ".errors", "UnknownBackendError": ".errors", "failure": ".errors",
+    "BackendConfigError": ".errors",
+    "BackendUnavailableError": ".errors",
+    "FailureKind": ".errors",
+    "UnknownBackendError": ".errors",
+    "failure": ".errors",
     "failure_kind": ".errors",
-    "COLD_START_MS": ".latency", "DEADLINES_MS": ".latency", "LATENCY_MODELS": ".latency",
-    "LatencyModel": ".latency", "deadline_ns": ".latency", "latency_model": ".latency",
-    "OllamaBackend": ".ollama", "Fault": ".ollama_server", "OllamaServer": ".ollama_server",
-    "PolicyBackend": ".policy", "Rule": ".policy",
+    "COLD_START_MS": ".latency",
+    "DEADLINES_MS": ".latency",
+    "LATENCY_MODELS": ".latency",
+    "LatencyModel": ".latency",
+    "deadline_ns": ".latency",
+    "latency_model": ".latency",
+    "OllamaBackend": ".ollama",
+    "Fault": ".ollama_server",
+    "OllamaServer": ".ollama_server",
+    "PolicyBackend": ".policy",
+    "Rule": ".policy",
 }
 
 

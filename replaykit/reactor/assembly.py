@@ -354,7 +354,7 @@ def _find_cycle(edges: dict[Reaction, dict[Reaction, list[str]]], left: set[Reac
         seen[node] = len(walk)
         walk.append(node)
         node = min(preds[node], key=lambda r: r.fqn)
-    cycle = list(reversed(walk[seen[node]:]))
+    cycle = list(reversed(walk[seen[node] :]))
     cycle.append(cycle[0])
     names: list[str] = []
     for a, b in itertools.pairwise(cycle):

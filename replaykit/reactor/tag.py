@@ -80,8 +80,18 @@ def format_duration(ns: int, digits: int = 4) -> str:
 def parse_time(text: str) -> int:
     """Parse ``"250ms"``, ``"0.5 s"``, ``"100 msec"`` or a bare nanosecond count."""
     units = {
-        "ns": NSEC, "nsec": NSEC, "us": USEC, "usec": USEC, "ms": MSEC, "msec": MSEC,
-        "s": SEC, "sec": SEC, "secs": SEC, "min": MINUTE, "minute": MINUTE, "h": HOUR,
+        "ns": NSEC,
+        "nsec": NSEC,
+        "us": USEC,
+        "usec": USEC,
+        "ms": MSEC,
+        "msec": MSEC,
+        "s": SEC,
+        "sec": SEC,
+        "secs": SEC,
+        "min": MINUTE,
+        "minute": MINUTE,
+        "h": HOUR,
     }
     s = text.strip().lower()
     for name in sorted(units, key=len, reverse=True):

@@ -60,9 +60,7 @@ class TimerGroup:
     def __init__(self, timers: list[Timer]) -> None:
         # By the index of the first reaction each wakes, so queueing them appends in order
         # to the heap of reaction indices (each push then compares once).
-        self.timers = sorted(
-            timers, key=lambda t: t._downstream[0]._index if t._downstream else -1
-        )
+        self.timers = sorted(timers, key=lambda t: t._downstream[0]._index if t._downstream else -1)
         self.offset = timers[0].offset
         self.period = timers[0].period
         # What the event loop checks on every event: a group belongs to no mode.

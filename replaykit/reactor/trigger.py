@@ -112,9 +112,7 @@ class Shutdown(Trigger):
         if not self.is_present:
             self.is_present = True
             env._touched.append(self)
-        env._enqueue_in_any_mode(
-            [r for r in self._downstream if all(m._entered for m in r._modes)]
-        )
+        env._enqueue_in_any_mode([r for r in self._downstream if all(m._entered for m in r._modes)])
 
 
 class Reset(_ModeEntry):

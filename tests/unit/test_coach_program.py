@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib
+import itertools
 
 import pytest
 from test_coach_support import ScriptedBackend, run
@@ -210,7 +211,7 @@ def test_error_reply_takes_the_fallback() -> None:
     controls = writes.of("main.coach.llm.control")
     # Every call failed, so every output is the fallback's, and it never repeats itself.
     assert controls[0] == (T(500), "NONE")
-    assert all(a[1] != b[1] for a, b in zip(controls, controls[1:]))
+    assert all(a[1] != b[1] for a, b in itertools.pairwise(controls))
     velocity = dict(writes.of("main.car.velocity"))
     remaining = dict(writes.of("main.environment.displacement"))
     for tag, token in controls:
