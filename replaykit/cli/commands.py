@@ -243,6 +243,7 @@ def add_recover(sub: Sub) -> None:
 def cmd_recover(args: argparse.Namespace) -> int:
     from ..trace.recover import recover
 
+    os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)
     t = recover(args.trace, args.output)
     data = {
         "output": args.output,

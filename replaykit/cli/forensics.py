@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from typing import Any
 
 from rich.table import Table
@@ -180,6 +181,7 @@ def cmd_whatif(args: argparse.Namespace) -> int:
 
     trace = read_trace(args.trace)
     out = args.output or args.trace.removesuffix(".mcap") + "-whatif.mcap"
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     w = whatif(
         trace,
         args.edits,

@@ -124,6 +124,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         program, config, live, backend, horizon, summarize = prepare(args)
     path = args.record or default_trace_path(os.path.splitext(os.path.basename(args.scenario))[0])
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     con = render.console(stderr=True)
     started = time.perf_counter()
     outcome: Any = summarize() if summarize else None
