@@ -72,11 +72,6 @@ _dumps = json.JSONEncoder(
 ).encode
 
 
-def encode_plain(value: Any) -> bytes:
-    """Canonical bytes of data already in canonical form (see :func:`to_plain`)."""
-    return _dumps(value).encode()
-
-
 def string(text: str) -> str:
     """A JSON string literal, as the canonical encoding writes it."""
     return _dumps(text)

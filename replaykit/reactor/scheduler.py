@@ -31,7 +31,7 @@ from .observer import Observer
 from .port import Port
 from .reaction import Reaction
 from .reactor import B, Reactor
-from .tag import Tag, format_time
+from .tag import Tag
 from .timer import TimerGroup, start_events
 from .trigger import Shutdown, Startup, Trigger
 
@@ -528,4 +528,4 @@ def _innermost_inactive(element: Trigger) -> Mode:
     raise AssertionError("element is active")
 
 
-__all__ = ["Environment", "ReactionError", "format_time"]
+__all__ = ["Environment", "ReactionError"]

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .. import __version__, programs
+from ..errors import ReplayKitError
 from ..journal.boundary import JournalBoundary, LiveSource, ReplaySource, Source
 from ..journal.entries import Manifest, Program, Summary
 from ..reactor import Environment, Observer, Observers, RealClock, SimulatedClock, Tag
@@ -136,6 +137,28 @@ def record(
     return RunResult(path, summary, env, manifest)
 
 
+#: What a program's builder raises on a config of the wrong shape (``int("x")``, a list
+#: where a table belongs, ``int(float("inf"))``): the trace is unusable, not the replay wrong.
+_CONFIG_ERRORS = (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError)
+
+
+def build_from_trace(
+    spec: programs.ProgramSpec, config: Mapping[str, Any], path: str, what: str = "manifest"
+) -> programs.Built:
+    """Build a replay's program (no backend); a config it rejects is a :class:`TraceError`."""
+    try:
+        return spec.build(config, None)
+    except ReplayKitError as e:  # e.g. a scenario table that fails validation
+        raise TraceError(path, f"{what} config does not build program {spec.id}: {e}") from None
+    except _CONFIG_ERRORS as e:
+        text = str(e).splitlines()[0][:120] if str(e) else ""
+        raise TraceError(
+            path,
+            f"{what} config does not build program {spec.id}: {type(e).__name__}"
+            + (f": {text}" if text else ""),
+        ) from None
+
+
 def replay(
     trace: Trace,
     *,
@@ -152,13 +175,7 @@ def replay(
     """
     m = trace.manifest
     spec = programs.get(m.program.id)
-    try:
-        built = spec.build(config if config is not None else m.config, None)
-    except (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError) as e:
-        raise TraceError(
-            trace.path,
-            f"manifest config does not build program {spec.id}: {type(e).__name__}: {e}",
-        ) from None
+    built = build_from_trace(spec, config if config is not None else m.config, trace.path)
     boundary = JournalBoundary(source or ReplaySource(trace.entries))
     env = Environment(
         built.main,

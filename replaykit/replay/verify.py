@@ -179,24 +179,6 @@ def _output_message(expected: Any, reaction: str, port: str, value: Any) -> str:
     return f"{port} differs"
 
 
-#: What a program's builder raises on a config of the wrong shape (``int("x")``, a list
-#: where a table belongs, ``int(float("inf"))``): the trace is unusable, not the replay wrong.
-_CONFIG_ERRORS = (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError)
-
-
-def _check_buildable(path: str, spec: programs.ProgramSpec, trace: Trace) -> None:
-    """Build the program from the manifest's config once, so a bad config is exit 2."""
-    try:
-        spec.build(trace.manifest.config, None)
-    except _CONFIG_ERRORS as e:
-        text = str(e).splitlines()[0][:120] if str(e) else ""
-        raise TraceError(
-            path,
-            f"manifest config does not build program {spec.id}: {type(e).__name__}"
-            + (f": {text}" if text else ""),
-        ) from None
-
-
 def verify(
     path: str, *, strict: bool = False, trace: Trace | None = None, guard: bool = True
 ) -> VerifyReport:
@@ -213,13 +195,14 @@ def verify(
         raise SourceChanged(
             f"{path}: program {spec.id} source differs from the one that recorded this trace"
         )
-    _check_buildable(path, spec, trace)
     comparer = _Comparer(trace)
     try:
         replay(trace, observer=comparer, guard=guard)
     except _Stop:
         pass
-    except DeterminismLeak:
+    except (DeterminismLeak, TraceError):
+        # A leak is its own report; a manifest the program cannot be built from is
+        # unusable input (exit 2), not a divergence.
         raise
     except JournalDivergence as e:
         comparer.divergence = Divergence(

@@ -30,7 +30,7 @@ from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder
 from .counterfactual import CounterfactualSource, Edit, Filled
 from .diff import DiffReport, diff
-from .session import make_manifest, replay
+from .session import build_from_trace, make_manifest, replay
 
 
 class EditError(ReplayKitError):
@@ -177,10 +177,7 @@ def run_counterfactual(
     source = CounterfactualSource(trace.entries, edits, fill, fill_name=spec.fill_name, match=match)
     recorder = MemoryRecorder(spec.log_ports)
     outcome = spec.outcome() if spec.outcome is not None else None
-    try:
-        built = spec.build(config, None)
-    except (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError) as e:
-        raise EditError(f"the edited config does not build program {spec.id}: {e}") from None
+    built = build_from_trace(spec, config, trace.path, "edited")
     observer = Observers(recorder, outcome) if outcome is not None else recorder
     env = Environment(
         built.main,
