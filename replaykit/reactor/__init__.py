@@ -1,19 +1,23 @@
 """The deterministic reactor executor, with Lingua Franca semantics (stdlib only).
 
-A program is a tree of :class:`Reactor` objects; an :class:`Environment` assembles and runs
-it. Physical time comes from a :class:`Clock` and every nondeterministic observation passes
-through a :class:`Boundary`; every value a reaction sets is reported to an
+A program is a tree of :class:`Reactor` objects (with :class:`Bank` rows of them and
+:class:`Multiport` rows of ports); an :class:`Environment` assembles and runs it. Physical
+time comes from a :class:`Clock` and every nondeterministic observation passes through a
+:class:`Boundary`; every value a reaction sets is reported to an
 :class:`Observer`. Nothing here reads the wall clock, randomness or the network itself.
 """
 
 from .action import LogicalAction, PhysicalAction
+from .bank import Bank
 from .boundary import Boundary
 from .clock import Clock, RealClock, SimulatedClock
+from .connection import Connection, WidthWarning
 from .mode import Mode
+from .multiport import Channels, Multiport, interleaved
 from .observer import Observer, Observers
-from .port import Input, Output, Port
+from .port import Input, MutableInput, Output, Port
 from .reaction import Reaction
-from .reactor import Connection, Reactor
+from .reactor import Reactor
 from .scheduler import Environment, ReactionError
 from .tag import (
     FOREVER,
@@ -42,13 +46,17 @@ __all__ = [
     "NSEC",
     "SEC",
     "USEC",
+    "Bank",
     "Boundary",
+    "Channels",
     "Clock",
     "Connection",
     "Environment",
     "Input",
     "LogicalAction",
     "Mode",
+    "Multiport",
+    "MutableInput",
     "Observer",
     "Observers",
     "Output",
@@ -65,7 +73,9 @@ __all__ = [
     "Tag",
     "Timer",
     "Trigger",
+    "WidthWarning",
     "format_time",
+    "interleaved",
     "msec",
     "nsec",
     "parse_time",

@@ -13,6 +13,7 @@ from heapq import heappush
 from typing import TYPE_CHECKING, Any, Literal
 
 from ..errors import PhaseError, UndeclaredEffectError
+from .event import VALUE, push
 from .tag import Tag
 from .trigger import Trigger
 
@@ -58,16 +59,14 @@ class Action(Trigger):
             if self.policy == "drop":
                 return None
             if self.policy == "replace" and last in self._pending:
-                self._pending[last][4] = value
+                self._pending[last][VALUE] = value
                 return last
             tag = Tag(last.time + self.min_spacing, 0)
         pending = self._pending
         while tag in pending:
             tag = _new_tag(Tag, (tag[0], tag[1] + 1))
         self._last = tag
-        event = [tag[0], tag[1], next(env._seq), self, value]
-        heappush(env._events, event)
-        pending[tag] = event
+        pending[tag] = push(env, tag[0], tag[1], self, value)
         return tag
 
     def _fire(self, env: Environment, value: Any) -> None:
@@ -123,9 +122,7 @@ class LogicalAction(Action):
         # _place when there is no spacing to honour and the tag is free, inlined: this is
         # the hot path of a program driven by its own actions.
         self._last = tag
-        event = [tag[0], tag[1], next(env._seq), self, value]
-        heappush(env._events, event)
-        pending[tag] = event
+        pending[tag] = push(env, tag[0], tag[1], self, value)
         return tag
 
 

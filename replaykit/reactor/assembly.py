@@ -2,11 +2,23 @@
 
 Run once, before the first tag. It checks the wiring (connections between the right levels
 of the hierarchy, effects a reaction may legally have, exactly one initial mode, no
-zero-delay cycles) and raises a :class:`ValidationError` naming the culprit. It then resolves
-zero-delay connections into per-port fan-out lists, computes each reaction's level (longest
-chain of upstream dependencies, counting declaration order within a reactor) and gives every
-reaction a global index ordered by (level, reactor name, position), so the execution order
-never depends on the order in which siblings were instantiated or connected.
+zero-delay cycles, no attribute hiding the reactor API) and raises a
+:class:`ValidationError` naming the culprit. It then resolves zero-delay connections into
+per-port fan-out lists and physical connections into links, and orders the reactions.
+
+The order is reactor-c's: among the reactions ready at a tag, the one with the earliest
+*inferred deadline* runs first, then the lower *level*. A reaction's level is the longest
+chain of upstream dependencies (port dependencies and declaration order within a reactor);
+its inferred deadline is the smallest deadline of itself and of everything downstream of it
+(LF's ``assignInferredDeadlines``), capped as ``lf_combine_deadline_and_level`` caps it, so
+precedence always holds. What ties on both runs in the order the program declares things:
+reactors in instantiation order (depth first), a reactor's reactions in declaration order.
+Names never decide anything: renaming a reactor cannot change what a program does.
+
+A port may be fed by several connections, or by connections and reactions, when each sits
+in its own mode of one reactor (LF's mutually exclusive feeders). As lfc does, assembly turns
+each such connection into a forwarding reaction in its mode, so only the active mode's
+connection carries values.
 """
 
 from __future__ import annotations
@@ -15,16 +27,22 @@ import itertools
 from collections import defaultdict
 from dataclasses import dataclass, field
 from operator import attrgetter
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ..errors import CycleError, ValidationError
 from .action import Action
+from .connection import Connection, PhysicalLink
 from .mode import Mode
 from .port import Input, Output, Port
 from .reaction import Reaction
-from .reactor import Reactor
+from .reactor import Reactor, check_names
+from .tag import FOREVER
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
+
+#: reactor-c keeps a deadline in the top 48 bits of a reaction's index
+#: (``lf_combine_deadline_and_level``): longer deadlines all rank as this one.
+DEADLINE_CAP = (2**64 - 1) >> 16
 
 if TYPE_CHECKING:
     from .scheduler import Environment
@@ -69,6 +87,9 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
     if reactor._enclosing_mode is not None:
         chain = (*chain, reactor._enclosing_mode)
     reactor._mode_chain = chain
+    check_names(reactor)
+    if reactor._modes:
+        _forward_exclusive_feeders(reactor)
     asm.reactors.append(reactor)
     # The built-in triggers a run cannot do without (see Reactor._builtin): mode entries
     # fire those of reactors with or in modes, and the top level's startup makes the start tag.
@@ -149,7 +170,10 @@ def _resolve_connections(asm: Assembly) -> None:
                     f"connection in {reactor.fqn}: destination {dst.fqn} must be an output "
                     f"of {reactor.fqn} or an input of one of its children"
                 )
-            if c.delay is None:
+            if c.physical:
+                src._physical.append(PhysicalLink(dst, c.delay or 0))
+                asm.delayed = True
+            elif c.delay is None:
                 succ.setdefault(src, []).append(dst)
             else:
                 src._delayed.append((c.delay, dst))
@@ -192,10 +216,10 @@ def _check_reactions(asm: Assembly) -> None:
                         f"reaction {reaction.fqn} cannot write {e.fqn}: an effect must be an "
                         f"output of {owner.fqn} or an input of one of its children"
                     )
-                if e._fed_by is not None:
+                if e._feeders:
                     raise ValidationError(
                         f"port {e.fqn} is written by {reaction.fqn} and also fed by "
-                        f"{e._fed_by[0].fqn}"
+                        f"{e._feeders[0].source.fqn}"
                     )
                 other = writers.get(e)
                 if other is not None and other.reactor is not owner:
@@ -276,7 +300,7 @@ def _edges(
 
 
 def _order(asm: Assembly) -> None:
-    """Levels, cycle detection, global execution order, and per-trigger wake lists."""
+    """Levels, inferred deadlines, cycle detection, global execution order, wake lists."""
     readers = _readers(asm)
     edges = _edges(asm, readers, labelled=False)
     indeg = dict.fromkeys(asm.reactions, 0)
@@ -284,10 +308,10 @@ def _order(asm: Assembly) -> None:
         for b in outs:
             indeg[b] += 1
     ready = [r for r in asm.reactions if indeg[r] == 0]
-    done = 0
+    topo: list[Reaction] = []
     while ready:
         r = ready.pop()
-        done += 1
+        topo.append(r)
         level = r.level + 1
         for b in edges[r]:
             if b.level < level:
@@ -295,10 +319,26 @@ def _order(asm: Assembly) -> None:
             indeg[b] -= 1
             if indeg[b] == 0:
                 ready.append(b)
-    if done != len(asm.reactions):
+    if len(topo) != len(asm.reactions):
         labelled = _edges(asm, readers, labelled=True)
         raise CycleError(_find_cycle(labelled, {r for r, d in indeg.items() if d > 0}))
-    ordered = sorted(asm.reactions, key=lambda r: (r.level, r.reactor.fqn, r.position))
+    # Downstream first, so that every successor's inferred deadline is final when read.
+    for r in reversed(topo):
+        d = r.deadline if r.deadline is not None else FOREVER
+        for b in edges[r]:
+            if b.inferred_deadline < d:
+                d = b.inferred_deadline
+        r.inferred_deadline = d
+    place = {reactor: i for i, reactor in enumerate(asm.reactors)}
+    ordered = sorted(
+        asm.reactions,
+        key=lambda r: (
+            min(r.inferred_deadline, DEADLINE_CAP),
+            r.level,
+            place[r.reactor],
+            r.position,
+        ),
+    )
     for i, r in enumerate(ordered):
         r._index = i
     asm.reactions = ordered
@@ -320,6 +360,65 @@ def _order(asm: Assembly) -> None:
 
 
 _by_index = attrgetter("_index")
+
+
+def _forward_exclusive_feeders(reactor: Reactor) -> None:
+    """LF's treatment of feeders in mutually exclusive modes (``transformConflictingConnections
+    InModalReactors``): a connection that shares its destination with another feeder, where
+    no feeder is outside the modes and each mode has one feeder or only reactions, becomes a
+    reaction in its mode that forwards what is present. One reaction per ``connect`` call."""
+    connections: dict[Port, list[Connection]] = {}
+    for c in reactor._connections:
+        connections.setdefault(c.destination, []).append(c)
+    writers: dict[Port, list[Reaction]] = {}
+    for r in reactor._reactions:
+        for e in r.effects:
+            if isinstance(e, Port):
+                writers.setdefault(e, []).append(r)
+    forwarded: list[Connection] = []
+    for port, feeders in connections.items():
+        modes: dict[Mode | None, list[Any]] = {}
+        for c in feeders:
+            modes.setdefault(c.mode, []).append(c)
+        for r in writers.get(port, ()):
+            modes.setdefault(r._mode, []).append(r)
+        if sum(len(w) for w in modes.values()) < 2 or None in modes:
+            continue  # one feeder, or one outside the modes: validation decides
+        if all(len(w) == 1 or all(isinstance(x, Reaction) for x in w) for w in modes.values()):
+            forwarded.extend(feeders)
+    if not forwarded:
+        return
+    statements: dict[int, list[Connection]] = {}
+    for c in forwarded:
+        if c.delay is not None or c.physical:
+            raise ValidationError(
+                f"{c!r} shares its destination with a feeder in another mode: only a "
+                f"connection without delay can (as in LF)"
+            )
+        statements.setdefault(c.statement, []).append(c)
+        c.destination._feeders.remove(c)
+    reactor._connections = [c for c in reactor._connections if c not in forwarded]
+    for statement, group in statements.items():
+        pairs = [(c.source, c.destination) for c in group]
+        reactor._declaring_mode = group[0].mode
+        try:
+            reactor.reaction(
+                _forwarder(pairs),
+                triggers=list(dict.fromkeys(s for s, _ in pairs)),
+                effects=list(dict.fromkeys(d for _, d in pairs)),
+                name=f"connection_{statement}",
+            )
+        finally:
+            reactor._declaring_mode = None
+
+
+def _forwarder(pairs: list[tuple[Port, Port]]) -> Any:
+    def forward() -> None:
+        for source, destination in pairs:
+            if source.is_present:
+                destination.set(source.value)
+
+    return forward
 
 
 def _exclusive(a: Reaction, b: Reaction) -> bool:

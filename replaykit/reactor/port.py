@@ -4,10 +4,15 @@ Writing a port checks that the running reaction declared it as an effect, stores
 and propagates it at once to every port connected without delay (resolved at assembly), so
 downstream reactions at the same tag see it. Delayed connections are scheduled when the tag
 ends, so that of several writes at one tag the last one wins, as in LF.
+
+Values travel by reference, as in LF's Python target: every reader of a port sees the object
+that was set, so a reader must not change it. A ``mutable`` input (:class:`MutableInput`)
+instead gives each invocation of its reactor's reactions a private deep copy to change.
 """
 
 from __future__ import annotations
 
+import copy
 from heapq import heappush
 from typing import TYPE_CHECKING, Any
 
@@ -15,22 +20,23 @@ from ..errors import PhaseError, UndeclaredEffectError
 from .trigger import Trigger
 
 if TYPE_CHECKING:
+    from .connection import Connection
     from .scheduler import Environment
 
 
 class Port(Trigger):
     """A port; see :class:`Input` and :class:`Output`."""
 
-    __slots__ = ("_fan1", "_fanout", "_fed_by")
+    __slots__ = ("_fan1", "_fanout", "_feeders")
 
-    def __init__(self, name: str, container: Any) -> None:
-        super().__init__(name, container)
+    def __init__(self, name: str, container: Any, *, claim: bool = True) -> None:
+        super().__init__(name, container, claim=claim)
         # Every port reached from this one through zero-delay connections (assembly).
         self._fanout: list[Port] = []
         # The only element of _fanout when it has exactly one, else None (assembly).
         self._fan1: Port | None = None
-        # The connection feeding this port, if any: (source, delay or None).
-        self._fed_by: tuple[Port, int | None] | None = None
+        # The connections feeding this port: one, or several in mutually exclusive modes.
+        self._feeders: list[Connection] = []
 
     def set(self, value: Any) -> None:
         """Write ``value`` at the current tag. Only a reaction that declared it may."""
@@ -86,6 +92,53 @@ class Input(Port):
 
     __slots__ = ()
     kind = "input"
+
+
+class MutableInput(Input):
+    """LF's ``mutable input``: each invocation of a reaction of its reactor reads (and may
+    change, or assign) its own deep copy of the value; everyone else sees the original."""
+
+    __slots__ = ("_copy", "_copy_for")
+
+    def __init__(self, name: str, container: Any, *, claim: bool = True) -> None:
+        self._copy_for: tuple[Any, int] | None = None
+        self._copy: Any = None
+        super().__init__(name, container, claim=claim)
+
+    def _invocation(self) -> tuple[Any, int] | None:
+        """The running invocation of one of this port's reactor's reactions, if any."""
+        env = self._env
+        if env is None:
+            return None
+        r = env._current
+        if r is None or r.reactor is not self.container:
+            return None
+        return (r, env.tags_processed)
+
+    @property
+    def value(self) -> Any:
+        """The value; inside a reaction of this port's reactor, that invocation's copy."""
+        key = self._invocation()
+        if key is None:
+            return _SHARED.__get__(self)
+        if self._copy_for != key:
+            self._copy = copy.deepcopy(_SHARED.__get__(self))
+            self._copy_for = key
+        return self._copy
+
+    @value.setter
+    def value(self, value: Any) -> None:
+        key = self._invocation()
+        if key is None:  # a delivery (from upstream) or the initial None
+            _SHARED.__set__(self, value)
+            self._copy_for = None
+        else:  # the reaction assigns its own copy (LF: ``inp.value = ...``)
+            self._copy = value
+            self._copy_for = key
+
+
+#: The slot that holds every trigger's value (MutableInput's property stands in front of it).
+_SHARED: Any = Trigger.__dict__["value"]
 
 
 class Output(Port):

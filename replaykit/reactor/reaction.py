@@ -5,6 +5,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
+from .tag import FOREVER
+
 if TYPE_CHECKING:
     from .mode import Mode
     from .reactor import Reactor
@@ -19,6 +21,9 @@ class Reaction:
     ports it may write, the actions it may schedule and the modes it may switch to. With a
     ``deadline`` (ns) the ``handler`` runs instead of the body when the lag at the reaction's
     start exceeds it, or at once when a body's :meth:`Reactor.check_deadline` finds it late.
+
+    Assembly sets ``level`` and ``inferred_deadline`` (the smallest deadline of this reaction
+    and of everything downstream of it, ``FOREVER`` if none), which order execution.
     """
 
     __slots__ = (
@@ -32,6 +37,7 @@ class Reaction:
         "effects",
         "fqn",
         "handler",
+        "inferred_deadline",
         "level",
         "name",
         "position",
@@ -64,6 +70,7 @@ class Reaction:
         self.handler = handler
         self.position = position
         self.level = 0
+        self.inferred_deadline = FOREVER
         self._mode: Mode | None = reactor._declaring_mode
         self._modes: tuple[Mode, ...] = ()
         self._effect_set = frozenset(self.effects)

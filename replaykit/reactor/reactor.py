@@ -1,9 +1,15 @@
 """Reactors: the unit of composition, with ports, timers, actions, reactions and modes.
 
 A program is a tree of reactors. Each declares its elements in ``__init__`` and wires its
-children with :meth:`Reactor.connect`. Reaction bodies are plain callables (usually bound
+children with :meth:`Reactor.connect`; :meth:`Reactor.bank` makes a row of children and
+``input(name, width=W)`` a multiport. Reaction bodies are plain callables (usually bound
 methods) and reach the runtime through the reactor: :attr:`tag`, :meth:`physical_time`,
-:meth:`check_deadline`, :meth:`request_stop`, :meth:`set_mode`, :meth:`call`.
+:meth:`check_deadline`, :meth:`update_deadline`, :meth:`request_stop`, :meth:`set_mode`,
+:meth:`call`.
+
+A reactor's own attributes must not hide this API: assigning ``name``, ``tag``, ``startup``
+and the like raises at once, and an attribute or subclass member that shadows a method of
+:class:`Reactor` (``self.timer = self.timer(...)``) is refused at assembly.
 """
 
 from __future__ import annotations
@@ -11,12 +17,15 @@ from __future__ import annotations
 import copy
 import keyword
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar, overload
 
 from ..errors import PhaseError, UndeclaredEffectError, ValidationError
 from .action import LogicalAction, PhysicalAction, Policy
+from .bank import Bank
+from .connection import Connection, pair
 from .mode import Mode
-from .port import Input, Output, Port
+from .multiport import Multiport, channels, expand
+from .port import Input, MutableInput, Output, Port
 from .reaction import Body, Reaction
 from .tag import Tag
 from .timer import Timer
@@ -27,24 +36,9 @@ if TYPE_CHECKING:
 
 T = TypeVar("T")
 B = TypeVar("B", Startup, Shutdown, Reset)
+R = TypeVar("R", bound="Reactor")
 
 RESERVED = frozenset({"startup", "shutdown", "reset"})
-
-
-class Connection:
-    """A connection declared in a container: ``source -> destination [after delay]``."""
-
-    __slots__ = ("container", "delay", "destination", "source")
-
-    def __init__(self, container: Reactor, source: Port, destination: Port, delay: int | None):
-        self.container = container
-        self.source = source
-        self.destination = destination
-        self.delay = delay
-
-    def __repr__(self) -> str:
-        after = "" if self.delay is None else f" after {self.delay} ns"
-        return f"<connection {self.source.fqn} -> {self.destination.fqn}{after}>"
 
 
 class Reactor:
@@ -53,10 +47,22 @@ class Reactor:
     def __init__(self, name: str, parent: Reactor | None = None) -> None:
         if not name.isidentifier() or keyword.iskeyword(name):
             raise ValidationError(f"reactor name {name!r} is not an identifier")
-        self.name = name
-        self.parent = parent
-        #: Fully qualified name: the names from the top-level reactor down, dot-separated.
-        self.fqn: str = name if parent is None else f"{parent.fqn}.{name}"
+        # A member of a bank its parent is making (Reactor.bank) learns its index here, so
+        # that the rest of its __init__ can depend on it, as LF parameters may.
+        building = parent._building if parent is not None else None
+        member = building is not None and building[0].name == name
+        index = building[1] if member and building is not None else 0
+        self._name = name
+        self._parent = parent
+        self._bank_index = index
+        self._fqn: str = (
+            name
+            if parent is None
+            else f"{parent._fqn}.{name}[{index}]"
+            if member
+            else f"{parent._fqn}.{name}"
+        )
+        self._building: tuple[Bank[Any], int] | None = None
         self._env: Environment | None = None
         self._declaring_mode: Mode | None = None
         self._enclosing_mode: Mode | None = parent._declaring_mode if parent else None
@@ -67,11 +73,13 @@ class Reactor:
         self._modes: list[Mode] = []
         self._current_mode: Mode | None = None
         self._connections: list[Connection] = []
+        self._statements = 0
         self._reset_states: list[tuple[Mode | None, str, Any]] = []
         self._mode_chain: tuple[Mode, ...] = ()
         if parent is not None:
             parent._check_phase("add a child")
-            parent._claim(name, self)
+            if not member:
+                parent._claim(name, self)
             parent._children.append(self)
         # startup, shutdown and reset are made on first access (see _builtin): most reactors
         # never mention them, and the three would cost as much as the rest of the reactor.
@@ -80,6 +88,43 @@ class Reactor:
         self._reset: Reset | None = None
 
     # ---------------------------------------------------------------- identity
+
+    @property
+    def name(self) -> str:
+        """The instance name (a bank member's is its bank's)."""
+        return self._name
+
+    @name.setter
+    def name(self, value: object) -> None:
+        _refuse(self, "name", "the reactor's instance name")
+
+    @property
+    def fqn(self) -> str:
+        """Fully qualified name: the names from the top level down, dot-separated, with a
+        bank member's index (``main.sinks[2]``)."""
+        return self._fqn
+
+    @fqn.setter
+    def fqn(self, value: object) -> None:
+        _refuse(self, "fqn", "the reactor's fully qualified name")
+
+    @property
+    def parent(self) -> Reactor | None:
+        """The containing reactor (None at the top level)."""
+        return self._parent
+
+    @parent.setter
+    def parent(self, value: object) -> None:
+        _refuse(self, "parent", "the containing reactor")
+
+    @property
+    def bank_index(self) -> int:
+        """This reactor's index in its bank (LF's ``bank_index``); 0 outside banks."""
+        return self._bank_index
+
+    @bank_index.setter
+    def bank_index(self, value: object) -> None:
+        _refuse(self, "bank_index", "the reactor's index in its bank")
 
     def __repr__(self) -> str:
         return f"<{type(self).__name__} {self.fqn}>"
@@ -93,10 +138,11 @@ class Reactor:
             raise ValidationError(f"{self.fqn}.{name}: '{name}' is a reserved name")
         self._names[name] = element
 
-    def _register(self, trigger: Trigger) -> None:
+    def _register(self, trigger: Trigger, claim: bool = True) -> None:
         if self._env is not None:  # tested here so the message is only built when raised
             self._check_phase(f"declare {trigger.name}")
-        self._claim(trigger.name, trigger)
+        if claim:
+            self._claim(trigger.name, trigger)
         self._triggers.append(trigger)
 
     def _check_phase(self, what: str) -> None:
@@ -113,17 +159,29 @@ class Reactor:
         trigger = self._startup
         return trigger if trigger is not None else self._builtin(Startup)
 
+    @startup.setter
+    def startup(self, value: object) -> None:
+        _refuse(self, "startup", "the startup trigger")
+
     @property
     def shutdown(self) -> Shutdown:
         """Present at the final tag of the run."""
         trigger = self._shutdown
         return trigger if trigger is not None else self._builtin(Shutdown)
 
+    @shutdown.setter
+    def shutdown(self, value: object) -> None:
+        _refuse(self, "shutdown", "the shutdown trigger")
+
     @property
     def reset(self) -> Reset:
         """Present when a mode this reactor is in is entered by a reset transition."""
         trigger = self._reset
         return trigger if trigger is not None else self._builtin(Reset)
+
+    @reset.setter
+    def reset(self, value: object) -> None:
+        _refuse(self, "reset", "the reset trigger")
 
     def _builtin(self, cls: type[B]) -> B:
         """Make this reactor's startup, shutdown or reset trigger, on its first access.
@@ -149,13 +207,42 @@ class Reactor:
 
     # ------------------------------------------------------------- declaration
 
-    def input(self, name: str) -> Input:
-        """Declare an input port."""
-        return Input(name, self)
+    @overload
+    def input(self, name: str, width: None = None, *, mutable: bool = False) -> Input: ...
+    @overload
+    def input(self, name: str, width: int, *, mutable: bool = False) -> Multiport[Input]: ...
+    def input(
+        self, name: str, width: int | None = None, *, mutable: bool = False
+    ) -> Input | Multiport[Input]:
+        """Declare an input port, or with ``width`` a multiport of that many channels.
 
-    def output(self, name: str) -> Output:
-        """Declare an output port."""
-        return Output(name, self)
+        ``mutable`` is LF's ``mutable input``: each reaction invocation of this reactor gets
+        its own deep copy of the value, to change or assign. Without it the value is the
+        object the sender set, shared with every other reader: read it, never change it.
+        """
+        cls = MutableInput if mutable else Input
+        if width is None:
+            return cls(name, self)
+        return self._multiport(name, width, cls)
+
+    @overload
+    def output(self, name: str, width: None = None) -> Output: ...
+    @overload
+    def output(self, name: str, width: int) -> Multiport[Output]: ...
+    def output(self, name: str, width: int | None = None) -> Output | Multiport[Output]:
+        """Declare an output port, or with ``width`` a multiport of that many channels."""
+        if width is None:
+            return Output(name, self)
+        return self._multiport(name, width, Output)
+
+    def _multiport(self, name: str, width: int, cls: type[Port]) -> Multiport[Any]:
+        if isinstance(width, bool) or not isinstance(width, int) or width < 0:
+            raise ValidationError(f"{self.fqn}.{name}: width must be an int >= 0, not {width!r}")
+        self._check_phase(f"declare {name}")
+        chans = [cls(f"{name}[{i}]", self, claim=False) for i in range(width)]
+        multiport: Multiport[Any] = Multiport(name, self, chans)
+        self._claim(name, multiport)
+        return multiport
 
     def timer(self, name: str, offset: int = 0, period: int = 0) -> Timer:
         """Declare a timer (nanoseconds); ``period`` 0 fires once at ``offset``."""
@@ -199,8 +286,14 @@ class Reactor:
         handler: Body | None = None,
         name: str | None = None,
     ) -> Reaction:
-        """Declare a reaction. Order of declaration is order of execution within a reactor."""
+        """Declare a reaction. Order of declaration is order of execution within a reactor.
+
+        A multiport or a bank's port in ``triggers``, ``sources`` or ``effects`` stands for
+        all of its channels. A reaction may read only what it declared (as a trigger or a
+        source) and write, schedule or switch to only its effects.
+        """
         self._check_phase("declare a reaction")
+        triggers, sources, effects = expand(triggers), expand(sources), expand(effects)
         if not triggers:
             raise ValidationError(f"a reaction of {self.fqn} has no triggers")
         if (deadline is None) != (handler is None):
@@ -219,32 +312,76 @@ class Reactor:
         self._reactions.append(reaction)
         return reaction
 
-    def connect(self, source: Port, destination: Port, *, after: int | None = None) -> None:
-        """Connect two ports; ``after`` (ns) delays delivery, ``after=0`` by one microstep."""
-        if self._env is not None:  # tested here so the message is only built when raised
-            self._check_phase(f"connect {source.fqn} -> {destination.fqn}")
-        if after is not None and after < 0:
-            raise ValidationError(f"{source.fqn} -> {destination.fqn}: negative delay")
-        if destination._fed_by is not None:
-            raise ValidationError(
-                f"input {destination.fqn} is fed by two connections: "
-                f"{destination._fed_by[0].fqn} and {source.fqn}"
-            )
-        destination._fed_by = (source, after)
-        self._connections.append(Connection(self, source, destination, after))
+    def bank(
+        self, name: str, width: int, cls: Callable[..., R], /, *args: Any, **kwargs: Any
+    ) -> Bank[R]:
+        """Instantiate a bank, LF's ``name = new[width] cls(...)``: ``width`` members, each
+        made as ``cls(name, self, *args, **kwargs)``, with ``bank_index`` 0 to width - 1.
 
-    def connect_all(
-        self, sources: Sequence[Port], destinations: Sequence[Port], *, after: int | None = None
+        A member's parameters may depend on its index, as an LF parameter expression may read
+        ``bank_index``: give ``each=lambda i: {...}`` (keyword arguments per member, merged
+        over ``kwargs``), or let the member read ``self.bank_index`` in its ``__init__``.
+        """
+        each: Callable[[int], dict[str, Any]] | None = kwargs.pop("each", None)
+        self._check_phase(f"add bank {name}")
+        if isinstance(width, bool) or not isinstance(width, int) or width < 0:
+            raise ValidationError(f"bank {self.fqn}.{name}: width must be an int >= 0")
+        if not name.isidentifier() or keyword.iskeyword(name):
+            raise ValidationError(f"bank name {name!r} is not an identifier")
+        bank: Bank[R] = Bank(name, self)
+        self._claim(name, bank)
+        try:
+            for i in range(width):
+                self._building = (bank, i)
+                params = {**kwargs, **each(i)} if each is not None else kwargs
+                member = cls(name, self, *args, **params)
+                if not isinstance(member, Reactor) or member.parent is not self:
+                    raise ValidationError(f"bank {bank.fqn}: {cls!r} did not make a member")
+                bank._members.append(member)
+        finally:
+            self._building = None
+        return bank
+
+    def connect(
+        self,
+        source: Any,
+        destination: Any,
+        *,
+        after: int | None = None,
+        physical: bool = False,
+        broadcast: bool = False,
     ) -> None:
-        """Connect ports pairwise; one source fans out to every destination."""
-        if len(sources) == 1:
-            sources = list(sources) * len(destinations)
-        if len(sources) != len(destinations):
-            raise ValidationError(
-                f"{self.fqn}: {len(sources)} sources for {len(destinations)} destinations"
-            )
-        for s, d in zip(sources, destinations, strict=True):
-            self.connect(s, d, after=after)
+        """Connect ports: LF's ``source -> destination [after d]``.
+
+        Each end is a port, a multiport, a bank's port (``bank.out``), :func:`interleaved`
+        of one, or a list of those, concatenated; channel ``i`` feeds channel ``i``.
+        ``after`` (ns) delays delivery, ``after=0`` by one microstep. ``physical`` is LF's
+        ``~>``: the value arrives at a tag read from the physical clock (plus ``after``).
+        ``broadcast`` is LF's ``(source)+ -> destination``: the source channels repeat
+        until every destination channel is fed. Widths that do not match warn (as in LF)
+        and leave the extra channels unconnected.
+        """
+        if self._env is not None:  # tested here so the message is only built when raised
+            self._check_phase(f"connect {_label(source)} -> {_label(destination)}")
+        if after is not None and (
+            isinstance(after, bool) or not isinstance(after, int) or after < 0
+        ):
+            what = "negative delay" if isinstance(after, int) else "after must be an int (ns)"
+            raise ValidationError(f"{_label(source)} -> {_label(destination)}: {what}")
+        pairs = pair(self.fqn, channels(source), channels(destination), broadcast)
+        mode = self._declaring_mode
+        statement = self._statements
+        self._statements += 1
+        for src, dst in pairs:
+            for other in dst._feeders:
+                if other.mode is None or mode is None or other.mode is mode:
+                    raise ValidationError(
+                        f"{dst.kind} {dst.fqn} is fed by two connections: "
+                        f"{other.source.fqn} and {src.fqn}"
+                    )
+            c = Connection(self, src, dst, after, physical, mode, statement)
+            dst._feeders.append(c)
+            self._connections.append(c)
 
     # ---------------------------------------------------------------- runtime
 
@@ -274,6 +411,14 @@ class Reactor:
         env = self.env
         return env.physical_time("lag") - env.tag.time
 
+    def update_deadline(self, deadline: int) -> None:
+        """Change the running reaction's deadline to ``deadline`` ns (LF ``update_deadline``).
+
+        It holds from now on: for a ``check_deadline()`` later in this body and for every
+        later invocation. The execution order stays the one assembly inferred.
+        """
+        self.env.update_deadline(deadline)
+
     def check_deadline(self) -> bool:
         """If the running reaction's deadline has passed, run its handler now; return True.
 
@@ -288,7 +433,7 @@ class Reactor:
     def set_mode(self, mode: Mode, history: bool = False) -> None:
         """Switch this reactor to ``mode`` after the current tag (reset unless ``history``)."""
         env = self.env
-        reaction = env._current
+        reaction = env.current_reaction
         if reaction is None or mode not in reaction._effect_set:
             raise UndeclaredEffectError(
                 reaction.fqn if reaction else "<none>", mode.fqn, "mode transition"
@@ -321,3 +466,48 @@ class Reactor:
     def current_mode(self) -> Mode | None:
         """The mode this reactor is in (None if it has no modes)."""
         return self._current_mode
+
+
+def _label(element: object) -> str:
+    """A connection end for a message: its name, or its elements' names."""
+    fqn = getattr(element, "fqn", None)
+    if isinstance(fqn, str):
+        return fqn
+    if isinstance(element, list | tuple):
+        return ", ".join(_label(e) for e in element)
+    return repr(element)
+
+
+def _refuse(reactor: Reactor, attribute: str, what: str) -> None:
+    raise ValidationError(
+        f"{reactor.fqn}: cannot assign {attribute!r}, {what}; give the attribute another name"
+    )
+
+
+#: The public names of the reactor API, which no attribute or subclass member may hide.
+API = frozenset(n for n in vars(Reactor) if not n.startswith("_"))
+_checked: set[type] = {Reactor}
+
+
+def check_names(reactor: Reactor) -> None:
+    """Refuse an attribute or subclass member that hides part of the reactor API."""
+    hidden = API & reactor.__dict__.keys()
+    if hidden:
+        name = min(hidden)
+        raise ValidationError(
+            f"{reactor.fqn}: attribute {name!r} hides Reactor.{name}; give it another name"
+        )
+    cls = type(reactor)
+    if cls in _checked:
+        return
+    for klass in cls.__mro__:
+        if klass is Reactor:
+            break
+        clash = API & vars(klass).keys()
+        if clash:
+            name = min(clash)
+            raise ValidationError(
+                f"{klass.__qualname__}.{name} hides Reactor.{name} (reactor {reactor.fqn}); "
+                f"give it another name"
+            )
+    _checked.add(cls)

@@ -6,8 +6,8 @@ Each step processes one tag in three phases, as reactor-uc and reactor-cpp do:
    connections, startup, shutdown);
 2. run the triggered reactions in order of their global index (level first), each once;
    a port written at this tag wakes the reactions downstream of it;
-3. clean up: clear presence, schedule delayed connections with the tag's final values,
-   apply mode transitions.
+3. clean up: clear presence, schedule delayed and physical connections with the tag's
+   final values, apply mode transitions.
 
 Physical time is never read here directly: the scheduler asks its :class:`Clock` to wait,
 and every reading made on the program's behalf goes through its :class:`Boundary`.
@@ -21,11 +21,12 @@ import threading
 from heapq import heapify, heappop, heappush
 from typing import Any
 
-from ..errors import PhaseError, ReplayKitError
+from ..errors import PhaseError, ReplayKitError, ValidationError
 from .action import PhysicalAction
 from .assembly import assemble
 from .boundary import Boundary
 from .clock import Clock, RealClock
+from .event import VALUE, push
 from .mode import Mode
 from .observer import Observer
 from .port import Port
@@ -92,6 +93,8 @@ class Environment:
         self._inbox: list[tuple[Tag, PhysicalAction, Any]] = []
         self._assembly = assemble(main, self)
         self._reactions = self._assembly.reactions
+        # Each reactor's place in the program's declaration order (the assembly's walk).
+        self._place = {r: i for i, r in enumerate(self._assembly.reactors)}
         #: Tags processed so far.
         self.tags_processed = 0
         #: Reaction bodies and handlers executed so far.
@@ -101,8 +104,25 @@ class Environment:
 
     @property
     def reactions(self) -> list[Reaction]:
-        """Every reaction, in execution order (level, reactor name, position)."""
+        """Every reaction, in execution order (inferred deadline, level, declaration order)."""
         return list(self._reactions)
+
+    @property
+    def reactors(self) -> list[Reactor]:
+        """Every reactor, top level first, each followed by its children in the order they
+        were instantiated (depth first)."""
+        return list(self._assembly.reactors)
+
+    @property
+    def triggers(self) -> list[Trigger]:
+        """Every trigger of the program: ports (each channel), timers, actions, startup,
+        shutdown and reset."""
+        return list(self._assembly.triggers)
+
+    @property
+    def current_reaction(self) -> Reaction | None:
+        """The reaction whose body or deadline handler is running; None between reactions."""
+        return self._current
 
     def physical_time(self, reason: str = "read") -> int:
         """Physical time now (ns since start), through the boundary, which may journal it."""
@@ -137,6 +157,21 @@ class Environment:
                 obs.reaction_resumed(self.tag, reaction)
             return True
         return False
+
+    def update_deadline(self, deadline: int) -> None:
+        """Set the running reaction's deadline (LF ``update_deadline``); see Reactor's."""
+        reaction = self._current
+        if reaction is None:
+            raise PhaseError("update_deadline() called outside a reaction")
+        if reaction.handler is None:
+            raise ValidationError(
+                f"update_deadline() in {reaction.fqn}: the reaction has no deadline to update"
+            )
+        if isinstance(deadline, bool) or not isinstance(deadline, int) or deadline < 0:
+            raise ValidationError(
+                f"update_deadline() in {reaction.fqn}: {deadline!r} is not a duration in ns"
+            )
+        reaction.deadline = deadline
 
     def inject(self, trigger: Trigger, tag: Tag, value: Any = None) -> None:
         """Queue an event for ``trigger`` at ``tag`` before or during a run.
@@ -195,7 +230,6 @@ class Environment:
         queue = self._queue
         touched = self._touched
         reactions = self._reactions
-        seq = self._seq
         delayed = self._assembly.delayed
         fast = self.fast
         next_tag = self._next_tag
@@ -267,7 +301,7 @@ class Environment:
                     self._current = None
                     self.reactions_executed += executed
             # 4. Clean up: clear presence, send the tag's final values down delayed
-            # connections (Tag.delay, inlined), apply mode transitions.
+            # connections (Tag.delay, inlined) and physical ones, apply mode transitions.
             if delayed:
                 for t in touched:
                     t.is_present = False
@@ -275,9 +309,11 @@ class Environment:
                         value = t.value
                         for delay, dest in t._delayed:
                             if delay > 0:
-                                heappush(events, [time + delay, 0, next(seq), dest, value])
+                                push(self, time + delay, 0, dest, value)
                             else:
-                                heappush(events, [time, micro + 1, next(seq), dest, value])
+                                push(self, time, micro + 1, dest, value)
+                    if t._physical:
+                        self._send_physical(t)
             else:
                 for t in touched:
                     t.is_present = False
@@ -337,9 +373,20 @@ class Environment:
     # ----------------------------------------------------- events and ports
 
     def _push(self, tag: Tag, trigger: Trigger | TimerGroup, value: Any) -> list[Any]:
-        event = [tag[0], tag[1], next(self._seq), trigger, value]
-        heappush(self._events, event)
-        return event
+        return push(self, tag[0], tag[1], trigger, value)
+
+    def _send_physical(self, port: Trigger) -> None:
+        """``port`` was set at this tag and has physical connections (LF ``~>``): tag its
+        final value from one physical-clock reading, taken outside any reaction."""
+        now = self.boundary.read_clock("physical_connection")
+        floor = self.tag.delay(0)
+        value = port.value
+        for link in port._physical:
+            tag = max(Tag(now + link.delay, 0), floor)
+            pending = link._pending
+            while tag in pending:
+                tag = Tag(tag.time, tag.microstep + 1)
+            pending[tag] = push(self, tag.time, tag.microstep, link, value)
 
     def _enqueue(self, reactions: list[Reaction]) -> None:
         queue = self._queue
@@ -393,7 +440,8 @@ class Environment:
             floor = self.tag.delay(0) if self.tags_processed else Tag(0, 0)
             placed = action._place(self, max(tag, floor), value)
             if placed is not None:
-                action._pending[placed][4] = self.boundary.physical_action(action, placed, value)
+                event = action._pending[placed]
+                event[VALUE] = self.boundary.physical_action(action, placed, value)
 
     def _late_builtin(self, reactor: Reactor, cls: type[B]) -> B:
         """A reactor in no mode and without modes names its startup, shutdown or reset
@@ -424,7 +472,8 @@ class Environment:
     # ---------------------------------------------------------------- modes
 
     def _apply_transitions(self, tag: Tag) -> None:
-        pending = sorted(self._transitions.items(), key=lambda kv: kv[0].fqn)
+        place = self._place
+        pending = sorted(self._transitions.items(), key=lambda kv: place[kv[0]])
         self._transitions.clear()
         for reactor, (target, history) in pending:
             old = reactor._current_mode

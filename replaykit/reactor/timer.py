@@ -5,6 +5,7 @@ from __future__ import annotations
 from heapq import heappush
 from typing import TYPE_CHECKING, Any
 
+from .event import push
 from .trigger import Trigger
 
 if TYPE_CHECKING:
@@ -42,8 +43,7 @@ class Timer(Trigger):
                     r._queued = True
                     heappush(queue, r._index)
         if self.period:
-            # A plain [time, microstep, seq, trigger, value] event: no Tag, no method call.
-            heappush(env._events, [env.tag[0] + self.period, 0, next(env._seq), self, None])
+            push(env, env.tag[0] + self.period, 0, self, None)
 
 
 class TimerGroup:
@@ -85,7 +85,7 @@ class TimerGroup:
                         r._queued = True
                         heappush(queue, r._index)
         if self.period:
-            heappush(env._events, [env.tag[0] + self.period, 0, next(env._seq), self, None])
+            push(env, env.tag[0] + self.period, 0, self, None)
 
     def __repr__(self) -> str:
         return f"<timer group of {len(self.timers)}, first {self.timers[0].fqn}>"

@@ -25,6 +25,7 @@ class Trigger:
         "_env",
         "_mode",
         "_modes",
+        "_physical",
         "_reactions",
         "_wake1",
         "container",
@@ -37,12 +38,14 @@ class Trigger:
     #: A word used in error messages and traces.
     kind = "trigger"
 
-    def __init__(self, name: str, container: Reactor) -> None:
+    def __init__(self, name: str, container: Reactor, *, claim: bool = True) -> None:
+        # ``claim`` False: a channel of a multiport, whose name the multiport claims.
         self._setup(name, container, container._declaring_mode)
-        container._register(self)
+        container._register(self, claim)
 
     def _setup(self, name: str, container: Reactor, mode: Mode | None) -> None:
         """Every field, without declaring it in ``container`` (see Reactor._builtin)."""
+        self._env: Environment | None = None
         self.name = name
         #: Fully qualified name, e.g. ``main.coach.planner.act``.
         self.fqn = f"{container.fqn}.{name}"
@@ -60,7 +63,8 @@ class Trigger:
         self._wake1: Reaction | None = None
         # Delayed connections leaving this element: (delay, destination).
         self._delayed: list[tuple[int, Any]] = []
-        self._env: Environment | None = None
+        # Physical connections leaving this element (connection.PhysicalLink).
+        self._physical: list[Any] = []
 
     def _fire(self, env: Environment, value: Any) -> None:
         """An event for this trigger reached its tag."""

@@ -9,7 +9,9 @@ declared in a permuted order. Three properties follow from LF semantics:
     which values are written at which tag (LF leaves reactions in one level unordered, so
     records are compared per tag, as sorted lists);
 (c) on a :class:`SimulatedClock`, reactions that model their duration with ``elapse`` get the
-    same deadline decisions run after run.
+    same deadline decisions run after run. (Which of two tied reactions is charged time first
+    follows the declaration order, so a permuted build may decide differently; names never
+    decide: see test_renaming.)
 
 Generated wiring is acyclic by construction: every port and every reaction gets a distinct
 rank, a reaction reads only ports ranked below it and writes only ports ranked above it, the
@@ -549,20 +551,14 @@ def test_instantiation_and_connection_order_do_not_matter(data: st.DataObject) -
 
 
 @SETTINGS
-@given(st.data())
-def test_modelled_durations_give_the_same_deadline_decisions(data: st.DataObject) -> None:
-    spec = data.draw(programs(), label="program")
-    orders = data.draw(permuted_orders(spec), label="orders")
+@given(programs())
+def test_modelled_durations_give_the_same_deadline_decisions(spec: ReactorSpec) -> None:
     # Real-time semantics on virtual time: waiting jumps, elapse() makes later tags late.
     first, _ = run(spec, fast=False)
     second, _ = run(spec, fast=False)
     assert first.misses == second.misses
     assert first.starts == second.starts
     assert first.writes == second.writes
-    # Execution order is (level, reactor name, position), so the permuted build takes the
-    # same decisions too.
-    permuted, _ = run(spec, orders, fast=False)
-    assert permuted.misses == first.misses
 
 
 def test_generator_reaches_the_interesting_cases() -> None:

@@ -129,7 +129,7 @@ def test_delayed_connection_carries_last_write(run):
             self.late = Sink("late", self, log)
             self.now = Sink("now", self, log)
             self.connect(self.w.out, self.late.x, after=100 * MSEC)
-            self.connect_all([self.w.out], [self.now.x])
+            self.connect(self.w.out, self.now.x)
 
     run(Main())
     # The zero-delay reader runs once, after both writes (level order), and sees the last;

@@ -2,8 +2,9 @@
 
 A reactor's reactions run in the order they were declared and never concurrently; across
 reactors a reaction runs after everything upstream of it (its level is the longest chain of
-port dependencies plus same-reactor order). Ties are broken by name, never by the order in
-which siblings were instantiated.
+port dependencies plus same-reactor order), and among the reactions ready at a tag the
+earliest inferred deadline goes first (see test_deadline_priority). Ties run in the order
+the program declares things (reactors in instantiation order), never by name.
 """
 
 from __future__ import annotations
@@ -108,26 +109,30 @@ def test_levels_follow_the_longest_upstream_chain(run):
     ]
 
 
-def test_order_does_not_depend_on_instantiation_order(run):
-    runs = []
+def test_dependencies_order_whatever_the_instantiation_order(run):
+    """A chain runs upstream first however its reactors were instantiated. What ties (main's
+    start and tail.early, both at level 0) goes in declaration order: main, the container,
+    comes before everything it contains."""
     for order in ("12t", "t21", "2t1"):
         log: list[Any] = []
-        env = run(Pipeline(log, order))
-        runs.append((log, [r.fqn for r in env.reactions]))
-    assert runs[0] == runs[1] == runs[2]
+        run(Pipeline(log, order))
+        assert log == ["main", "tail.early", "s1", "s2", "tail.late=2"]
 
 
 class Shared(Reactor):
-    """Two reactors at one level run in name order, each reaction once per tag."""
+    """Two reactors at one level run in instantiation order, each reaction once per tag."""
 
-    def __init__(self, log: list[Any]) -> None:
+    def __init__(self, log: list[Any], first: str, second: str) -> None:
         super().__init__("main")
-        self.zeta = Three("zeta", self, log)
-        self.alpha = Three("alpha", self, log)
+        self.one = Three(first, self, log)
+        self.two = Three(second, self, log)
 
 
-def test_same_level_ties_broken_by_name(run):
+def test_same_level_ties_follow_instantiation_not_names(run):
     log: list[Any] = []
-    run(Shared(log))
-    # alpha and zeta are at levels 0, 1, 2 alike; at each level alpha comes first.
+    run(Shared(log, "zeta", "alpha"))
+    # zeta and alpha are at levels 0, 1, 2 alike; at each level zeta, made first, goes first.
+    assert log == ["zeta.c", "alpha.c", "zeta.a", "alpha.a", "zeta.b", "alpha.b"]
+    log.clear()
+    run(Shared(log, "alpha", "zeta"))
     assert log == ["alpha.c", "zeta.c", "alpha.a", "zeta.a", "alpha.b", "zeta.b"]

@@ -195,7 +195,7 @@ class FanOut(Reactor):
         super().__init__("main")
         self.w = TwoWriters("w", self)
         self.readers = [Reader(f"r{i}", self, log) for i in range(3)]
-        self.connect_all([self.w.out], [r.inp for r in self.readers])
+        self.connect(self.w.out, [r.inp for r in self.readers], broadcast=True)
 
 
 def test_last_write_wins_and_fans_out(run, recorder):

@@ -201,13 +201,14 @@ def test_stop_zero(run):
     log: list[Any] = []
     run(StopZero(log))
     # The action scheduled at (0, 0) lands on the stop tag (0, 1) and is processed there;
-    # the timer's next firing at 1 us is not.
+    # the timer's next firing at 1 us is not. The two shutdown reactions share a level, so
+    # they run in declaration order: the sender was instantiated first.
     assert log == [
         ("sender tick", (0, 0)),
         ("receiver got", 42, (0, 0)),
         ("sender act", (0, 1)),
-        ("receiver shutdown", (0, 1)),
         ("sender shutdown", (0, 1)),
+        ("receiver shutdown", (0, 1)),
     ]
 
 
