@@ -277,7 +277,7 @@ class JournalBoundary(Boundary):
 
     def _key(self) -> Key:
         env = self.env
-        r = env._current
+        r = env.current_reaction
         tag = env.tag
         name = r.fqn if r is not None else ""
         prefix = (tag.time, tag.microstep, name)
@@ -364,7 +364,7 @@ class JournalBoundary(Boundary):
 
 def env_trigger(env: Any, fqn: str) -> PhysicalAction:
     """Find the physical action named ``fqn`` in the environment's program."""
-    for t in env._assembly.triggers:
+    for t in env.triggers:
         if t.fqn == fqn and isinstance(t, PhysicalAction):
             return t
     raise JournalDivergence("physical action not in program", None, "", fqn, "no such action")

@@ -181,7 +181,7 @@ class _Watcher(Observer):
         for r in env.reactions:
             if r.deadline is not None:
                 self.deadlines[r.fqn] = r.deadline
-        for reactor in env._assembly.reactors:
+        for reactor in env.reactors:
             if reactor.current_mode is not None:
                 self.modes[reactor.fqn] = reactor.current_mode.name
 

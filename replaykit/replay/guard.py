@@ -8,7 +8,7 @@ another, and verify may or may not notice, depending on whether the value reache
 
 :class:`DeterminismGuard` makes such a read an error at the moment it happens. While it is
 entered, the functions below are replaced by thin wrappers; a wrapper called on the guarded
-thread (the one running the environment) while a reaction runs (``env._current`` is set)
+thread (the one running the environment) while a reaction runs (``env.current_reaction`` is set)
 and no boundary, clock or observer method is active raises :class:`DeterminismLeak`, which
 names the reaction, its reactor, the tag and the function:
 
@@ -118,7 +118,7 @@ _get_ident = threading.get_ident
 def _leaking() -> _Watch | None:
     """The watch of this thread if it is inside a reaction and outside allowed code."""
     w = _WATCHES.get(_get_ident())
-    if w is None or w.depth or w.env._current is None:
+    if w is None or w.depth or w.env.current_reaction is None:
         return None
     return w
 
@@ -135,7 +135,7 @@ def _report(w: _Watch, kind: str, call: str, frame_depth: int) -> None:
         if any(caller == m or caller.startswith(m + ".") for m in ALLOWED_CALLERS):
             return
         frame = frame.f_back
-    reaction = w.env._current
+    reaction = w.env.current_reaction
     assert reaction is not None
     leak = DeterminismLeak(reaction.fqn, reaction.reactor.fqn, w.env.tag, kind, call)
     if w.leak is None:

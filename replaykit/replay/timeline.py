@@ -61,7 +61,7 @@ class _Timeline(Observer):
         return view
 
     def started(self, env: Any) -> None:
-        for reactor in env._assembly.reactors:
+        for reactor in env.reactors:
             if reactor.current_mode is not None:
                 self.modes[reactor.fqn] = reactor.current_mode.name
 

@@ -307,7 +307,7 @@ def test_guard_uninstalls_cleanly() -> None:
         # The stand-in passes for the real type and makes real instances.
         assert isinstance(REAL["datetime"](2020, 1, 1), imported_datetime)
         assert type(imported_datetime(2020, 1, 1)) is REAL["datetime"]
-        # Outside a reaction (env._current is None) nothing is a leak.
+        # Outside a reaction (env.current_reaction is None) nothing is a leak.
         assert time.time() > 0 and os.getenv("PATH") is not None
     assert guard.leak is None
     assert imported_time is originals["time.time"]
