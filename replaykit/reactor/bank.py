@@ -3,9 +3,12 @@
 Each member is an ordinary reactor whose :attr:`~Reactor.bank_index` is its position and
 whose fully qualified name is ``parent.name[i]``. A member knows its index from the start of
 its ``__init__`` (after ``super().__init__``), so parameters and widths may depend on it, as
-they may on ``bank_index`` in LF. ``bank[i]`` is a member, ``len(bank)`` the width; ``bank.p``
-is the :class:`~replaykit.reactor.multiport.Channels` group of every member's port ``p``,
-bank-major, which reactions and connections take wherever they take a port.
+they may on ``bank_index`` in LF. ``bank[i]`` is a member, ``len(bank)`` the width;
+``bank.port("p")``, or for short ``bank.p``, is the
+:class:`~replaykit.reactor.multiport.Channels` group of every member's port ``p``,
+bank-major, which reactions and connections take wherever they take a port. (``bank.p``
+works for every name the bank does not have itself: ``port``, ``width``, ``name``, ``fqn``
+and ``parent``; a program generated from LF should always say ``bank.port(name)``.)
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ if TYPE_CHECKING:
 R = TypeVar("R", bound="Reactor")
 
 
-class Bank(Sequence[R], Generic[R]):
+class Bank(Generic[R]):
     """The members of a bank, in index order (see the module docstring)."""
 
     __slots__ = ("_members", "fqn", "name", "parent")
@@ -56,6 +59,10 @@ class Bank(Sequence[R], Generic[R]):
         # Only called for names the bank itself lacks: a port every member declares.
         if name.startswith("_"):
             raise AttributeError(name)
+        return self.port(name)
+
+    def port(self, name: str) -> Channels:
+        """The channels of every member's port ``name``, bank-major (LF's ``bank.name``)."""
         rows: list[list[Port]] = []
         for m in self._members:
             element = getattr(m, name, None)
@@ -69,3 +76,8 @@ class Bank(Sequence[R], Generic[R]):
 
     def __repr__(self) -> str:
         return f"<bank {self.fqn}[{len(self._members)}]>"
+
+
+# A sequence by its behaviour, without Sequence's mixin methods: ``count`` and ``index`` are
+# common port names, which ``bank.count`` must find on the members.
+Sequence.register(Bank)

@@ -77,6 +77,11 @@ class Reaction:
         self._index = -1
         self._queued = False
 
+    @property
+    def mode(self) -> Mode | None:
+        """The mode of its reactor this reaction was declared in (None: outside modes)."""
+        return self._mode
+
     def _active(self) -> bool:
         # A loop, not all(...): called per wake of a reaction in a mode; a generator costs more.
         for mode in self._modes:  # noqa: SIM110
