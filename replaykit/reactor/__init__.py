@@ -14,7 +14,7 @@ from .clock import Clock, RealClock, SimulatedClock
 from .connection import Connection, WidthWarning
 from .mode import Mode
 from .multiport import Channels, Multiport, interleaved
-from .observer import Observer, Observers
+from .observer import Observer, Observers, SharedValueMutated, SharingCheck
 from .port import Input, MutableInput, Output, Port
 from .reaction import Reaction
 from .reactor import Reactor
@@ -67,6 +67,8 @@ __all__ = [
     "Reactor",
     "RealClock",
     "Reset",
+    "SharedValueMutated",
+    "SharingCheck",
     "Shutdown",
     "SimulatedClock",
     "Startup",

@@ -1,9 +1,11 @@
 """Shared helpers for the semantics suite, offered as fixtures (never import a conftest).
 
-Each test builds a small reactor program, runs it with :func:`run` and compares what its
-reactions recorded, ``(tag, value)`` pairs appended to a plain list, with a literal list of
-what Lingua Franca produces. A :class:`~replaykit.reactor.Tag` is a named tuple, so a recorded
-``Tag(10_000_000, 0)`` equals the literal ``(10 * MSEC, 0)`` in an expected list.
+Each test builds a small reactor program, runs it with :func:`run` (which also enforces,
+with :class:`~replaykit.reactor.SharingCheck`, that no reaction changes a shared port value
+in place) and compares what its reactions recorded, ``(tag, value)`` pairs appended to a
+plain list, with a literal list of what Lingua Franca produces. A
+:class:`~replaykit.reactor.Tag` is a named tuple, so a recorded ``Tag(10_000_000, 0)`` equals
+the literal ``(10 * MSEC, 0)`` in an expected list.
 """
 
 from __future__ import annotations
@@ -18,9 +20,11 @@ from replaykit.reactor import (
     Environment,
     Mode,
     Observer,
+    Observers,
     Port,
     Reaction,
     Reactor,
+    SharingCheck,
     SimulatedClock,
     Tag,
 )
@@ -36,14 +40,17 @@ def _run(
     keepalive: bool = False,
     clock: Clock | None = None,
     observer: Observer | None = None,
+    check_sharing: bool = True,
 ) -> Environment:
+    checks: list[Observer] = [SharingCheck()] if check_sharing else []
+    watch = [*checks, *([observer] if observer is not None else [])]
     env = Environment(
         main,
         timeout=timeout,
         fast=fast,
         keepalive=keepalive,
         clock=clock if clock is not None else SimulatedClock(),
-        observer=observer,
+        observer=Observers(*watch) if watch else None,
     )
     env.run()
     return env
@@ -51,7 +58,8 @@ def _run(
 
 @pytest.fixture
 def run() -> Run:
-    """Run a program to its end; fast mode on a simulated clock unless told otherwise."""
+    """Run a program to its end; fast mode on a simulated clock unless told otherwise, with
+    shared values checked (``check_sharing=False`` to see what an unchecked run does)."""
     return _run
 
 
