@@ -119,7 +119,53 @@ class _Physical(Reactor):
         self.out.set(("sensed", self.p.value, self.lag()))
 
 
-_TIMED: dict[str, Callable[[], Reactor]] = {"cascade": _Cascade, "physical": _Physical}
+class _Wire(Reactor):
+    """A physical connection (LF ``~>``): its receiving tags are clock readings, journaled."""
+
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.t = self.timer("t", 0, msec(40))
+        self.out = self.output("out")
+        self.inp = self.input("inp")
+        self.sender = _Sender("sender", self)
+        self.n = 0
+        self.connect(self.sender.out, self.sender.inp, physical=True, after=msec(3))
+        self.reaction(self.tick, triggers=[self.t], effects=[self.sender.inp2])
+        self.reaction(self.seen, triggers=[self.sender.got], effects=[self.out])
+
+    def tick(self) -> None:
+        self.n += 1
+        self.sender.inp2.set(self.n)
+        if self.n == 8:
+            self.request_stop()
+
+    def seen(self) -> None:
+        self.out.set(("seen", self.sender.got.value, self.tag.time))
+
+
+class _Sender(Reactor):
+    def __init__(self, name: str, parent: Reactor) -> None:
+        super().__init__(name, parent)
+        self.inp = self.input("inp")
+        self.inp2 = self.input("inp2")
+        self.out = self.output("out")
+        self.got = self.output("got")
+        self.reaction(self.send, triggers=[self.inp2], effects=[self.out])
+        self.reaction(self.arrived, triggers=[self.inp], effects=[self.got])
+
+    def send(self) -> None:
+        self.elapse(round(self.random("jitter") * msec(20)))
+        self.out.set(("sent", self.inp2.value))
+
+    def arrived(self) -> None:
+        self.got.set(("arrived", self.inp.value, self.lag()))
+
+
+_TIMED: dict[str, Callable[[], Reactor]] = {
+    "cascade": _Cascade,
+    "physical": _Physical,
+    "wire": _Wire,
+}
 register(
     ProgramSpec(
         "tests.timed",
