@@ -36,6 +36,7 @@ from .mode import Mode
 from .port import Input, Output, Port
 from .reaction import Reaction
 from .reactor import Reactor, check_names
+from .reads import check_reads
 from .tag import FOREVER
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
@@ -241,6 +242,7 @@ def _check_reactions(asm: Assembly) -> None:
                 raise ValidationError(f"reaction {reaction.fqn}: {e!r} is not a valid effect")
         if reaction.handler is not None and not callable(reaction.handler):
             raise ValidationError(f"reaction {reaction.fqn}: deadline handler is not callable")
+        check_reads(reaction)
 
 
 def _readable(owner: Reactor, t: object, trigger: bool) -> bool:

@@ -231,6 +231,21 @@ class Once(Reactor):
         self.out.set(7)
 
 
+class Looking(Reactor):
+    """Logs its input's presence and value at startup and one microstep later."""
+
+    def __init__(self, name: str, parent: Reactor, log: list[Any]) -> None:
+        super().__init__(name, parent)
+        self.log = log
+        self.inp = self.input("inp")
+        self.a = self.logical_action("a")
+        self.reaction(lambda: self.a.schedule(0), triggers=[self.startup], effects=[self.a])
+        self.reaction(self.look, triggers=[self.startup, self.a], sources=[self.inp])
+
+    def look(self) -> None:
+        self.log.append((self.tag, self.inp.is_present, self.inp.value))
+
+
 class Watcher(Reactor):
     """Presence of a child's output and of the input it fans out to, at two tags."""
 
@@ -238,7 +253,7 @@ class Watcher(Reactor):
         super().__init__("main")
         self.log = log
         self.w = Once("w", self)
-        self.r = Reader("r", self, [])
+        self.r = Looking("r", self, log)
         self.connect(self.w.out, self.r.inp)
         self.a = self.logical_action("a")
         self.reaction(self.first, triggers=[self.startup], sources=[self.w.out], effects=[self.a])
@@ -249,7 +264,6 @@ class Watcher(Reactor):
 
     def look(self) -> None:
         self.log.append((self.tag, self.w.out.is_present, self.w.out.value))
-        self.log.append((self.tag, self.r.inp.is_present, self.r.inp.value))
 
 
 def test_presence_is_per_tag_and_value_persists(run):
