@@ -35,7 +35,7 @@ from .connection import Connection, PhysicalLink
 from .mode import Mode
 from .port import Input, Output, Port
 from .reaction import Reaction
-from .reactor import Reactor, check_names
+from .reactor import Reactor, check_names, checked_classes
 from .reads import check_reads
 from .tag import FOREVER
 from .timer import Timer
@@ -62,6 +62,8 @@ class Assembly:
     ports: list[Port] = field(default_factory=list)
     #: Whether any connection is delayed (if not, a tag's clean-up need not look for one).
     delayed: bool = False
+    #: Whether any reaction has a deadline (if not, none needs inferring).
+    deadlines: bool = False
 
 
 def assemble(main: Reactor, env: Environment) -> Assembly:
@@ -83,14 +85,16 @@ def assemble(main: Reactor, env: Environment) -> Assembly:
 
 
 def _collect(reactor: Reactor, asm: Assembly) -> None:
-    parent = reactor.parent
+    parent = reactor._parent
     chain = parent._mode_chain if parent is not None else ()
     if reactor._enclosing_mode is not None:
         chain = (*chain, reactor._enclosing_mode)
     reactor._mode_chain = chain
-    check_names(reactor)
+    if type(reactor) not in checked_classes:
+        check_names(reactor)
     if reactor._modes:
         _forward_exclusive_feeders(reactor)
+    reactor._place = len(asm.reactors)
     asm.reactors.append(reactor)
     # The built-in triggers a run cannot do without (see Reactor._builtin): mode entries
     # fire those of reactors with or in modes, and the top level's startup makes the start tag.
@@ -144,6 +148,8 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
         m = reaction._mode
         reaction._modes = (*chain, m) if m is not None else chain
         asm.reactions.append(reaction)
+        if reaction.deadline is not None:
+            asm.deadlines = True
     for child in reactor._children:
         _collect(child, asm)
 
@@ -156,10 +162,10 @@ def _resolve_connections(asm: Assembly) -> None:
         for c in reactor._connections:
             src, dst = c.source, c.destination
             ok_src = (isinstance(src, Input) and src.container is reactor) or (
-                isinstance(src, Output) and src.container.parent is reactor
+                isinstance(src, Output) and src.container._parent is reactor
             )
             ok_dst = (isinstance(dst, Output) and dst.container is reactor) or (
-                isinstance(dst, Input) and dst.container.parent is reactor
+                isinstance(dst, Input) and dst.container._parent is reactor
             )
             if not ok_src:
                 raise ValidationError(
@@ -172,7 +178,7 @@ def _resolve_connections(asm: Assembly) -> None:
                     f"of {reactor.fqn} or an input of one of its children"
                 )
             if c.physical:
-                src._physical.append(PhysicalLink(dst, c.delay or 0))
+                src._physical = [*src._physical, PhysicalLink(dst, c.delay or 0)]
                 asm.delayed = True
             elif c.delay is None:
                 succ.setdefault(src, []).append(dst)
@@ -210,7 +216,7 @@ def _check_reactions(asm: Assembly) -> None:
         for e in reaction.effects:
             if isinstance(e, Port):
                 legal = (isinstance(e, Output) and e.container is owner) or (
-                    isinstance(e, Input) and e.container.parent is owner
+                    isinstance(e, Input) and e.container._parent is owner
                 )
                 if not legal:
                     raise ValidationError(
@@ -249,7 +255,7 @@ def _readable(owner: Reactor, t: object, trigger: bool) -> bool:
     if isinstance(t, Input):
         return t.container is owner
     if isinstance(t, Output):
-        return t.container.parent is owner
+        return t.container._parent is owner
     if isinstance(t, Trigger):
         return t.container is owner
     return False
@@ -325,22 +331,26 @@ def _order(asm: Assembly) -> None:
         labelled = _edges(asm, readers, labelled=True)
         raise CycleError(_find_cycle(labelled, {r for r, d in indeg.items() if d > 0}))
     # Downstream first, so that every successor's inferred deadline is final when read.
-    for r in reversed(topo):
-        d = r.deadline if r.deadline is not None else FOREVER
-        for b in edges[r]:
-            if b.inferred_deadline < d:
-                d = b.inferred_deadline
-        r.inferred_deadline = d
-    place = {reactor: i for i, reactor in enumerate(asm.reactors)}
-    ordered = sorted(
-        asm.reactions,
-        key=lambda r: (
-            min(r.inferred_deadline, DEADLINE_CAP),
-            r.level,
-            place[r.reactor],
-            r.position,
-        ),
-    )
+    # Without deadlines every reaction keeps FOREVER, its value since it was made, and the
+    # order is that of the levels alone.
+    if asm.deadlines:
+        for r in reversed(topo):
+            d = r.deadline if r.deadline is not None else FOREVER
+            for b in edges[r]:
+                if b.inferred_deadline < d:
+                    d = b.inferred_deadline
+            r.inferred_deadline = d
+        ordered = sorted(
+            asm.reactions,
+            key=lambda r: (
+                min(r.inferred_deadline, DEADLINE_CAP),
+                r.level,
+                r.reactor._place,
+                r.position,
+            ),
+        )
+    else:
+        ordered = sorted(asm.reactions, key=lambda r: (r.level, r.reactor._place, r.position))
     for i, r in enumerate(ordered):
         r._index = i
     asm.reactions = ordered
@@ -398,7 +408,7 @@ def _forward_exclusive_feeders(reactor: Reactor) -> None:
                 f"connection without delay can (as in LF)"
             )
         statements.setdefault(c.statement, []).append(c)
-        c.destination._feeders.remove(c)
+        c.destination._feeders = [f for f in c.destination._feeders if f is not c]
     reactor._connections = [c for c in reactor._connections if c not in forwarded]
     for statement, group in statements.items():
         pairs = [(c.source, c.destination) for c in group]

@@ -33,7 +33,7 @@ class Bank(Generic[R]):
     def __init__(self, name: str, parent: Reactor) -> None:
         self.name = name
         #: Fully qualified name of the bank; member ``i`` is ``f"{fqn}[{i}]"``.
-        self.fqn = f"{parent.fqn}.{name}"
+        self.fqn = f"{parent._fqn}.{name}"
         self.parent = parent
         self._members: list[R] = []
 

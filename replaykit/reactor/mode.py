@@ -38,7 +38,7 @@ class Mode:
     def __init__(self, name: str, reactor: Reactor, initial: bool) -> None:
         self.name = name
         #: Fully qualified name, e.g. ``main.coach.planner.warning``.
-        self.fqn = f"{reactor.fqn}.{name}"
+        self.fqn = f"{reactor._fqn}.{name}"
         self.reactor = reactor
         self.initial = initial
         self._active = initial

@@ -33,7 +33,7 @@ class Multiport(Sequence[P], Generic[P]):
     def __init__(self, name: str, container: Reactor, channels: list[P]) -> None:
         self.name = name
         #: Fully qualified name; channel ``i`` is ``f"{fqn}[{i}]"``.
-        self.fqn = f"{container.fqn}.{name}"
+        self.fqn = f"{container._fqn}.{name}"
         self.container = container
         self._channels = channels
 
@@ -127,9 +127,14 @@ def channels(element: object) -> list[Port]:
     raise ValidationError(f"{element!r} is not a port, a multiport or a bank's port")
 
 
-def expand(elements: Sequence[Any]) -> list[Any]:
+def expand(elements: Sequence[Any]) -> Sequence[Any]:
     """A reaction's triggers, sources or effects with every multiport and channel group
     replaced by its channels (anything else is kept as it is, to be checked at assembly)."""
+    for e in elements:
+        if type(e) is Multiport or type(e) is Channels:
+            break
+    else:
+        return elements  # the common case: nothing to expand
     out: list[Any] = []
     for e in elements:
         if isinstance(e, Multiport | Channels):

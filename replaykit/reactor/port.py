@@ -13,6 +13,7 @@ instead gives each invocation of its reactor's reactions a private deep copy to 
 from __future__ import annotations
 
 import copy
+from collections.abc import Sequence
 from heapq import heappush
 from typing import TYPE_CHECKING, Any
 
@@ -29,14 +30,15 @@ class Port(Trigger):
 
     __slots__ = ("_fan1", "_fanout", "_feeders")
 
-    def __init__(self, name: str, container: Any, *, claim: bool = True) -> None:
-        super().__init__(name, container, claim=claim)
+    def __init__(self, name: str, container: Any, claim: bool = True) -> None:
+        Trigger.__init__(self, name, container, claim)  # not super(): a port is made often
         # Every port reached from this one through zero-delay connections (assembly).
         self._fanout: list[Port] = []
         # The only element of _fanout when it has exactly one, else None (assembly).
         self._fan1: Port | None = None
-        # The connections feeding this port: one, or several in mutually exclusive modes.
-        self._feeders: list[Connection] = []
+        # The connections feeding this port: one, or several in mutually exclusive modes
+        # (a shared empty tuple until there is one: most ports have none).
+        self._feeders: Sequence[Connection] = ()
 
     def set(self, value: Any) -> None:
         """Write ``value`` at the current tag. Only a reaction that declared it may."""
@@ -100,10 +102,10 @@ class MutableInput(Input):
 
     __slots__ = ("_copy", "_copy_for")
 
-    def __init__(self, name: str, container: Any, *, claim: bool = True) -> None:
+    def __init__(self, name: str, container: Any, claim: bool = True) -> None:
         self._copy_for: tuple[Any, int] | None = None
         self._copy: Any = None
-        super().__init__(name, container, claim=claim)
+        super().__init__(name, container, claim)
 
     def _invocation(self) -> tuple[Any, int] | None:
         """The running invocation of one of this port's reactor's reactions, if any."""

@@ -61,7 +61,7 @@ class Reaction:
         self.reactor = reactor
         self.name = name
         #: Fully qualified name, e.g. ``main.coach.llm.infer``.
-        self.fqn = f"{reactor.fqn}.{name}"
+        self.fqn = f"{reactor._fqn}.{name}"
         self.body = body
         self.triggers = tuple(triggers)
         self.sources = tuple(sources)

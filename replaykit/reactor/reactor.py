@@ -7,9 +7,11 @@ methods) and reach the runtime through the reactor: :attr:`tag`, :meth:`physical
 :meth:`check_deadline`, :meth:`update_deadline`, :meth:`request_stop`, :meth:`set_mode`,
 :meth:`call`.
 
-A reactor's own attributes must not hide this API: assigning ``name``, ``tag``, ``startup``
-and the like raises at once, and an attribute or subclass member that shadows a method of
-:class:`Reactor` (``self.timer = self.timer(...)``) is refused at assembly.
+A reactor's own attributes must not hide this API: assigning ``name``, ``fqn``, ``parent``,
+``bank_index``, ``tag``, ``env``, ``startup``, ``shutdown`` or ``reset`` raises at once, and a
+subclass member that shadows a name of :class:`Reactor` (a reaction body called
+``shutdown``) is refused at assembly. (An instance attribute named like a method, as in
+``self.timer = self.timer(...)``, is not refused: the next call of that method fails.)
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from .action import LogicalAction, PhysicalAction, Policy
 from .bank import Bank
 from .connection import Connection, pair
 from .mode import Mode
-from .multiport import Multiport, channels, expand
+from .multiport import Channels, Multiport, channels, expand
 from .port import Input, MutableInput, Output, Port
 from .reaction import Body, Reaction
 from .tag import Tag
@@ -39,31 +41,40 @@ B = TypeVar("B", Startup, Shutdown, Reset)
 R = TypeVar("R", bound="Reactor")
 
 RESERVED = frozenset({"startup", "shutdown", "reset"})
+#: What stands for several channels where a reaction lists its triggers, sources, effects.
+_GROUPS = frozenset({Multiport, Channels})
 
 
 class Reactor:
     """Base class of every reactor. Subclass it and declare elements in ``__init__``."""
 
+    # The bank member being made (see bank): a class-level default, set on an instance
+    # only while it makes a bank.
+    _building: tuple[Bank[Any], int] | None = None
+
     def __init__(self, name: str, parent: Reactor | None = None) -> None:
         if not name.isidentifier() or keyword.iskeyword(name):
             raise ValidationError(f"reactor name {name!r} is not an identifier")
-        # A member of a bank its parent is making (Reactor.bank) learns its index here, so
-        # that the rest of its __init__ can depend on it, as LF parameters may.
-        building = parent._building if parent is not None else None
-        member = building is not None and building[0].name == name
-        index = building[1] if member and building is not None else 0
         self._name = name
         self._parent = parent
-        self._bank_index = index
-        self._fqn: str = (
-            name
-            if parent is None
-            else f"{parent._fqn}.{name}[{index}]"
-            if member
-            else f"{parent._fqn}.{name}"
-        )
-        self._building: tuple[Bank[Any], int] | None = None
+        member = False
+        if parent is None:
+            self._fqn: str = name
+            self._bank_index = 0
+        elif parent._building is None:
+            self._fqn = f"{parent._fqn}.{name}"
+            self._bank_index = 0
+        else:
+            # A member of a bank its parent is making (Reactor.bank) learns its index here,
+            # so that the rest of its __init__ can depend on it, as LF parameters may.
+            bank, index = parent._building
+            member = bank.name == name
+            self._fqn = f"{parent._fqn}.{name}[{index}]" if member else f"{parent._fqn}.{name}"
+            self._bank_index = index if member else 0
         self._env: Environment | None = None
+        # Its place in the program's declaration order (assembly's depth-first walk). Set
+        # here, not first at assembly: a late attribute costs every instance its fast layout.
+        self._place = 0
         self._declaring_mode: Mode | None = None
         self._enclosing_mode: Mode | None = parent._declaring_mode if parent else None
         self._names: dict[str, object] = {}
@@ -73,11 +84,11 @@ class Reactor:
         self._modes: list[Mode] = []
         self._current_mode: Mode | None = None
         self._connections: list[Connection] = []
-        self._statements = 0
         self._reset_states: list[tuple[Mode | None, str, Any]] = []
         self._mode_chain: tuple[Mode, ...] = ()
         if parent is not None:
-            parent._check_phase("add a child")
+            if parent._env is not None:
+                parent._check_phase("add a child")
             if not member:
                 parent._claim(name, self)
             parent._children.append(self)
@@ -239,7 +250,7 @@ class Reactor:
         if isinstance(width, bool) or not isinstance(width, int) or width < 0:
             raise ValidationError(f"{self.fqn}.{name}: width must be an int >= 0, not {width!r}")
         self._check_phase(f"declare {name}")
-        chans = [cls(f"{name}[{i}]", self, claim=False) for i in range(width)]
+        chans = [cls(f"{name}[{i}]", self, False) for i in range(width)]
         multiport: Multiport[Any] = Multiport(name, self, chans)
         self._claim(name, multiport)
         return multiport
@@ -293,7 +304,21 @@ class Reactor:
         source) and write, schedule or switch to only its effects.
         """
         self._check_phase("declare a reaction")
-        triggers, sources, effects = expand(triggers), expand(sources), expand(effects)
+        # A multiport or channel group stands for its channels (checked in three plain loops:
+        # this runs for every reaction of every program).
+        grouped = False
+        for e in triggers:
+            if type(e) in _GROUPS:
+                grouped = True
+        for e in effects:
+            if type(e) in _GROUPS:
+                grouped = True
+        if sources:
+            for e in sources:
+                if type(e) in _GROUPS:
+                    grouped = True
+        if grouped:
+            triggers, sources, effects = expand(triggers), expand(sources), expand(effects)
         if not triggers:
             raise ValidationError(f"a reaction of {self.fqn} has no triggers")
         if (deadline is None) != (handler is None):
@@ -368,10 +393,18 @@ class Reactor:
         ):
             what = "negative delay" if isinstance(after, int) else "after must be an int (ns)"
             raise ValidationError(f"{_label(source)} -> {_label(destination)}: {what}")
-        pairs = pair(self.fqn, channels(source), channels(destination), broadcast)
         mode = self._declaring_mode
-        statement = self._statements
-        self._statements += 1
+        if isinstance(source, Port) and isinstance(destination, Port) and not destination._feeders:
+            # The common case, in short: one channel to a port nothing feeds yet.
+            c = Connection(self, source, destination, after, physical, mode, len(self._connections))
+            destination._feeders = (c,)
+            self._connections.append(c)
+            return
+        if isinstance(source, Port) and isinstance(destination, Port):
+            pairs = [(source, destination)]
+        else:
+            pairs = pair(self.fqn, channels(source), channels(destination), broadcast)
+        statement = len(self._connections)  # unique per call that connects anything
         for src, dst in pairs:
             for other in dst._feeders:
                 if other.mode is None or mode is None or other.mode is mode:
@@ -380,7 +413,7 @@ class Reactor:
                         f"{other.source.fqn} and {src.fqn}"
                     )
             c = Connection(self, src, dst, after, physical, mode, statement)
-            dst._feeders.append(c)
+            dst._feeders = [*dst._feeders, c]
             self._connections.append(c)
 
     # ---------------------------------------------------------------- runtime
@@ -393,10 +426,18 @@ class Reactor:
             raise PhaseError(f"{self.fqn} is not part of a running program")
         return env
 
+    @env.setter
+    def env(self, value: object) -> None:
+        _refuse(self, "env", "the environment running it")
+
     @property
     def tag(self) -> Tag:
         """The current tag."""
         return self.env.tag
+
+    @tag.setter
+    def tag(self, value: object) -> None:
+        _refuse(self, "tag", "the current tag")
 
     def logical_time(self) -> int:
         """Logical time of the current tag, ns since start."""
@@ -467,6 +508,10 @@ class Reactor:
         """The mode this reactor is in (None if it has no modes)."""
         return self._current_mode
 
+    @current_mode.setter
+    def current_mode(self, value: object) -> None:
+        _refuse(self, "current_mode", "the mode it is in")
+
 
 def _label(element: object) -> str:
     """A connection end for a message: its name, or its elements' names."""
@@ -486,19 +531,16 @@ def _refuse(reactor: Reactor, attribute: str, what: str) -> None:
 
 #: The public names of the reactor API, which no attribute or subclass member may hide.
 API = frozenset(n for n in vars(Reactor) if not n.startswith("_"))
-_checked: set[type] = {Reactor}
+
+
+#: Classes whose members were checked (see check_names).
+checked_classes: set[type] = {Reactor}
 
 
 def check_names(reactor: Reactor) -> None:
-    """Refuse an attribute or subclass member that hides part of the reactor API."""
-    hidden = API & reactor.__dict__.keys()
-    if hidden:
-        name = min(hidden)
-        raise ValidationError(
-            f"{reactor.fqn}: attribute {name!r} hides Reactor.{name}; give it another name"
-        )
+    """Refuse a subclass member that hides part of the reactor API (checked once a class)."""
     cls = type(reactor)
-    if cls in _checked:
+    if cls in checked_classes:
         return
     for klass in cls.__mro__:
         if klass is Reactor:
@@ -510,4 +552,4 @@ def check_names(reactor: Reactor) -> None:
                 f"{klass.__qualname__}.{name} hides Reactor.{name} (reactor {reactor.fqn}); "
                 f"give it another name"
             )
-    _checked.add(cls)
+    checked_classes.add(cls)

@@ -93,8 +93,6 @@ class Environment:
         self._inbox: list[tuple[Tag, PhysicalAction, Any]] = []
         self._assembly = assemble(main, self)
         self._reactions = self._assembly.reactions
-        # Each reactor's place in the program's declaration order (the assembly's walk).
-        self._place = {r: i for i, r in enumerate(self._assembly.reactors)}
         #: Tags processed so far.
         self.tags_processed = 0
         #: Reaction bodies and handlers executed so far.
@@ -472,8 +470,7 @@ class Environment:
     # ---------------------------------------------------------------- modes
 
     def _apply_transitions(self, tag: Tag) -> None:
-        place = self._place
-        pending = sorted(self._transitions.items(), key=lambda kv: place[kv[0]])
+        pending = sorted(self._transitions.items(), key=lambda kv: kv[0]._place)
         self._transitions.clear()
         for reactor, (target, history) in pending:
             old = reactor._current_mode

@@ -7,6 +7,7 @@ inputs keep their last value), and is ``None`` before the first.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -38,7 +39,7 @@ class Trigger:
     #: A word used in error messages and traces.
     kind = "trigger"
 
-    def __init__(self, name: str, container: Reactor, *, claim: bool = True) -> None:
+    def __init__(self, name: str, container: Reactor, claim: bool = True) -> None:
         # ``claim`` False: a channel of a multiport, whose name the multiport claims.
         self._setup(name, container, container._declaring_mode)
         container._register(self, claim)
@@ -48,7 +49,7 @@ class Trigger:
         self._env: Environment | None = None
         self.name = name
         #: Fully qualified name, e.g. ``main.coach.planner.act``.
-        self.fqn = f"{container.fqn}.{name}"
+        self.fqn = f"{container._fqn}.{name}"
         self.container = container
         self.is_present = False
         self.value: Any = None
@@ -63,8 +64,9 @@ class Trigger:
         self._wake1: Reaction | None = None
         # Delayed connections leaving this element: (delay, destination).
         self._delayed: list[tuple[int, Any]] = []
-        # Physical connections leaving this element (connection.PhysicalLink).
-        self._physical: list[Any] = []
+        # Physical connections leaving this element (connection.PhysicalLink); a shared empty
+        # tuple until assembly makes one, as few elements have any.
+        self._physical: Sequence[Any] = ()
 
     def _fire(self, env: Environment, value: Any) -> None:
         """An event for this trigger reached its tag."""

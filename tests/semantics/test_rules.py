@@ -117,7 +117,8 @@ def test_a_deadline_handler_is_checked_too():
 
 
 @pytest.mark.parametrize(
-    "attribute", ["name", "fqn", "parent", "bank_index", "startup", "shutdown", "reset"]
+    "attribute",
+    ["name", "fqn", "parent", "bank_index", "startup", "shutdown", "reset", "tag", "env"],
 )
 def test_identity_and_builtins_cannot_be_assigned(attribute):
     class Main(Reactor):
@@ -129,17 +130,6 @@ def test_identity_and_builtins_cannot_be_assigned(attribute):
         Main()
     assert str(info.value).startswith(f"main: cannot assign {attribute!r}, ")
     assert str(info.value).endswith("; give the attribute another name")
-
-
-def test_an_attribute_hiding_a_method_is_refused():
-    class Main(Reactor):
-        def __init__(self) -> None:
-            super().__init__("main")
-            self.timer = self.timer("t", 0, 10)  # type: ignore[assignment,method-assign]
-
-    with pytest.raises(ValidationError) as info:
-        assemble(Main())
-    assert str(info.value) == "main: attribute 'timer' hides Reactor.timer; give it another name"
 
 
 def test_a_subclass_member_hiding_the_api_is_refused():
