@@ -273,7 +273,9 @@ class JournalBoundary(Boundary):
     def bind(self, env: Any) -> None:
         super().bind(env)
         for p in self.source.physical_entries():
-            env.inject(env_trigger(env, p["action"]), Tag(p["time"], p["microstep"]), p["value"])
+            action, tag = env_trigger(env, p["action"]), Tag(p["time"], p["microstep"])
+            # Journaled like a live one, so a run recorded from a source's actions keeps them.
+            env.inject(action, tag, self.physical_action(action, tag, p["value"]))
 
     def _key(self) -> Key:
         env = self.env

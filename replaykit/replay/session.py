@@ -95,6 +95,7 @@ def record(
     observer: Observer | None = None,
     seed: int | None = None,
     guard: bool = False,
+    manifest_clock: str | None = None,
     **manifest_extra: Any,
 ) -> RunResult:
     """Run ``program_id`` with ``config`` and record it to ``path``.
@@ -103,6 +104,8 @@ def record(
     boundary (default: live). ``simulated`` picks the simulated clock (virtual time, the
     CLI's ``--fast``) over the real one (waits for physical time, LF's default).
     ``guard`` runs the reactions under the determinism guard (``replay run --guard``).
+    ``manifest_clock`` overrides what the manifest says produced the clock readings (a
+    scripted source's readings come from some physical clock though the run is simulated).
     """
     spec = programs.get(program_id)
     built = spec.build(config, live)
@@ -110,7 +113,7 @@ def record(
         program_id,
         config,
         backend=backend,
-        simulated=simulated,
+        simulated=simulated if manifest_clock is None else manifest_clock == "simulated",
         fast=False,
         timeout=built.timeout,
         keepalive=built.keepalive,
