@@ -1,32 +1,64 @@
-"""The allow-list of programs a trace may name.
+"""The allow-list of programs a trace may name: the installed program plugins.
 
-A trace says which program it ran by id; replaykit rebuilds it only if that id is
-registered here by code. Nothing in a trace is imported by name, so a crafted trace cannot
-make replaykit load a module of its choosing.
+A trace says which program it ran by id; replaykit rebuilds it only if an installed package
+declares that id. A package declares its programs in the entry-point group
+``replaykit.programs``: the entry point's name is the program id, its value the
+:class:`ProgramSpec` object (``"my_pkg.programs:SPEC"``). replaykit's own programs are
+declared the same way in its ``pyproject.toml``::
+
+    [project.entry-points."replaykit.programs"]
+    "thermostat" = "thermostat:SPEC"
+
+Nothing in a trace is imported: an id selects, by exact name, an entry point that an
+installed package wrote into its metadata, and only that entry point's module is loaded.
+A plugin that fails to load is reported as such, by id and package. In-process code (tests,
+notebooks) may also :func:`register` a spec; the ``replay`` command sees only installed
+ones. A program kind that runs many programs (an interpreter of source files) registers one
+id and tells its programs apart by their config and source digest.
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib
 import importlib.util
+import keyword
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any
 
 from .errors import ReplayKitError
 from .reactor import Reactor
 
+#: The entry-point group through which packages declare programs.
+GROUP = "replaykit.programs"
 
-class UnknownProgram(ReplayKitError):
-    """A trace names a program outside the allow-list."""
+
+class ProgramError(ReplayKitError):
+    """A program spec is malformed, or a program plugin cannot be loaded."""
+
+
+class UnknownProgram(ProgramError):
+    """A trace names a program that no installed package declares."""
 
     def __init__(self, program: str, allowed: list[str]) -> None:
+        self.program = program
+        hint = "" if allowed else " (no program plugins are installed: reinstall replaykit)"
         super().__init__(
-            f"trace names program {program!r}, which is not an installed scenario program "
-            f"(allowed: {', '.join(allowed) or 'none'})"
+            f"trace names program {program!r}, which is not an installed program "
+            f"(installed: {', '.join(allowed) or 'none'}){hint}"
         )
+
+
+class PluginError(ProgramError):
+    """An installed program plugin failed to load or is not a ProgramSpec."""
+
+    def __init__(self, program: str, where: str, problem: str) -> None:
+        self.program = program
+        self.where = where
+        self.problem = problem
+        super().__init__(f"program plugin {program!r} ({where}) {problem}")
 
 
 @dataclass(frozen=True)
@@ -44,7 +76,14 @@ Builder = Callable[[Mapping[str, Any], Any], Built]
 
 @dataclass(frozen=True)
 class ProgramSpec:
-    """An allow-listed program: its id, its builder, the modules its source digest covers."""
+    """A program a trace may name: its id, its builder, the modules its source digest covers.
+
+    ``build(config, live)`` makes the program from a trace's config; ``live`` is whatever
+    the recording passed (a backend) and None in a replay, which answers every external
+    call from the journal. ``modules`` are importable module names (a package covers its
+    folder's ``*.py``); their source is digested into every manifest so that ``verify``
+    can say when the program changed since a trace was recorded.
+    """
 
     id: str
     build: Builder
@@ -67,13 +106,37 @@ class ProgramSpec:
     #: ``verdict(summary) -> str``: the outcome class a sweep bisects on.
     verdict: Callable[[dict[str, Any]], str] | None = None
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not _printable_id(self.id):
+            raise ProgramError(f"a program id is a non-empty printable string, got {self.id!r}")
+        if not callable(self.build):
+            raise ProgramError(f"program {self.id}: build must be callable")
+        if isinstance(self.modules, str) or not isinstance(self.modules, tuple | list):
+            raise ProgramError(
+                f"program {self.id}: modules must be a tuple of module names, "
+                f"got {self.modules!r} (for one module: ({self.modules!r},))"
+            )
+        object.__setattr__(self, "modules", tuple(self.modules))
+        if not self.modules:
+            raise ProgramError(f"program {self.id}: modules must name at least one module")
+        for name in self.modules:
+            problem = _module_problem(name)
+            if problem:
+                raise ProgramError(f"program {self.id}: {problem}")
+
     def source_digest(self) -> str:
         """SHA-256 over the source files of the program's modules."""
         h = hashlib.sha256()
         for name in self.modules:
-            spec = importlib.util.find_spec(name)
-            if spec is None or spec.origin is None:
-                continue
+            try:
+                spec = importlib.util.find_spec(name)
+            except (ImportError, ValueError) as e:
+                raise ProgramError(f"program {self.id}: cannot find module {name}: {e}") from None
+            if spec is None or spec.origin is None or not spec.has_location:
+                raise ProgramError(
+                    f"program {self.id}: module {name} has no source file to digest"
+                    + (" (not installed?)" if spec is None else "")
+                )
             origin = Path(spec.origin)
             files = sorted(origin.parent.glob("*.py")) if origin.name == "__init__.py" else [origin]
             for f in files:
@@ -82,40 +145,136 @@ class ProgramSpec:
         return h.hexdigest()
 
 
+def _printable_id(program_id: str) -> bool:
+    return (
+        bool(program_id)
+        and program_id == program_id.strip()
+        and program_id.isprintable()
+        and "=" not in program_id
+        and not program_id.startswith("[")
+        and len(program_id) <= 200
+    )
+
+
+def _module_problem(name: Any) -> str:
+    if not isinstance(name, str) or not name:
+        return f"module names are non-empty strings, got {name!r}"
+    if name == "__main__" or name.startswith("__main__."):
+        return (
+            "a program defined in __main__ (a script) cannot be rebuilt from its traces: "
+            "define it in an importable module and name that module"
+        )
+    if not all(p.isidentifier() and not keyword.iskeyword(p) for p in name.split(".")):
+        return f"{name!r} is not a module name"
+    return ""
+
+
 _REGISTRY: dict[str, ProgramSpec] = {}
-# Modules that register built-in programs when imported; fixed in code, never from a trace.
-_BUILTIN_MODULES = (
-    "replaykit.examples.oracle",
-    "replaykit.coach.registration",
-    "replaykit.calibrate",
-)
+# Entry points of the group, by program id; read once per process (a few ms).
+_INSTALLED: dict[str, list[EntryPoint]] | None = None
 
 
 def register(spec: ProgramSpec) -> ProgramSpec:
-    """Add a program to the allow-list (library users may register their own)."""
+    """Allow ``spec`` in this process (tests, notebooks); installed packages use the
+    ``replaykit.programs`` entry-point group instead, which the ``replay`` command reads."""
+    if not isinstance(spec, ProgramSpec):
+        raise ProgramError(f"register takes a ProgramSpec, got {type(spec).__name__}")
     _REGISTRY[spec.id] = spec
     return spec
 
 
-def _load_builtins() -> None:
-    for module in _BUILTIN_MODULES:
-        try:
-            importlib.import_module(module)
-        except ImportError:
-            pass
+def _installed() -> dict[str, list[EntryPoint]]:
+    global _INSTALLED
+    if _INSTALLED is None:
+        found: dict[str, list[EntryPoint]] = {}
+        for ep in entry_points(group=GROUP):
+            same = found.setdefault(ep.name, [])
+            # One package seen twice on sys.path (an editable install) declares it once.
+            if all(e.value != ep.value for e in same):
+                same.append(ep)
+        _INSTALLED = found
+    return _INSTALLED
 
 
-def get(program_id: str) -> ProgramSpec:
-    """The allow-listed program ``program_id``, or :class:`UnknownProgram`."""
-    if program_id not in _REGISTRY:
-        _load_builtins()
-    spec = _REGISTRY.get(program_id)
-    if spec is None:
-        raise UnknownProgram(program_id, sorted(_REGISTRY))
+def _where(ep: EntryPoint) -> str:
+    dist = ep.dist
+    package = f"package {dist.name} {dist.version}, " if dist is not None else ""
+    return f"{package}entry point {ep.value}"
+
+
+def _load(program_id: str, eps: list[EntryPoint]) -> ProgramSpec:
+    if len(eps) > 1:
+        raise PluginError(
+            program_id, "; ".join(_where(e) for e in eps), "is declared by more than one package"
+        )
+    ep = eps[0]
+    try:
+        spec = ep.load()
+    except Exception as e:  # any failure of a plugin's import is the plugin's, named as such
+        raise PluginError(
+            program_id, _where(ep), f"failed to import: {type(e).__name__}: {e}"
+        ) from None
+    if not isinstance(spec, ProgramSpec):
+        raise PluginError(
+            program_id, _where(ep), f"is a {type(spec).__name__}, not a ProgramSpec"
+        )
+    if spec.id != program_id:
+        raise PluginError(program_id, _where(ep), f"names its program {spec.id!r}")
+    _REGISTRY[program_id] = spec
     return spec
 
 
+def get(program_id: str) -> ProgramSpec:
+    """The program ``program_id``: registered in process, else an installed plugin's.
+
+    Raises :class:`UnknownProgram` if no installed package declares it and
+    :class:`PluginError` if the plugin that does cannot be loaded.
+    """
+    spec = _REGISTRY.get(program_id)
+    if spec is not None:
+        return spec
+    eps = _installed().get(program_id)
+    if eps is None:
+        raise UnknownProgram(program_id, known())
+    return _load(program_id, eps)
+
+
 def known() -> list[str]:
-    """Ids of every allow-listed program."""
-    _load_builtins()
-    return sorted(_REGISTRY)
+    """Ids of every program that may be named: installed and registered in process."""
+    return sorted(set(_REGISTRY) | set(_installed()))
+
+
+@dataclass(frozen=True)
+class Installed:
+    """One program as ``replay programs`` lists it."""
+
+    id: str
+    where: str
+    modules: tuple[str, ...] = ()
+    error: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data for ``--json``."""
+        return {
+            "id": self.id,
+            "where": self.where,
+            "modules": list(self.modules),
+            "ok": not self.error,
+            "error": self.error,
+        }
+
+
+def installed() -> list[Installed]:
+    """Every program that may be named, each loaded to check that it loads."""
+    out = []
+    plugins = _installed()
+    for program_id in known():
+        eps = plugins.get(program_id)
+        where = "; ".join(_where(e) for e in eps) if eps else "registered in process"
+        try:
+            spec = _REGISTRY.get(program_id) or _load(program_id, eps or [])
+        except PluginError as e:
+            out.append(Installed(program_id, where, error=e.problem))
+            continue
+        out.append(Installed(program_id, where, spec.modules))
+    return out

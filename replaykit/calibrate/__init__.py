@@ -15,7 +15,7 @@ run (``replay verify`` re-executes it, ``replay info`` shows it):
   mean, sd, deciles and the suggested deadline: the worst case, rounded up to the
   millisecond as the paper's 186 / 250 / 613 ms are.
 
-The program is allow-listed as :data:`PROGRAM_ID` when this module is imported.
+The program is declared as :data:`PROGRAM_ID` in the ``replaykit.programs`` entry points.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from ..coach.scenario import Scenario, load_scenario, parse_scenario
 from ..errors import ReplayKitError, ValidationError
 from ..journal.entries import CallEntry
 from ..llm.protocol import Backend, Reply
-from ..programs import Built, ProgramSpec, register
+from ..programs import Built, ProgramSpec
 from ..reactor import Reactor
 from ..trace.reader import Trace
 
@@ -201,19 +201,18 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     return Built(main, timeout=None)
 
 
-SPEC = register(
-    ProgramSpec(
-        PROGRAM_ID,
-        build,
-        (
-            "replaykit.calibrate",
-            "replaykit.coach.prompt",
-            "replaykit.coach.parsing",
-            "replaykit.coach.scenario",
-            "replaykit.coach.envelope",
-            "replaykit.llm.protocol",
-        ),
-    )
+#: Declared in the ``replaykit.programs`` entry-point group (pyproject.toml).
+SPEC = ProgramSpec(
+    PROGRAM_ID,
+    build,
+    (
+        "replaykit.calibrate",
+        "replaykit.coach.prompt",
+        "replaykit.coach.parsing",
+        "replaykit.coach.scenario",
+        "replaykit.coach.envelope",
+        "replaykit.llm.protocol",
+    ),
 )
 
 

@@ -1,4 +1,4 @@
-"""Registers the coach program in replaykit's allow-list of programs (``replaykit.programs``).
+"""The coach program as a trace may name it (declared in the ``replaykit.programs`` entry points).
 
 A trace's manifest carries :func:`config` of the run: the *full* scenario (so a replay does
 not depend on the TOML file still saying the same thing), the driver profile, the model and
@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ..programs import Built, ProgramSpec, register
+from ..programs import Built, ProgramSpec
 from .program import PROGRAM_ID, build_program
 from .scenario import Scenario, load_scenario, parse_scenario
 
@@ -110,17 +110,16 @@ def _scenario(cfg: Mapping[str, Any]) -> Scenario:
     return load_scenario(str(raw))
 
 
-SPEC = register(
-    ProgramSpec(
-        PROGRAM_ID,
-        build,
-        ("replaykit.coach",),
-        log_ports=frozenset({"main.coach.planner.planned_instr"}),
-        primary_call="llm",
-        with_deadline=_with_deadline,
-        fill=_fill,
-        fill_name="policy (the scenario's rules, at the recorded latency)",
-        outcome=_outcome,
-        verdict=_verdict,
-    )
+#: Declared in the ``replaykit.programs`` entry-point group (pyproject.toml).
+SPEC = ProgramSpec(
+    PROGRAM_ID,
+    build,
+    ("replaykit.coach",),
+    log_ports=frozenset({"main.coach.planner.planned_instr"}),
+    primary_call="llm",
+    with_deadline=_with_deadline,
+    fill=_fill,
+    fill_name="policy (the scenario's rules, at the recorded latency)",
+    outcome=_outcome,
+    verdict=_verdict,
 )

@@ -14,7 +14,7 @@ import random
 from collections.abc import Mapping
 from typing import Any
 
-from ..programs import Built, ProgramSpec, register
+from ..programs import Built, ProgramSpec
 from ..reactor import Observer, Port, Reaction, Reactor, Tag, msec
 
 PROGRAM_ID = "replaykit.examples.oracle"
@@ -147,16 +147,15 @@ class Outcome(Observer):
         }
 
 
-SPEC = register(
-    ProgramSpec(
-        PROGRAM_ID,
-        build,
-        ("replaykit.examples.oracle",),
-        primary_call="oracle",
-        with_deadline=_with_deadline,
-        fill=_fill,
-        fill_name="oracle rules",
-        outcome=Outcome,
-        verdict=lambda s: "no fallback" if s["fallbacks"] == 0 else "fallbacks",
-    )
+#: Declared in the ``replaykit.programs`` entry-point group (pyproject.toml).
+SPEC = ProgramSpec(
+    PROGRAM_ID,
+    build,
+    ("replaykit.examples.oracle",),
+    primary_call="oracle",
+    with_deadline=_with_deadline,
+    fill=_fill,
+    fill_name="oracle rules",
+    outcome=Outcome,
+    verdict=lambda s: "no fallback" if s["fallbacks"] == 0 else "fallbacks",
 )

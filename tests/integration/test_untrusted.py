@@ -151,7 +151,7 @@ def test_program_outside_allow_list(
     rewrite(oracle_trace.path, dst, meta=meta)
     assert main(["verify", dst]) == 2
     line = _one_line_error(capsys)
-    assert "trace names program 'os:system', which is not an installed scenario program" in line
+    assert "trace names program 'os:system', which is not an installed program" in line
 
 
 def test_replay_opens_no_socket_and_builds_no_backend(
