@@ -215,9 +215,7 @@ def _load(program_id: str, eps: list[EntryPoint]) -> ProgramSpec:
             program_id, _where(ep), f"failed to import: {type(e).__name__}: {e}"
         ) from None
     if not isinstance(spec, ProgramSpec):
-        raise PluginError(
-            program_id, _where(ep), f"is a {type(spec).__name__}, not a ProgramSpec"
-        )
+        raise PluginError(program_id, _where(ep), f"is a {type(spec).__name__}, not a ProgramSpec")
     if spec.id != program_id:
         raise PluginError(program_id, _where(ep), f"names its program {spec.id!r}")
     _REGISTRY[program_id] = spec

@@ -288,4 +288,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     _lazy(".plot", "add_calibrate"),
     _lazy(".fuzz", "add_fuzz"),
     _lazy(".fuzz", "add_shrink"),
+    _lazy(".programs", "add_programs"),
+    _lazy(".importer", "add_import"),
+    _lazy(".tamper", "add_tamper"),
 ]

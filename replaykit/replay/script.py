@@ -18,8 +18,9 @@ program computes everything else.
   lists them, so an importer can say how many readings it had to infer.
 - **Physical actions** are delivered at the tags the script gives.
 
-Anything the script says that the run never asked for, and any call it cannot answer, is a
-:class:`ScriptMismatch` (exit code 1): the script and the program disagree about the run.
+A tagged answer or a clock reading that the run never asked for, and a call the script
+cannot answer, are a :class:`ScriptMismatch` (exit code 1): the script and the program
+disagree about the run. Answers in order are a supply: a run may leave some unused.
 """
 
 from __future__ import annotations
@@ -35,7 +36,6 @@ from ..journal.boundary import (
     Key,
     Plain,
     Source,
-    describe_key,
 )
 from ..journal.canonical import roundtrip
 from ..reactor import Environment, Observer, SimulatedClock, Tag
@@ -50,8 +50,15 @@ class ScriptMismatch(JournalDivergence):
     ``call`` names the call the script could not answer (None for an unused entry).
     """
 
-    def __init__(self, message: str, tag: Tag | None, reaction: str, expected: Any, actual: Any,
-                 call: str | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        tag: Tag | None,
+        reaction: str,
+        expected: Any,
+        actual: Any,
+        call: str | None = None,
+    ) -> None:
         super().__init__(message, tag, reaction, expected, actual)
         self.call = call
 
@@ -289,10 +296,10 @@ class ScriptedSource(Source):
             duration, origin = int(duration), "live"
         else:
             raise ScriptMismatch(
-                f"the script has no answer for call {name} {describe_key(key)}",
+                f"the script has no answer for call {name}",
                 Tag(key[0], key[1]),
                 key[2],
-                "an answer in the script",
+                "a scripted answer",
                 f"call {name}",
                 call=name,
             )
@@ -307,16 +314,14 @@ class ScriptedSource(Source):
         for (tag, name), answers in self._tagged.items():
             left += [(tag, f"an answer to call {name}") for a in answers if not a.used]
         for tag, readings in self._readings.items():
-            left += [(tag, f"a clock reading ({r.reason or 'any'})") for r in readings if not r.used]
-        for name, answers in self._ordered.items():
-            n = sum(not a.used for a in answers)
-            if n:
-                left.append((Tag(-1, 0), f"{n} answers to call {name} in order"))
+            left += [
+                (tag, f"a clock reading ({r.reason or 'any'})") for r in readings if not r.used
+            ]
         if left:
             tag, what = min(left)
             raise ScriptMismatch(
                 f"the run never asked for {len(left)} scripted inputs; first",
-                tag if tag.time >= 0 else None,
+                tag,
                 "",
                 what,
                 "no such question",

@@ -2,20 +2,18 @@
 
 This is the "second path" into a trace: it never uses replaykit's reader, so tests built
 on it check what an independent MCAP consumer sees, and tamper with traces the way an
-attacker or a disk fault would.
+attacker or a disk fault would. :func:`rewrite` is the product's own raw rewrite (the one
+``replay tamper`` uses), re-exported for the tests.
 """
 
 from __future__ import annotations
 
-import json
-from collections.abc import Callable
-from typing import Any
-
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
 
-Transform = Callable[[str, dict[str, Any]], dict[str, Any] | None]
+from replaykit.trace.rewrite import Transform, rewrite
+
+__all__ = ["Transform", "metadata", "raw_messages", "rewrite"]
 
 
 def raw_messages(path: str) -> list[tuple[str, Message, bytes]]:
@@ -41,56 +39,3 @@ def metadata(path: str) -> dict[str, dict[str, str]]:
         return {
             r.name: dict(r.metadata) for r in StreamReader(f).records if isinstance(r, Metadata)
         }
-
-
-def rewrite(
-    src: str,
-    dst: str,
-    transform: Transform | None = None,
-    meta: Callable[[str, dict[str, str]], dict[str, str]] | None = None,
-) -> int:
-    """Copy ``src`` to ``dst`` applying ``transform(topic, message_json)`` to each message.
-
-    Returning None drops the message. Returns how many messages the transform changed.
-    """
-    changed = 0
-    with open(src, "rb") as f:
-        records = list(StreamReader(f).records)
-    with open(dst, "wb") as out:
-        w = Writer(out, compression=CompressionType.NONE)
-        w.start(profile="replaykit", library="test")
-        schema_ids: dict[int, int] = {}
-        channel_ids: dict[int, int] = {}
-        topics: dict[int, str] = {}
-        for r in records:
-            if isinstance(r, Schema):
-                schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
-            elif isinstance(r, Channel):
-                channel_ids[r.id] = w.register_channel(
-                    r.topic, r.message_encoding, schema_ids[r.schema_id], dict(r.metadata)
-                )
-                topics[r.id] = r.topic
-            elif isinstance(r, Message):
-                data = r.data
-                if transform is not None:
-                    msg = json.loads(data)
-                    new = transform(topics[r.channel_id], msg)
-                    if new is None:
-                        changed += 1
-                        continue
-                    encoded = json.dumps(
-                        new, sort_keys=True, separators=(",", ":"), ensure_ascii=False
-                    ).encode()
-                    if encoded != data:
-                        changed += 1
-                        data = encoded
-                w.add_message(
-                    channel_ids[r.channel_id], r.log_time, data, r.publish_time, r.sequence
-                )
-            elif isinstance(r, Metadata):
-                md = dict(r.metadata)
-                if meta is not None:
-                    md = meta(r.name, md)
-                w.add_metadata(r.name, md)
-        w.finish()
-    return changed

@@ -5,7 +5,7 @@ from __future__ import annotations
 import itertools
 
 import pytest
-from test_coach_support import ScriptedBackend, run
+from test_coach_support import llm_script, run
 
 from replaykit.coach.plant import Road, acceleration, apply_command, next_velocity
 from replaykit.reactor import msec
@@ -62,7 +62,7 @@ def test_road_uses_the_given_velocity_clamps_and_latches() -> None:
 
 def test_first_car_reaction_of_the_stop_sign_beginner_run() -> None:
     # REFERENCE.md section 2 check: at 500 ms, v = 10.2 m/s and 98.98 m left.
-    _, outcome, writes, _ = run("stop_sign", "beginner", ScriptedBackend(latency=msec(100)))
+    _, outcome, writes, _ = run("stop_sign", "beginner", llm_script(latency=msec(100)))
     first = outcome.samples[0]
     assert first.tag == Tag(msec(500), 0)
     assert first.v == pytest.approx(10.2, abs=1e-12)
@@ -76,7 +76,7 @@ def test_first_car_reaction_of_the_stop_sign_beginner_run() -> None:
 
 def test_pedal_values_persist_so_a_brake_masks_later_accelerator_values() -> None:
     # Speed intermediate: 1x8 5x6 6x6 5x3 then accelerator actions, which never count again.
-    _, outcome, _, _ = run("speed_change", "intermediate", ScriptedBackend(["NONE|"] * 40))
+    _, outcome, _, _ = run("speed_change", "intermediate", llm_script(["NONE|"] * 40))
     v = [s.v for s in outcome.samples]
     assert len(v) == 30
     assert v[22] - v[23] == pytest.approx(0.3)  # the tick of "2" (cruise) still brakes gently

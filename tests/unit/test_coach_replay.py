@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from test_coach_support import ScriptedBackend
+from test_coach_support import llm_script
 
 from replaykit import programs
 from replaykit.coach import PROGRAM_ID, CoachOutcome, load_scenario
 from replaykit.coach.registration import config
 from replaykit.reactor import msec
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 
 
@@ -32,14 +31,8 @@ def test_record_then_verify_is_bit_identical(tmp_path: Path) -> None:
     ]
     path = str(tmp_path / "stop.mcap")
     outcome = CoachOutcome()
-    result = record(
-        PROGRAM_ID,
-        config(load_scenario("stop_sign"), "beginner"),
-        path,
-        live=ScriptedBackend(replies),
-        simulated=True,
-        backend={"kind": "scripted"},
-        observer=outcome,
+    result, _ = llm_script(replies).record(
+        PROGRAM_ID, config(load_scenario("stop_sign"), "beginner"), path, observer=outcome
     )
     assert result.summary.deadline_misses > 0
     assert outcome.summary().actuations > 0

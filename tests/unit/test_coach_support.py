@@ -1,9 +1,9 @@
-"""A scripted journal source for the coach's unit tests, and tests of it.
+"""Running the coach on a scripted journal, for its unit tests, and tests of the script.
 
-:class:`ScriptedBackend` answers each request with the next reply of a list (text and
-latency), the way a recorded journal would. It is not a mock of a backend we could run: it is
-the smallest possible source of LLM replies, so a test fixes exactly what the coach hears and
-when, and the executor's simulated clock turns the latencies into lag.
+A test fixes exactly what the coach hears and when with the public
+:class:`~replaykit.replay.script.Script`: the LLM's replies in order (text and latency), the
+driver's actions performed by the program itself (its profile), and every clock reading
+inferred from the call latencies, so the simulated clock turns latency into lag.
 """
 
 from __future__ import annotations
@@ -11,48 +11,37 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from replaykit.coach import CoachOutcome, CoachProgram, build_program
-from replaykit.llm.protocol import Backend, ChatRequest, Reply
-from replaykit.reactor import Environment, Observer, SimulatedClock, msec
+from replaykit.coach import PROGRAM_ID, CoachOutcome, CoachProgram, load_scenario
+from replaykit.coach.program import DRIVER_CALL, LLM_CALL
+from replaykit.coach.registration import config
+from replaykit.llm.protocol import Reply
+from replaykit.reactor import Environment, Observer, Observers, msec
 from replaykit.reactor.port import Port
 from replaykit.reactor.reaction import Reaction
 from replaykit.reactor.tag import Tag
+from replaykit.replay.script import Script
 
-Script = Iterable[Reply | str | tuple[str, int]]
+Replies = Iterable[Reply | str | tuple[str, int]]
 
 
-class ScriptedBackend:
-    """Replies from a list; ``(text, latency_ns)``, a bare text (``latency`` default), or a
-    :class:`Reply`. When the list runs out it answers ``then`` (default: ``NONE|``, nothing
-    to say)."""
+def _reply(r: Reply | str | tuple[str, int], latency: int) -> Reply:
+    if isinstance(r, Reply):
+        return r
+    if isinstance(r, str):
+        return Reply(r, latency_ns=latency)
+    return Reply(r[0], latency_ns=r[1])
 
-    kind = "scripted"
 
-    def __init__(
-        self, replies: Script = (), latency: int = msec(100), then: Reply | None = None
-    ) -> None:
-        self.replies: list[Reply] = [self._reply(r, latency) for r in replies]
-        self.then = then if then is not None else Reply("NONE|", latency_ns=latency)
-        self.requests: list[ChatRequest] = []
-
-    @staticmethod
-    def _reply(r: Reply | str | tuple[str, int], latency: int) -> Reply:
-        if isinstance(r, Reply):
-            return r
-        if isinstance(r, str):
-            return Reply(r, latency_ns=latency)
-        return Reply(r[0], latency_ns=r[1])
-
-    def describe(self) -> dict[str, Any]:
-        return {"kind": self.kind, "replies": len(self.replies)}
-
-    def complete(self, request: ChatRequest) -> Reply:
-        index = len(self.requests)
-        self.requests.append(request)
-        return self.replies[index] if index < len(self.replies) else self.then
-
-    def close(self) -> None:
-        pass
+def llm_script(replies: Replies = (), latency: int = msec(100), then: Reply | None = None) -> Script:
+    """The LLM answers ``replies`` in order (``(text, latency_ns)``, a bare text at
+    ``latency``, or a :class:`Reply`), then ``then`` (default: ``NONE|``, nothing to say),
+    each taking its latency; the driver acts as its profile says."""
+    script = Script(name="test").perform(DRIVER_CALL)
+    for r in replies:
+        reply = _reply(r, latency)
+        script.call(LLM_CALL, reply.to_json(), reply.latency_ns)
+    last = then if then is not None else Reply("NONE|", latency_ns=latency)
+    return script.otherwise(LLM_CALL, last.to_json(), last.latency_ns)
 
 
 class Writes(Observer):
@@ -76,34 +65,27 @@ class Writes(Observer):
 def run(
     scenario: str,
     driver: str,
-    backend: Backend,
+    script: Script,
     *,
-    fast: bool = True,
     deadline_ns: int | None = None,
     model: str | None = None,
 ) -> tuple[CoachProgram, CoachOutcome, Writes, Environment]:
-    """Build and run one program on a simulated clock; return what it did."""
-    from replaykit.reactor import Observers
-
-    program = build_program(scenario, driver, backend, deadline_ns=deadline_ns, model=model)
-    outcome = CoachOutcome(program)
+    """Run the coach on ``script`` (not recorded); return what it did (the script's source
+    is ``env.boundary.source``)."""
+    outcome = CoachOutcome()
     writes = Writes()
-    env = Environment(
-        program,
-        clock=SimulatedClock(),
-        timeout=program.timeout,
-        fast=fast,
-        observer=Observers(outcome, writes),
+    cfg = config(load_scenario(scenario), driver, model, deadline_ns)
+    env, _ = script.run(PROGRAM_ID, cfg, observer=Observers(outcome, writes))
+    assert isinstance(env.main, CoachProgram)
+    return env.main, outcome, writes, env
+
+
+def test_llm_script_serves_in_order_then_none() -> None:
+    _, outcome, _, env = run(
+        "stop_sign", "advanced", llm_script(["NONE|", ("WARNING|x", msec(7))], latency=msec(5))
     )
-    env.run()
-    return program, outcome, writes, env
-
-
-def test_scripted_backend_serves_in_order_then_none() -> None:
-    b = ScriptedBackend(["NONE|", ("WARNING|x", 7)], latency=5)
-    req = ChatRequest(model="m", system="s", user="u")
-    assert isinstance(b, Backend)
-    assert b.complete(req) == Reply("NONE|", latency_ns=5)
-    assert b.complete(req) == Reply("WARNING|x", latency_ns=7)
-    assert b.complete(req) == Reply("NONE|", latency_ns=5)
-    assert len(b.requests) == 3
+    source = env.boundary.source  # type: ignore[attr-defined]
+    assert [lat for _, lat in outcome.latencies[:3]] == [msec(5), msec(7), msec(5)]
+    asked = [name for _, name, _ in source.asked]
+    assert asked.count(LLM_CALL) == len(outcome.latencies) > 3
+    assert asked.count(DRIVER_CALL) == len(load_scenario("stop_sign").driver("advanced").actions)

@@ -204,7 +204,7 @@ def test_a_variant_adds_a_driver_profile_without_python(tmp_path: Path) -> None:
     )
     s = load_scenario(path)
     assert s.name == "stop_sign_cautious"
-    assert set(s.drivers) == {"beginner", "intermediate", "advanced", "cautious"}
+    assert set(s.drivers) == {"beginner", "beginner_1b", "intermediate", "advanced", "cautious"}
     assert s.timing.driver_delay == 500_000_000  # merged from the base
     assert s.timeout("cautious") == 50 * 100_000_000 + 500_000_000 + 2_000_000_000
 

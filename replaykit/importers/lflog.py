@@ -36,13 +36,18 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..coach.plant import DEFAULT_HEAD, DEFAULT_STEER
+from ..coach.program import DRIVER_CALL, LLM_CALL, PROGRAM_ID
+from ..coach.registration import config
+from ..coach.rle import Action
+from ..coach.scenario import DriverProfile, Scenario, load_scenario, parse_scenario
 from ..errors import ReplayKitError
 from ..llm.protocol import Reply
-from ..reactor import Observer, Port, Reaction as ExecReaction, Tag
+from ..reactor import Observer, Port, Tag
+from ..reactor import Reaction as ExecReaction
 from ..reactor.tag import MSEC, format_time
-from .program import LLM_CALL, PROGRAM_ID
-from .rle import Action
-from .scenario import DriverProfile, Scenario, load_scenario, parse_scenario
+from ..replay.script import Script, ScriptedSource, ScriptMismatch
+from ..replay.session import RunResult
 
 #: Largest log the importer reads (the authors' logs are 5-23 kB).
 MAX_LOG_BYTES = 16 * 1024 * 1024
@@ -50,9 +55,6 @@ MAX_LOG_BYTES = 16 * 1024 * 1024
 MAX_DRIVER_BYTES = 1024 * 1024
 #: The reaction whose deadline checks the log's physical times are.
 INFER = "main.coach.llm.infer"
-#: Port names whose values the log prints.
-DISTANCE_PORT = "main.environment.displacement"
-SPEED_PORT = "main.car.velocity"
 
 _BLOCK = re.compile(r"^#{8,}(LoggingforReference#+)?$")
 _FIELD = re.compile(r"^\[(Relative DISTANCE|speed|head position|steer position)\]: (.*)$")
@@ -159,9 +161,9 @@ def _events(path: str, lines: list[str]) -> Iterator[Block | Fallback | LLMLine]
                     times[m.group(1)] = _ms_to_ns(m.group(2))
                 elif t and not t.startswith("---"):
                     raise LogError(path, i, f"unexpected line in a block: {t[:60]!r}")
-            missing = [
-                k for k in ("Relative DISTANCE", "speed") if k not in fields
-            ] + [k for k in ("logical", "physical") if k not in times]
+            missing = [k for k in ("Relative DISTANCE", "speed") if k not in fields] + [
+                k for k in ("logical", "physical") if k not in times
+            ]
             if missing:
                 raise LogError(path, start, f"block without {', '.join(missing)}")
             yield Block(
@@ -276,29 +278,48 @@ def _encode_script(actions: list[Action]) -> str:
 
 @dataclass
 class Comparison:
-    """How the replaykit run compares with the log."""
+    """How a replaykit run of the coach compares with a log.
+
+    Distances and speeds are compared at the printed precision (two decimals), so a
+    reproduced value has ``|Δ|`` 0.00. ``calls_matched`` counts the logged ``[LLM]`` calls
+    that the run made at the same tag.
+    """
 
     blocks: int = 0
     worst_distance: float = 0.0
     worst_speed: float = 0.0
-    mismatches: list[str] = field(default_factory=list)
+    calls_logged: int = 0
+    calls_matched: int = 0
     deadlines_logged: int = 0
     deadlines_matched: int = 0
     readings_logged: int = 0
     readings_inferred: int = 0
     readings_raised: int = 0
+    mismatches: list[str] = field(default_factory=list)
 
     @property
     def reproduced(self) -> bool:
-        """Every printed value and every [DEADLINE] tag reproduced."""
-        return not self.mismatches and self.deadlines_matched == self.deadlines_logged
+        """Every printed value, every call and every [DEADLINE] tag reproduced."""
+        return not self.mismatches
+
+    def line(self) -> str:
+        """One line for people."""
+        return (
+            f"{self.blocks} blocks compared, worst |Δ| distance {self.worst_distance:.2f} m, "
+            f"speed {self.worst_speed:.2f} m/s; [LLM] {self.calls_matched} of "
+            f"{self.calls_logged} and [DEADLINE] {self.deadlines_matched} of "
+            f"{self.deadlines_logged} at the same tag; clock readings {self.readings_logged} "
+            f"from the log, {self.readings_inferred + self.readings_raised} inferred"
+        )
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
             "blocks": self.blocks,
-            "worst_distance_delta": round(self.worst_distance, 6),
-            "worst_speed_delta": round(self.worst_speed, 6),
+            "worst_distance_delta": round(self.worst_distance, 2),
+            "worst_speed_delta": round(self.worst_speed, 2),
+            "calls_logged": self.calls_logged,
+            "calls_matched": self.calls_matched,
             "deadlines_logged": self.deadlines_logged,
             "deadlines_matched": self.deadlines_matched,
             "clock_readings_from_log": self.readings_logged,
@@ -309,36 +330,50 @@ class Comparison:
         }
 
 
+class LogMismatch(ReplayKitError):
+    """The program cannot follow the log (wrong scenario, driver or model?)."""
+
+    exit_code = 1
+
+
 class _Watch(Observer):
     """What LLMInference saw at each tag, and the tags where its handler spoke."""
 
     def __init__(self) -> None:
         self.latest: dict[str, Any] = {}
-        self.seen: dict[int, tuple[Any, Any]] = {}
+        self.seen: dict[int, dict[str, Any]] = {}
         self.spoke: set[int] = set()
         self._in_handler = False
 
     def reaction_started(self, tag: Tag, reaction: ExecReaction, handler: bool) -> None:
         self._in_handler = handler and reaction.fqn == INFER
         if reaction.fqn == INFER:
-            self.seen.setdefault(tag.time, (self.latest.get("s"), self.latest.get("v")))
+            self.seen.setdefault(tag.time, dict(self.latest))
 
     def reaction_resumed(self, tag: Tag, reaction: ExecReaction) -> None:
         self._in_handler = False
 
     def port_set(self, tag: Tag, reaction: ExecReaction, port: Port, value: Any) -> None:
-        if port.fqn == DISTANCE_PORT:
-            self.latest["s"] = value
-        elif port.fqn == SPEED_PORT:
-            self.latest["v"] = value
-        elif self._in_handler and port.fqn == "main.coach.llm.control":
+        name = _WATCHED.get(port.fqn)
+        if name is not None:
+            self.latest[name] = value
+        elif self._in_handler and port.fqn == CONTROL_PORT:
             self.spoke.add(tag.time)
 
 
-def build_script(log: Log) -> Any:
-    """The journal the log implies: each [LLM] call at its tag, each printed clock."""
-    from ..replay.script import Script
+#: The ports whose latest values LLMInference reads, by the name the log prints them under.
+_WATCHED = {
+    "main.environment.displacement": "distance",
+    "main.car.velocity": "speed",
+    "main.car.head_pos": "head",
+    "main.car.steer_pos": "steer",
+}
+CONTROL_PORT = "main.coach.llm.control"
 
+
+def build_script(log: Log) -> Script:
+    """The journal the log implies: each [LLM] call at its tag with its reply and latency,
+    each printed physical time as the reading of the deadline check it belongs to."""
     script = Script(name="lf-log")
     for r in log.reactions:
         if r.start is not None:
@@ -348,40 +383,54 @@ def build_script(log: Log) -> Any:
         elif r.handler is not None:
             script.clock(r.tag_ns, r.handler[0].physical_ns, reason="deadline")
         if r.llm is not None:
-            text = f"{r.llm.token}|{r.llm.message}"
-            reply = Reply(text, latency_ns=r.llm.latency_ns).to_json()
-            script.call(LLM_CALL, reply, r.llm.latency_ns, at=r.tag_ns)
-    script.perform("driver")
-    return script
+            script.call(LLM_CALL, _reply(r.llm), r.llm.latency_ns, at=r.tag_ns)
+    # The driver's actions are the profile's, which the program performs itself.
+    return script.perform(DRIVER_CALL)
+
+
+def _reply(llm: LLMLine, overhead_ns: int = 0) -> dict[str, Any]:
+    text = f"{llm.token}|{llm.message}"
+    return Reply(text, latency_ns=llm.latency_ns + overhead_ns).to_json()
+
+
+def run_config(
+    scenario: str | Scenario,
+    driver: str,
+    model: str | None = None,
+    deadline_ns: int | None = None,
+) -> dict[str, Any]:
+    """The coach's config for a logged run: ``driver`` is the driver file the run read
+    (it becomes the scenario's profile ``imported``) or the name of one of its profiles."""
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    profile = driver
+    if os.path.exists(driver) or driver not in sc.drivers:
+        actions = read_driver(driver, sc.lane)
+        data = sc.model_dump(mode="json")
+        data["drivers"] = {
+            **data["drivers"],
+            "imported": DriverProfile(script=_encode_script(actions)).model_dump(mode="json"),
+        }
+        sc, profile = parse_scenario(data, "imported scenario"), "imported"
+    return config(sc, profile, model, deadline_ns)
 
 
 def import_log(
     log_path: str,
     scenario: str | Scenario,
-    driver_path: str,
+    driver: str,
     out: str,
     *,
     model: str | None = None,
     deadline_ns: int | None = None,
-) -> tuple[Comparison, Any]:
-    """Import ``log_path`` as a trace at ``out``; compare the run with the log.
+) -> tuple[Comparison, RunResult]:
+    """Import ``log_path`` as a trace at ``out`` and compare the run with the log.
 
-    ``driver_path`` is the driver file the logged run read; it becomes the scenario's driver
-    profile ``imported`` in the trace's config. ``model`` picks the deadline (default: the
-    scenario's); ``deadline_ns`` overrides it.
+    See :func:`run_config` for ``driver``; ``model`` picks the deadline (default: the
+    scenario's), ``deadline_ns`` overrides it. Nothing is written if the program cannot
+    follow the log at all (:class:`LogMismatch`).
     """
-    from .registration import config
-
     log = parse_log(log_path)
-    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
-    actions = read_driver(driver_path, sc.lane)
-    data = sc.model_dump(mode="json")
-    data["drivers"] = {
-        **data["drivers"],
-        "imported": DriverProfile(script=_encode_script(actions)).model_dump(mode="json"),
-    }
-    sc = parse_scenario(data, "imported scenario")
-    cfg = config(sc, "imported", model, deadline_ns)
+    cfg = run_config(scenario, driver, model, deadline_ns)
     script = build_script(log)
     raised = _repair(log, script, cfg)
     watch = _Watch()
@@ -389,20 +438,43 @@ def import_log(
         "import": "lf-log",
         "log": os.path.basename(log_path),
         "log_sha256": log.sha256,
-        "driver": os.path.basename(driver_path),
+        "driver": os.path.basename(driver),
     }
     result, source = script.record(PROGRAM_ID, cfg, out, observer=watch, origin=origin)
-    comparison = compare(log, watch, len(source.inferred))
-    comparison.readings_raised = raised
-    return comparison, result
+    c = compare(log, watch, _asked(source))
+    c.readings_inferred, c.readings_raised = len(source.inferred), raised
+    return c, result
 
 
-def _repair(log: Log, script: Any, cfg: Mapping[str, Any]) -> int:
-    """Where the program would call the LLM at a tag the log shows nothing for, the logged
-    run's handler ran there silently: its deadline reading is raised to the next time the
-    log prints (the reading lies between the estimate and that time). Returns how many."""
-    from ..replay.script import ScriptMismatch
+def simulate(log: Log, cfg: Mapping[str, Any], overhead_ns: int) -> Comparison:
+    """The coach on the log's latencies alone, each plus ``overhead_ns``, every clock
+    reading simulated (no reading from the log): the clock model that charges time only
+    to calls, compared with the log. Replies are served in order."""
+    script = Script(name="lf-log latencies").perform(DRIVER_CALL)
+    for r in log.reactions:
+        if r.llm is not None:
+            d = r.llm.latency_ns + overhead_ns
+            script.call(LLM_CALL, _reply(r.llm, overhead_ns), d)
+    script.otherwise(LLM_CALL, Reply("NONE|").to_json(), 0)
+    watch = _Watch()
+    _, source = script.run(PROGRAM_ID, cfg, observer=watch)
+    c = compare(log, watch, _asked(source))
+    c.readings_inferred = len(source.inferred)
+    return c
 
+
+def _asked(source: ScriptedSource) -> list[int]:
+    return [key[0] for key, name, _ in source.asked if name == LLM_CALL]
+
+
+def _repair(log: Log, script: Script, cfg: Mapping[str, Any]) -> int:
+    """Raise the readings the estimate gets wrong, from what the log shows; return how many.
+
+    Where the program calls the LLM at a tag at which the log shows nothing, the logged
+    run's handler ran there, silently, instead of the body: the reading was later than the
+    estimate (the runtime's own work between calls is not in the latencies). It lies
+    between the estimate and the next time the log prints, and is raised to the latter.
+    """
     shown = {r.tag_ns for r in log.reactions}
     printed = sorted((b.logical_ns, b.physical_ns) for r in log.reactions for b in r.blocks)
     raised = 0
@@ -411,18 +483,22 @@ def _repair(log: Log, script: Any, cfg: Mapping[str, Any]) -> int:
             script.run(PROGRAM_ID, cfg)
             return raised
         except ScriptMismatch as e:
-            t = e.tag.time if e.tag is not None else None
-            later = [p for lt, p in printed if t is not None and lt > t]
-            if e.call != LLM_CALL or t is None or t in shown or not later:
-                raise
+            t = e.tag.time if e.tag is not None else -1
+            later = [p for lt, p in printed if lt > t]
+            if e.call != LLM_CALL or t < 0 or t in shown or not later:
+                raise LogMismatch(
+                    f"{log.path}: the program cannot follow the log (wrong scenario, driver "
+                    f"or model?): {e}"
+                ) from None
             script.clock(t, later[0], reason="deadline")
             shown.add(t)
             raised += 1
 
 
-def compare(log: Log, watch: _Watch, inferred: int) -> Comparison:
-    """Every block's printed distance and speed, and every [DEADLINE] tag, against the run."""
-    c = Comparison(readings_inferred=inferred)
+def compare(log: Log, watch: _Watch, asked: list[int]) -> Comparison:
+    """Every block's printed values, every [LLM] tag and every [DEADLINE] tag, against the
+    run; ``asked`` lists the tags (ns) at which the run called the LLM, in order."""
+    c = Comparison()
     for r in log.reactions:
         c.readings_logged += len(r.blocks)
         seen = watch.seen.get(r.tag_ns)
@@ -431,17 +507,26 @@ def compare(log: Log, watch: _Watch, inferred: int) -> Comparison:
             if seen is None:
                 c.mismatches.append(f"line {b.line}: LLMInference did not run at {_at(r)}")
                 continue
-            s, v = seen
-            for what, printed, value in (("distance", b.distance, s), ("speed", b.speed, v)):
-                got = 0.0 if value is None else float(value)
-                delta = abs(float(printed) - got)
+            for what, printed in (("distance", b.distance), ("speed", b.speed)):
+                value = seen.get(what)
+                got = f"{0.0 if value is None else float(value):.2f}"
+                delta = abs(float(printed) - float(got))
                 if what == "distance":
                     c.worst_distance = max(c.worst_distance, delta)
                 else:
                     c.worst_speed = max(c.worst_speed, delta)
-                if f"{got:.2f}" != printed:
+                if got != printed:
                     c.mismatches.append(
-                        f"line {b.line}: {what} at {_at(r)} is {got:.2f}, the log says {printed}"
+                        f"line {b.line}: {what} at {_at(r)} is {got}, the log says {printed}"
+                    )
+            for what, printed, default in (
+                ("head", b.head, DEFAULT_HEAD),
+                ("steer", b.steer, DEFAULT_STEER),
+            ):
+                got = str(seen.get(what) or default)
+                if printed is not None and got != printed:
+                    c.mismatches.append(
+                        f"line {b.line}: {what} at {_at(r)} is {got}, the log says {printed}"
                     )
         if r.handler is not None:
             c.deadlines_logged += 1
@@ -454,17 +539,18 @@ def compare(log: Log, watch: _Watch, inferred: int) -> Comparison:
     logged = {r.tag_ns for r in log.reactions if r.handler is not None}
     for t in sorted(watch.spoke - logged):
         c.mismatches.append(f"the handler spoke at {format_time(t)}, the log has no [DEADLINE]")
+    calls = [r for r in log.reactions if r.llm is not None]
+    c.calls_logged = len(calls)
+    c.calls_matched = sum(1 for r, t in zip(calls, asked) if r.tag_ns == t)
+    if c.calls_matched != c.calls_logged or len(asked) != len(calls):
+        first = next((r for r, t in zip(calls, asked) if r.tag_ns != t), None)
+        where = f" (first: line {first.llm.line})" if first and first.llm else ""
+        c.mismatches.append(
+            f"{len(asked)} LLM calls, {c.calls_matched} of the log's {len(calls)} at the "
+            f"logged tag{where}"
+        )
     return c
 
 
 def _at(r: Reaction) -> str:
     return format_time(r.tag_ns)
-
-
-def config_summary(c: Mapping[str, Any]) -> str:
-    """One line for people."""
-    return (
-        f"{c['blocks']} blocks, worst |Δ| distance {c['worst_distance_delta']:.2f} m, "
-        f"speed {c['worst_speed_delta']:.2f} m/s; [DEADLINE] {c['deadlines_matched']} of "
-        f"{c['deadlines_logged']} at the same tag"
-    )
