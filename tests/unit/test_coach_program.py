@@ -154,9 +154,7 @@ def test_lane_change_steers_rightmost_near_the_manoeuvre_point() -> None:
 def test_late_reply_takes_the_handler_path_and_the_handler_stays_silent() -> None:
     # A 700 ms call at 500 ms against the 8B deadline of 250 ms, on virtual real time.
     replies: list[Reply | str | tuple[str, int]] = [("WARNING|Ease off the pedal.", msec(700))]
-    _, outcome, writes, _ = run(
-        "stop_sign", "beginner", llm_script(replies + ["NONE|"] * 200)
-    )
+    _, outcome, writes, _ = run("stop_sign", "beginner", llm_script(replies + ["NONE|"] * 200))
     assert outcome.misses[:5] == [
         DeadlineMiss(T(500), msec(700), "check"),
         DeadlineMiss(T(600), msec(600), "start"),

@@ -32,7 +32,9 @@ def _reply(r: Reply | str | tuple[str, int], latency: int) -> Reply:
     return Reply(r[0], latency_ns=r[1])
 
 
-def llm_script(replies: Replies = (), latency: int = msec(100), then: Reply | None = None) -> Script:
+def llm_script(
+    replies: Replies = (), latency: int = msec(100), then: Reply | None = None
+) -> Script:
     """The LLM answers ``replies`` in order (``(text, latency_ns)``, a bare text at
     ``latency``, or a :class:`Reply`), then ``then`` (default: ``NONE|``, nothing to say),
     each taking its latency; the driver acts as its profile says."""
