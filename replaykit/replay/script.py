@@ -239,7 +239,6 @@ class ScriptedSource(Source):
         self.name = script.name
         self._rng = _random.Random(script.seed)
         self._next: dict[str, int] = {}
-        self._now = 0
         #: Keys of the clock readings the script did not give, inferred (see the module).
         self.inferred: list[Key] = []
         #: Every call the program made: (key, name, request).
@@ -260,11 +259,15 @@ class ScriptedSource(Source):
         for r in self._readings.get(Tag(key[0], key[1]), ()):
             if not r.used and r.reason in (None, reason):
                 r.used = True
-                self._now = r.value
+                clock = self.boundary.env.clock
+                if isinstance(clock, SimulatedClock):
+                    clock.set(r.value)  # later estimates start from this reading
                 return r.value
-        self._now = max(self._now, key[0])
+        # The simulated clock: the last reading, plus the call durations (and declared
+        # elapses) since, and never before the tag (the scheduler waits for it).
+        now: int = self.boundary.env.clock.now()
         self.inferred.append(key)
-        return self._now
+        return now
 
     def call(
         self,
@@ -303,7 +306,6 @@ class ScriptedSource(Source):
                 f"call {name}",
                 call=name,
             )
-        self._now = max(self._now, key[0]) + duration
         return reply, duration, origin
 
     def random(self, key: Key, name: str) -> float:
