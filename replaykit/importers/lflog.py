@@ -198,10 +198,17 @@ def parse_log(path: str) -> Log:
     log = Log(path, sha256=hashlib.sha256(data).hexdigest())
     open_body: Reaction | None = None  # a body whose [LLM] line has not come yet
     pending: Block | None = None  # a block not yet known to be a body's or a handler's
+
+    def start_body(block: Block) -> Reaction:
+        _no_open_body(path, open_body, block.line)
+        r = Reaction(block.logical_ns, start=block)
+        log.reactions.append(r)
+        return r
+
     for ev in _events(path, text.splitlines()):
         if isinstance(ev, Block):
             if pending is not None:
-                open_body = _body(log, pending, open_body)
+                open_body = start_body(pending)
             pending = ev
         elif isinstance(ev, Fallback):
             if pending is None:
@@ -209,36 +216,27 @@ def parse_log(path: str) -> Log:
             handler, pending = pending, None
             if open_body is not None and open_body.tag_ns == handler.logical_ns:
                 open_body.handler = (handler, ev)  # at the mid-reaction check
-            else:
-                open_body = _close(path, open_body, ev.line)
+            else:  # instead of the body
+                _no_open_body(path, open_body, ev.line)
+                open_body = None
                 log.reactions.append(Reaction(handler.logical_ns, handler=(handler, ev)))
         else:
             if pending is not None:
-                open_body = _body(log, pending, open_body)
-                pending = None
+                open_body, pending = start_body(pending), None
             if open_body is None:
                 raise LogError(path, ev.line, "[LLM] line without its block")
-            open_body.llm = ev
-            open_body = None
+            open_body.llm, open_body = ev, None
     if pending is not None:
-        _body(log, pending, open_body)
+        start_body(pending)  # the log ends during this body's call
     if not log.reactions:
         raise LogError(path, 0, "no LLMInference blocks (not a log of the coach programs)")
     return log
 
 
-def _close(path: str, body: Reaction | None, line: int) -> None:
+def _no_open_body(path: str, body: Reaction | None, line: int) -> None:
     if body is not None:
         assert body.start is not None
         raise LogError(path, line, f"the block of line {body.start.line} has no [LLM] line")
-    return None
-
-
-def _body(log: Log, block: Block, open_body: Reaction | None) -> Reaction:
-    _close(log.path, open_body, block.line)
-    r = Reaction(block.logical_ns, start=block)
-    log.reactions.append(r)
-    return r
 
 
 def read_driver(path: str, lane: bool) -> list[Action]:
@@ -519,14 +517,14 @@ def compare(log: Log, watch: _Watch, asked: list[int]) -> Comparison:
                     c.mismatches.append(
                         f"line {b.line}: {what} at {_at(r)} is {got}, the log says {printed}"
                     )
-            for what, printed, default in (
+            for what, shown, default in (
                 ("head", b.head, DEFAULT_HEAD),
                 ("steer", b.steer, DEFAULT_STEER),
             ):
-                got = str(seen.get(what) or default)
-                if printed is not None and got != printed:
+                pose = str(seen.get(what) or default)
+                if shown is not None and pose != shown:
                     c.mismatches.append(
-                        f"line {b.line}: {what} at {_at(r)} is {got}, the log says {printed}"
+                        f"line {b.line}: {what} at {_at(r)} is {pose}, the log says {shown}"
                     )
         if r.handler is not None:
             c.deadlines_logged += 1

@@ -161,7 +161,7 @@ def test_a_script_with_readings_records_a_real_clock(tmp_path: Path) -> None:
     Script().otherwise("ask", "x").clock(0, msec(3)).record(PANEL, {}, path)
     trace = read_trace(path)
     assert trace.manifest.clock == "real"
-    assert [e.value for e in trace.entries if e.kind == "clock"][0] == msec(3)
+    assert next(e.value for e in trace.entries if e.kind == "clock") == msec(3)
     assert verify(path).identical
 
 
