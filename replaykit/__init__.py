@@ -14,7 +14,7 @@ The names below are the public API (``docs/api.md`` teaches them around a small 
 - **naming it in traces**: :class:`ProgramSpec`, declared in the ``replaykit.programs``
   entry-point group (or :func:`register`-ed in process);
 - **recording and proving**: :func:`record`, :func:`replay`, :func:`verify`, :func:`diff`,
-  :func:`read_trace`;
+  :func:`explain`, :func:`tamper`, :func:`read_trace`;
 - **the journal's sources**: live, replay, model, and :class:`Script` (a journal written
   down in advance, e.g. imported from another runtime's log).
 
@@ -82,6 +82,7 @@ __all__ = [
     "VerifyReport",
     "__version__",
     "diff",
+    "explain",
     "format_time",
     "msec",
     "nsec",
@@ -91,6 +92,7 @@ __all__ = [
     "register",
     "replay",
     "sec",
+    "tamper",
     "usec",
     "verify",
 ]
@@ -108,6 +110,8 @@ _HOMES: dict[str, tuple[str, ...]] = {
     "replaykit.replay.session": ("record", "replay", "RunResult"),
     "replaykit.replay.verify": ("verify", "VerifyReport"),
     "replaykit.replay.diff": ("diff",),
+    "replaykit.replay.explain": ("explain",),
+    "replaykit.trace.rewrite": ("tamper",),
     "replaykit.trace.reader": ("read_trace", "Trace", "TraceError"),
     "replaykit.journal.boundary": (
         "JournalBoundary", "Source", "LiveSource", "ReplaySource", "ModelSource",
@@ -175,7 +179,9 @@ if TYPE_CHECKING:
         usec,
     )
     from .replay.diff import diff
+    from .replay.explain import explain
     from .replay.script import Script, ScriptedSource, ScriptMismatch
     from .replay.session import RunResult, record, replay
     from .replay.verify import VerifyReport, verify
     from .trace.reader import Trace, TraceError, read_trace
+    from .trace.rewrite import tamper

@@ -87,24 +87,30 @@ class TamperError(TraceError):
     """Nothing to tamper with: no message matches, or the new value does not apply."""
 
 
+#: ``value`` not given.
+_UNSET: Any = object()
+
+
 def tamper(
     src: str,
     dst: str,
     topic: str,
     at: int,
     *,
-    value: Any = None,
-    reply: str | None = None,
+    value: Any = _UNSET,
+    text: str | None = None,
     index: int = 0,
 ) -> dict[str, Any]:
-    """Change one message of ``src`` and write the result to ``dst``; return the message
-    as it was.
+    """Change one message of ``src``, write the result to ``dst``; return the message as it
+    was.
 
     The message is the ``index``-th (from 0) on ``topic`` at logical time ``at``. ``value``
-    replaces a port record's or clock reading's ``value``; ``reply`` replaces a call's reply
-    text (an LLM reply object keeps its other fields) or, for a reply that is not an
-    object, the whole reply. ``src`` is first read and validated as a trace.
+    replaces its value: a port record's or clock reading's ``value``, a call's ``reply``.
+    ``text`` replaces the text of a call's LLM reply (an object with a ``text`` field),
+    keeping its other fields. ``src`` is first read and validated as a trace.
     """
+    if (value is _UNSET) == (text is None):
+        raise ValueError("tamper needs exactly one of value and text")
     read_trace(src)
     if os.path.exists(dst) and os.path.samefile(src, dst):
         raise TamperError(dst, "is the input trace; write the tampered copy elsewhere")
@@ -119,14 +125,15 @@ def tamper(
         if seen - 1 != index:
             return msg
         hit.update(msg)
-        if reply is not None:
-            if "reply" not in msg:
-                raise TamperError(src, f"a message on {topic} has no reply to replace")
-            old = msg["reply"]
-            return {**msg, "reply": {**old, "text": reply} if isinstance(old, dict) else reply}
-        if "value" not in msg:
-            raise TamperError(src, f"a message on {topic} has no value to replace")
-        return {**msg, "value": value}
+        field = "reply" if "reply" in msg else "value"
+        if field not in msg:
+            raise TamperError(src, f"a message on {topic} has no value or reply to replace")
+        if text is None:
+            return {**msg, field: value}
+        old = msg.get("reply")
+        if not (isinstance(old, dict) and isinstance(old.get("text"), str)):
+            raise TamperError(src, f"the message on {topic} at {format_time(at)} has no reply text")
+        return {**msg, "reply": {**old, "text": text}}
 
     folder = os.path.dirname(os.path.abspath(dst))
     fd, tmp = tempfile.mkstemp(prefix=".tamper-", suffix=".mcap", dir=folder)
