@@ -6,9 +6,6 @@ import argparse
 import sys
 from typing import Any
 
-from rich.table import Table
-from rich.text import Text
-
 from . import render
 
 
@@ -35,13 +32,8 @@ def cmd_programs(args: argparse.Namespace) -> int:
     if args.json:
         render.print_json([p.to_json() for p in found])
     else:
-        table = Table(title="installed programs")
-        table.add_column("id")
-        table.add_column("declared by")
-        table.add_column("modules (source digest)")
+        # Plain lines: ids are shown whole, and plugin metadata never as markup.
         for p in found:
-            # Text cells: plugin metadata is shown as written, never as markup.
-            modules = Text(p.error, style="red") if p.error else Text(", ".join(p.modules))
-            table.add_row(Text(p.id), Text(p.where), modules)
-        render.console().print(table)
+            print(f"{p.id}  ({p.where})")
+            print(f"    {p.error}" if p.error else f"    modules: {', '.join(p.modules)}")
     return 2 if broken else 0
