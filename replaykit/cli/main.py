@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from ..errors import ReplayKitError
 from . import commands
 
-EXIT_OK, EXIT_DIFF, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 2, 3, 130
 
 
 class _Parser(argparse.ArgumentParser):

@@ -9,16 +9,11 @@ import sys
 import time
 from typing import Any
 
-from ..errors import ReplayKitError
 from ..reactor import Environment, Observer, Reaction, Tag
 from ..reactor.tag import format_time
 from . import render
 
 Sub = Any
-
-
-class UsageError(ReplayKitError):
-    """A bad option or combination of options."""
 
 
 def default_trace_path(name: str) -> str:

@@ -16,7 +16,7 @@ that ``replay verify`` accepts.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from ..llm.protocol import ChatRequest, Reply
@@ -153,7 +153,6 @@ class CaseModel:
     script: Sequence[Sequence[int]] = ()
     llm_calls: int = 0
     driver_calls: int = 0
-    extra: dict[str, Callable[[Any], tuple[Any, int]]] = field(default_factory=dict)
 
     def answer(self, key: Any, name: str, request: Any) -> tuple[Any, int]:
         """``ModelSource`` answer: (reply, duration_ns)."""
@@ -172,10 +171,7 @@ class CaseModel:
             else:
                 action = tuple(self.script[tick]) if tick < len(self.script) else NO_ACTION
             return list(action), 0
-        handler = self.extra.get(name)
-        if handler is None:
-            raise KeyError(f"the fuzz case has no answer for call {name!r}")
-        return handler(request)
+        raise KeyError(f"the fuzz case has no answer for call {name!r}")
 
     def _reply(self, a: Answer, request: Any) -> dict[str, Any]:
         if a.kind == "error":

@@ -10,7 +10,6 @@ Latency (ns):
 
 - :func:`measured_latency`: i.i.d. draws from a measured model (REFERENCE.md section 3),
   by inverse CDF of a uniform draw, exactly as :meth:`LatencyModel.quantile_ms` samples;
-- :func:`uniform_latency`: i.i.d. from a range;
 - :func:`near_deadline`: just under or just over the deadline (±1 ns, ±1 ms, ...);
 - :func:`latency_schedules`: a list of latencies with overlays: a cold first call, bursts of
   slow calls, a linear drift, values at the deadline's edge, and timeouts.
@@ -20,8 +19,8 @@ replacement characters or as escapes):
 
 - :func:`valid_replies`, :func:`malformed_replies` (wrong token, lower case, missing ``|``,
   empty, whitespace, over-long, multi-line, non-UTF-8, prompt echoes), :func:`mutations` of
-  real replies recorded in traces, and :func:`answers` combining them with the policy's and
-  the contradicting (hallucinated) answers.
+  real replies recorded in traces, combined with the policy's and the contradicting
+  (hallucinated) answers.
 
 Driver: :func:`random_actions`, :func:`perturbed_profile` (shifted, dropped and repeated
 actions), :func:`lane_sequences` (head and steer sequences for a lane change).
@@ -66,11 +65,6 @@ def measured_latency(model: LatencyModel) -> st.SearchStrategy[int]:
 def median_latency(model: LatencyModel) -> int:
     """The model's median, ns (the latency of unremarkable calls)."""
     return round(model.quantile_ms(0.5) * MS)
-
-
-def uniform_latency(low_ns: int, high_ns: int) -> st.SearchStrategy[int]:
-    """One latency drawn uniformly from [low_ns, high_ns]."""
-    return st.integers(low_ns, high_ns)
 
 
 def near_deadline(deadline_ns: int) -> st.SearchStrategy[int]:
@@ -219,28 +213,6 @@ def mutations(texts: Sequence[str]) -> st.SearchStrategy[str]:
         return t
 
     return mutate()
-
-
-def answers(
-    latency: st.SearchStrategy[int],
-    deadline_ns: int,
-    recorded: Sequence[str] = (),
-    replies: bool = True,
-) -> st.SearchStrategy[Answer]:
-    """One LLM answer with the given latency strategy.
-
-    With ``replies`` the text is fuzzed too (first and most likely: the policy's reply);
-    without, every answer is the policy's, so only timing varies.
-    """
-    if not replies:
-        return latency.map(lambda ns: Answer(ns))
-    text = st.one_of(valid_replies(), malformed_replies(), mutations(recorded))
-    return st.one_of(
-        latency.map(lambda ns: Answer(ns)),
-        st.builds(lambda ns, t: Answer(ns, "text", t), latency, text),
-        latency.map(lambda ns: Answer(ns, "contradict")),
-        timeout_latency(deadline_ns).map(lambda ns: Answer(ns, "error", "timeout")),
-    )
 
 
 @lru_cache(maxsize=64)

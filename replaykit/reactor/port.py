@@ -40,7 +40,7 @@ class Port(Trigger):
         reaction = env._current
         if reaction is None or self not in reaction._effect_set:
             raise UndeclaredEffectError(reaction.fqn if reaction else "<none>", self.fqn)
-        # Inlined Environment._write/_propagate/_enqueue: this is the hottest path of a run.
+        # Inlined Environment._propagate/_enqueue: this is the hottest path of a run.
         # A for loop over a one-element list costs about as much as the rest of the write,
         # so the common shapes, one zero-delay destination (_fan1) and one reaction to wake
         # outside any mode (_wake1), are taken without one; assembly fills both.

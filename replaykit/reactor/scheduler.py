@@ -356,12 +356,6 @@ class Environment:
                 r._queued = True
                 heappush(queue, r._index)
 
-    def _write(self, port: Port, value: Any, reaction: Reaction) -> None:
-        self._propagate(port, value)
-        obs = self.observer
-        if obs is not None:
-            obs.port_set(self.tag, reaction, port, value)
-
     def _propagate(self, port: Port, value: Any) -> None:
         touched = self._touched
         port.value = value
