@@ -12,7 +12,7 @@ from replaykit.cli.main import main
 from replaykit.replay.session import RunResult
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
-from tests.support.mcaptools import rewrite
+from tests.support.mcaptools import metadata, raw_messages, rewrite
 
 
 def _tamper(src: RunResult, tmp_path: Path, topic: str, pick: Any, edit: Any) -> tuple[str, dict]:
@@ -131,3 +131,82 @@ def test_verify_identical_exit_0(
 ) -> None:
     assert main(["verify", oracle_trace.path]) == 0
     assert "identical" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ replay tamper
+
+
+def test_replay_tamper_changes_one_output_and_copies_the_rest(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = str(tmp_path / "t.mcap")
+    args = ["tamper", oracle_trace.path, "-o", out, "--topic", "/port/main.sensor.reading"]
+    assert main([*args, "--at", "600ms", "--value", "8", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["was"]["value"] == 7 and report["output"] == out
+    before = [(t, m.log_time, m.data) for t, m, _ in raw_messages(oracle_trace.path)]
+    after = [(t, m.log_time, m.data) for t, m, _ in raw_messages(out)]
+    changed = [k for k, (a, b) in enumerate(zip(before, after)) if a != b]
+    assert len(before) == len(after) and len(changed) == 1
+    assert json.loads(after[changed[0]][2])["value"] == 8
+    assert metadata(out) == metadata(oracle_trace.path)
+    d = verify(out).divergence
+    assert d is not None and (d.tag, d.expected, d.actual) == ((600_000_000, 0), 8, 7)
+
+
+def test_replay_tamper_replaces_a_call_reply_and_an_llm_reply_text(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = str(tmp_path / "t.mcap")
+    at = next(e.time for e in read_trace(oracle_trace.path).entries if e.kind == "call")
+    value = '{"advice": "brake", "confidence": 1.0}'
+    assert main(["tamper", oracle_trace.path, "-o", out, "--topic", "/journal/call",
+                 "--at", str(at), "--value", value]) == 0  # fmt: skip
+    call = next(e for e in read_trace(out).entries if e.kind == "call")
+    assert call.reply == {"advice": "brake", "confidence": 1.0}
+    # An oracle reply has no text to replace: that is unusable input, and nothing is written.
+    other = str(tmp_path / "u.mcap")
+    assert main(["tamper", oracle_trace.path, "-o", other, "--topic", "/journal/call",
+                 "--at", str(at), "--reply", "ACTUATE|now"]) == 2  # fmt: skip
+    assert "has no reply text" in capsys.readouterr().err
+    assert not Path(other).exists()
+
+
+@pytest.mark.parametrize(
+    ("args", "problem"),
+    [
+        (["--topic", "/port/main.sensor.reading", "--at", "650ms", "--value", "1"],
+         "no message #0 on /port/main.sensor.reading at 650 ms"),
+        (["--topic", "/port/main.sensor.reading", "--at", "600ms", "--index", "1",
+          "--value", "1"], "no message #1"),
+        (["--topic", "/port/main.sensor.reading", "--at", "soon", "--value", "1"], "--at: "),
+        (["--topic", "/port/main.sensor.reading", "--at", "600ms", "--value", "{x"],
+         "--value is not JSON"),
+    ],
+)  # fmt: skip
+def test_replay_tamper_refuses_what_does_not_apply(
+    oracle_trace: RunResult,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    args: list[str],
+    problem: str,
+) -> None:
+    out = tmp_path / "t.mcap"
+    assert main(["tamper", oracle_trace.path, "-o", str(out), *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and problem in err[0], err
+    assert not out.exists() and list(tmp_path.glob(".tamper-*")) == []
+
+
+def test_replay_tamper_refuses_a_bad_trace_and_its_own_input(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    common = ["--topic", "/port/main.sensor.reading", "--at", "600ms", "--value", "1"]
+    assert main(["tamper", str(junk), "-o", str(tmp_path / "x.mcap"), *common]) == 2
+    assert "junk.mcap" in capsys.readouterr().err
+    before = Path(oracle_trace.path).read_bytes()
+    assert main(["tamper", oracle_trace.path, "-o", oracle_trace.path, *common]) == 2
+    assert "is the input trace" in capsys.readouterr().err
+    assert Path(oracle_trace.path).read_bytes() == before
