@@ -22,9 +22,16 @@ body's ``[LLM]`` line ran at the mid-reaction check; one that is not ran instead
 into a :class:`~replaykit.replay.script.Script` for the coach (each ``[LLM]`` line is a
 call at its tag with its reply and latency; each printed ``physical`` time is the clock
 reading of the deadline check it belongs to), records it as a trace, and compares the
-replaykit run with the log: every printed distance and speed, and every ``[DEADLINE]`` tag.
+replaykit run with the log: every printed distance, speed (and lane-change head and steer),
+every call and every ``[DEADLINE]`` at its tag. :func:`simulate` runs the coach on the
+logged latencies alone instead, with the clock model (a per-call constant added), which is
+how ``tools/clock_constant.py`` shows that no constant reproduces every run.
+
 The readings the log does not print (a start whose handler ran silently, a mid-reaction
-check that found no miss) are inferred as the last reading plus the latency since.
+check that found no miss) are inferred as the last reading plus the latency since. Where
+that estimate lets a body run at a tag at which the log shows none, the log's evidence
+wins: the handler ran there silently, so the reading was later, and it is raised to the
+next time the log prints (:func:`_repair`). No fitted constant is involved.
 """
 
 from __future__ import annotations

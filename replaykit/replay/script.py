@@ -39,6 +39,7 @@ from ..journal.boundary import (
 )
 from ..journal.canonical import roundtrip
 from ..reactor import Environment, Observer, SimulatedClock, Tag
+from .session import RunResult, record
 
 #: A tag, or a logical time in ns (microstep 0).
 At = Tag | int
@@ -197,15 +198,13 @@ class Script:
         observer: Observer | None = None,
         origin: Mapping[str, Any] | None = None,
         command: str = "",
-    ) -> tuple[Any, ScriptedSource]:
+    ) -> tuple[RunResult, ScriptedSource]:
         """Run ``program_id`` with ``config`` against this script; write the trace to ``path``.
 
         Returns the run's :class:`~replaykit.replay.session.RunResult` and the source (its
         :attr:`~ScriptedSource.inferred` readings). The manifest's clock is ``real`` when the
         script gives clock readings (they are some physical clock's), else ``simulated``.
         """
-        from .session import record
-
         source = self.source()
         result = record(
             program_id,
