@@ -10,10 +10,15 @@ from typing import Any
 
 from rich.table import Table
 
+from ..errors import ReplayKitError
 from ..reactor.tag import format_time
 from . import render
 
 Sub = Any  # argparse's private _SubParsersAction
+
+
+class OptionError(ReplayKitError):
+    """An option's value does not parse (exit 2, one line)."""
 
 
 def _traces(p: argparse.ArgumentParser, many: bool = False) -> None:
@@ -53,7 +58,6 @@ def add_verify(sub: Sub) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from ..errors import ReplayKitError
     from ..replay.verify import verify
 
     con = render.console()

@@ -9,12 +9,8 @@ from typing import Any
 
 from rich.text import Text
 
-from ..errors import ReplayKitError
 from . import render
-
-
-class ImportOptionError(ReplayKitError):
-    """An option of ``replay import`` does not parse."""
+from .commands import OptionError
 
 
 def add_import(sub: Any) -> None:
@@ -60,7 +56,7 @@ def cmd_import(args: argparse.Namespace) -> int:
         try:
             deadline = parse_time(args.deadline)
         except ValueError as e:
-            raise ImportOptionError(f"--deadline: {e}") from None
+            raise OptionError(f"--deadline: {e}") from None
     out = args.output or os.path.splitext(os.path.basename(args.run))[0] + ".mcap"
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     c, _ = import_log(

@@ -7,12 +7,8 @@ import json
 import os
 from typing import Any
 
-from ..errors import ReplayKitError
 from . import render
-
-
-class OptionError(ReplayKitError):
-    """An option value does not parse."""
+from .commands import OptionError
 
 
 def add_tamper(sub: Any) -> None:
