@@ -12,7 +12,7 @@ import platform
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from .. import __version__, programs
 from ..errors import ReplayKitError
@@ -95,7 +95,7 @@ def record(
     observer: Observer | None = None,
     seed: int | None = None,
     guard: bool = False,
-    manifest_clock: str | None = None,
+    manifest_clock: Literal["real", "simulated"] | None = None,
     **manifest_extra: Any,
 ) -> RunResult:
     """Run ``program_id`` with ``config`` and record it to ``path``.
