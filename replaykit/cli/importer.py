@@ -66,9 +66,9 @@ def cmd_import(args: argparse.Namespace) -> int:
         render.print_json({"output": out, **c.to_json()})
     else:
         con = render.console()
-        mark = "[green]✓[/]" if c.reproduced else "[red]✗[/]"
-        con.print(f"{mark} {out}: ", end="")
-        con.print(Text(c.line()))
+        mark = ("✓", "green") if c.reproduced else ("✗", "red")
+        # Text, not markup: the path and the log's messages are shown as written.
+        con.print(Text.assemble(mark, f" {out}: {c.line()}"))
         for m in c.mismatches[:10]:
             con.print(Text(f"  {m}"))
     if not c.reproduced:
