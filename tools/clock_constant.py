@@ -7,7 +7,10 @@ LLM latencies alone, each plus a constant overhead, with every clock reading sim
 compared with the log (every printed distance and speed, every call and [DEADLINE] at its
 tag). It prints, per run, the range of constants that reproduce it: the windows do not
 overlap, so no constant fits all runs; `replay import lf-log` uses the log's own physical
-times instead and needs none.
+times instead and needs none. It also prints the time the authors' runtime spent between a
+call's end (its printed start plus its latency) and the next printed start, where the
+runtime was behind (that next reaction's tag had already come): what the constant stands in
+for.
 """
 
 from __future__ import annotations
@@ -16,9 +19,22 @@ import argparse
 import tomllib
 from pathlib import Path
 
-from replaykit.importers.lflog import parse_log, run_config, simulate
+from replaykit.importers.lflog import Log, parse_log, run_config, simulate
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data" / "agentic-driving-coach"
+
+
+def between_calls_ms(log: Log) -> list[float]:
+    """Runtime time between a call's end and the next printed start, when behind."""
+    gaps = []
+    end = None
+    for r in log.reactions:
+        first = r.blocks[0]
+        if end is not None and first.logical_ns < end <= first.physical_ns:
+            gaps.append((first.physical_ns - end) / 1e6)
+        last = r.blocks[-1].physical_ns
+        end = r.start.physical_ns + r.llm.latency_ns if r.start and r.llm else last
+    return gaps
 
 
 def main() -> None:
@@ -27,7 +43,7 @@ def main() -> None:
     ap.add_argument("--max-us", type=int, default=3000, help="largest constant tried")
     args = ap.parse_args()
     runs = tomllib.loads((DATA / "runs.toml").read_text())["run"]
-    print(f"{'run':30} {'constants that reproduce it (ms)':>34}")
+    print(f"{'run':30} {'constants that reproduce it (ms)':>34} {'between calls (ms)':>20}")
     common: set[int] | None = None
     for run in runs:
         log = parse_log(str(DATA / run["log"]))
@@ -39,12 +55,11 @@ def main() -> None:
         }
         common = fits if common is None else common & fits
         window = f"{min(fits) / 1000:.2f} - {max(fits) / 1000:.2f}" if fits else "none"
-        gaps = (
-            ""
-            if not fits or len(fits) == (max(fits) - min(fits)) // args.step_us + 1
-            else " (gaps)"
-        )
-        print(f"{Path(run['log']).stem:30} {window:>34}{gaps}")
+        if fits and len(fits) != (max(fits) - min(fits)) // args.step_us + 1:
+            window += " (holes)"
+        between = between_calls_ms(log)
+        spread = f"{min(between):.2f} - {max(between):.2f}"
+        print(f"{Path(run['log']).stem:30} {window:>34} {spread:>20}")
     shared = sorted(common or ())
     print(f"constants that reproduce every run: {len(shared)}")
 
