@@ -269,13 +269,13 @@ AUTHORS_LOGS = Path(__file__).resolve().parents[1] / "data/agentic-driving-coach
 def test_the_authors_8b_run_on_its_latencies_alone_needs_a_constant_fitted_to_it() -> None:
     # The simulated clock charges physical time only to calls. The authors' LF runtime also
     # spends time of its own between calls (0.04-3.2 ms in their logs), which decides the
-    # tags that land right at a deadline. Added to every logged latency, 0.8 ms reproduces this run (every printed
-    # distance and speed, every call and [DEADLINE] at its tag); 0.6 ms and 1.0 ms do not.
-    # Such a constant is fitted to one run: the windows are 1B 0.41-0.60 ms, 8B 0.70-0.84,
-    # intermediate 8B 0.89 only, intermediate 70B 1.15-1.36 (tools/clock_constant.py), so
-    # none fits all nine logged runs. The faithful path takes the log's own physical times as
-    # the clock readings, with no constant (`replay import lf-log`,
-    # tests/integration/test_import_lflog.py).
+    # tags that land right at a deadline. Added to every logged latency, 0.8 ms reproduces
+    # this run (every printed distance and speed, every call and [DEADLINE] at its tag);
+    # 0.6 ms and 1.0 ms do not. Such a constant is fitted to one run: the windows are 1B
+    # 0.41-0.60 ms, 8B 0.70-0.84, intermediate 8B 0.89 only, intermediate 70B 1.15-1.36
+    # (tools/clock_constant.py), so none fits all nine logged runs. The faithful path takes
+    # the log's own physical times as the clock readings, with no constant (`replay import
+    # lf-log`, tests/integration/test_import_lflog.py).
     log = parse_log(str(AUTHORS_LOGS / "stop_sign_novice_8b.log"))
     cfg = run_config("stop_sign", "beginner", "llama3-8b")
     fitted = simulate(log, cfg, 800_000)
