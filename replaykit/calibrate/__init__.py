@@ -32,6 +32,7 @@ from ..coach.prompt import build_request
 from ..coach.scenario import Scenario, load_scenario, parse_scenario
 from ..errors import ReplayKitError, ValidationError
 from ..journal.entries import CallEntry
+from ..llm import warm
 from ..llm.protocol import Backend, Reply
 from ..programs import Built, ProgramSpec, register
 from ..reactor import Reactor
@@ -344,8 +345,10 @@ def calibrate(
 
     ``model`` is a key of the scenario's deadline table (default: its ``default_model``)
     and ``model_tag`` the model name each request carries (default: that key's tag).
-    ``warmup`` calls are made first and not recorded (a cold first call is loading, not
-    inference latency); a failing warm-up call raises :class:`CalibrationError`.
+    The backend is warmed first (:func:`replaykit.llm.warm`: the model loaded, the
+    server's version and model digest learnt for the manifest); then ``warmup`` calls are
+    made and not recorded (a cold first call is loading, not inference latency); a failing
+    warm-up call raises :class:`CalibrationError`.
     ``progress(n)`` is told after each recorded call.
     """
     from ..reactor import Observer, Tag
@@ -357,6 +360,7 @@ def calibrate(
     key = model if model is not None else scenario.default_model
     tag = model_tag or (scenario.model(key).tag if key in scenario.models else key)
     grid = states(scenario, runs)
+    warm(backend, tag)
     for _ in range(warmup):
         rd, v, head, steer = grid[0]
         reply = backend.complete(build_request(scenario, tag, rd, v, head, steer))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -27,7 +28,7 @@ def prepare(
     from ..coach.program import PROGRAM_ID, build_program
     from ..coach.registration import config
     from ..coach.scenario import load_scenario
-    from ..llm import make_backend
+    from ..llm import make_backend, warm
 
     scenario = load_scenario(args.scenario)
     scenario.driver(args.driver)
@@ -53,11 +54,17 @@ def prepare(
         )
     else:
         backend = make_backend("embedded", seed=args.seed, grammar=args.grammar)
-        # Load the model before the run: loading is not part of any call's latency.
-        backend.load()  # type: ignore[attr-defined]
     cfg = config(scenario, args.driver, model, deadline)
     program = build_program(scenario, args.driver, None, deadline_ns=deadline, model=model)
-    identity = {**backend.describe(), "deadline_ns": program.deadline, "model_key": program.model}
+    # Load the model before the run: loading is not part of any call's latency.
+    warm(backend, program.coach.llm.model)
+    described = backend.describe()
+    if described.get("warm_error"):
+        print(
+            f"replay: warning: warming the model failed: {described['warm_error']}",
+            file=sys.stderr,
+        )
+    identity = {**described, "deadline_ns": program.deadline, "model_key": program.model}
     return PROGRAM_ID, cfg, backend, identity, int(program.timeout or 0), CoachOutcome
 
 

@@ -130,8 +130,7 @@ def _backend(args: argparse.Namespace, scenario: Any) -> tuple[Any, str | None, 
     backend = make_backend(
         "embedded", model=args.model if key is None else None, seed=args.seed, grammar=args.grammar
     )
-    backend.load()  # type: ignore[attr-defined]  # loading is not a call's latency
-    return backend, key, None
+    return backend, key, None  # calibrate() warms it: loading is not a call's latency
 
 
 def _model_name(identity: dict[str, Any], tag: str) -> str:

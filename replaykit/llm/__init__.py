@@ -12,7 +12,7 @@ import importlib as _importlib
 import typing as _typing
 from pathlib import Path
 
-from .protocol import Backend, ChatRequest, Reply, Token
+from .protocol import Backend, ChatRequest, Reply, ServerStats, Token
 
 if _typing.TYPE_CHECKING:
     from .latency import LatencyModel
@@ -55,6 +55,18 @@ def __getattr__(name: str) -> _typing.Any:
 
 #: The kinds :func:`make_backend` builds.
 BACKEND_KINDS = ("ollama", "embedded", "policy")
+
+
+def warm(backend: Backend, model: str | None = None) -> None:
+    """Ready ``backend`` for a run, so that no call's latency includes a cold start.
+
+    The embedded backend loads its model; the Ollama backend loads ``model`` on the server
+    and learns the server's version and the model's digest for the manifest (see
+    :meth:`OllamaBackend.warm`); a backend without a ``warm`` method needs nothing.
+    """
+    ready = getattr(backend, "warm", None)
+    if callable(ready):
+        ready(model)
 
 
 def make_backend(
@@ -124,6 +136,7 @@ __all__ = [
     "PolicyBackend",
     "Reply",
     "Rule",
+    "ServerStats",
     "Token",
     "UnknownBackendError",
     "deadline_ns",
@@ -132,4 +145,5 @@ __all__ = [
     "failure_kind",
     "latency_model",
     "make_backend",
+    "warm",
 ]

@@ -78,8 +78,8 @@ def test_tags_and_version_with_the_official_client() -> None:
     with OllamaServer(_policy(), models=[MODEL, "llama3.2:1b"], version="9.9.9") as url:
         client = ollama.Client(host=url)
         names = [m.model for m in client.list().models]
-        # ollama 0.6.5 has no version() call: read /api/version through its HTTP session
-        raw = client._client.get("/api/version").json()
+        # ollama 0.6.5 has no version() call: /api/version is a plain GET
+        raw = httpx.get(url + "/api/version").json()
         backend = OllamaBackend(host=url)
         assert backend.list_models() == names
         assert backend.version() == "9.9.9"
@@ -120,12 +120,17 @@ def test_generation_failure_inside_the_stream_is_a_server_error(
 
 
 def test_bad_request_bodies_get_400() -> None:
+    system_only = {"model": MODEL, "messages": [{"role": "system", "content": "hi"}]}
     with OllamaServer(_policy()) as url:
         not_json = httpx.post(url + "/api/chat", content=b"{nope")
-        no_user = httpx.post(url + "/api/chat", json={"model": MODEL, "messages": []})
+        no_user = httpx.post(url + "/api/chat", json=system_only)
+        no_model = httpx.post(url + "/api/chat", json={"messages": []})
+        bad_keep = httpx.post(url + "/api/chat", json={"model": MODEL, "keep_alive": "soon"})
         unknown = httpx.post(url + "/api/generate", json={})
     assert not_json.status_code == 400 and "error" in not_json.json()
     assert no_user.json() == {"error": "a user message is required"}
+    assert no_model.status_code == 400 and no_model.json() == {"error": "model is required"}
+    assert bad_keep.json() == {"error": 'time: invalid duration "soon"'}
     assert unknown.status_code == 404
 
 
