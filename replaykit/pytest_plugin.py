@@ -1,11 +1,19 @@
 """pytest plugin: every recorded trace is a regression test.
 
-Installed with replaykit (entry point ``pytest11``). pytest collects each ``*.mcap`` file
+Installed with replaykit (entry point ``pytest11``). pytest collects each replaykit trace
 under the paths it collects as one test item, which verifies the trace bit-identically and,
 if the trace records a property (a saved fuzzing failure or a shrunk trace), re-checks it:
-a saved failure stays a permanent regression test with no code. Disable with
-``-p no:replaykit``; choose the files with the ``replaykit_traces`` ini option (a glob, by
-default ``*.mcap``).
+a saved failure stays a permanent regression test with no code.
+
+A file is a replaykit trace by its MCAP profile (``replaykit``, in the file's header): other
+MCAP files, such as ROS 2 bags, are left alone. A ``.mcap`` file whose header cannot be read
+at all is collected, so that a damaged trace fails rather than vanishes.
+
+Options (``pytest.ini``, ``pyproject.toml`` or ``setup.cfg``):
+
+- ``replaykit_collect = false`` turns collection off (as ``-p no:replaykit`` does for one
+  run, which also drops the plugin's options);
+- ``replaykit_traces`` is a glob of the file names to consider (default ``*.mcap``).
 """
 
 from __future__ import annotations
@@ -19,13 +27,27 @@ import pytest
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addini("replaykit_traces", "glob of trace files to collect as tests", default="*.mcap")
+    parser.addini(
+        "replaykit_collect",
+        "collect replaykit traces (MCAP files of the replaykit profile) as tests",
+        type="bool",
+        default=True,
+    )
 
 
 def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:
-    pattern = parent.config.getini("replaykit_traces")
-    if file_path.suffix == ".mcap" and fnmatch.fnmatch(file_path.name, pattern):
-        return TraceFile.from_parent(parent, path=file_path)
-    return None
+    config = parent.config
+    if not config.getini("replaykit_collect") or file_path.suffix != ".mcap":
+        return None
+    if not fnmatch.fnmatch(file_path.name, config.getini("replaykit_traces")):
+        return None
+    from .trace.format import PROFILE
+    from .trace.mcapscan import read_profile
+
+    profile = read_profile(str(file_path))
+    if profile is not None and profile != PROFILE:
+        return None  # another tool's MCAP file (a ROS 2 bag, say): not ours to test
+    return TraceFile.from_parent(parent, path=file_path)
 
 
 class TraceFile(pytest.File):
@@ -63,12 +85,12 @@ class TraceItem(pytest.Item):
                 raise TraceFailure(problem)
 
     def repr_failure(self, excinfo: pytest.ExceptionInfo[BaseException], style: Any = None) -> str:
-        if isinstance(excinfo.value, TraceFailure | AssertionError):
-            return f"{self.path}: {excinfo.value}"
         from .errors import ReplayKitError
 
-        if isinstance(excinfo.value, ReplayKitError):
-            return f"{self.path}: {excinfo.value}"
+        if isinstance(excinfo.value, TraceFailure | AssertionError | ReplayKitError):
+            text = str(excinfo.value)
+            # A trace error names its file already: say the path once.
+            return text if text.startswith(f"{self.path}:") else f"{self.path}: {text}"
         return str(super().repr_failure(excinfo))
 
     def reportinfo(self) -> tuple[Path, int, str]:

@@ -101,16 +101,29 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def add_info(sub: Sub) -> None:
-    p = sub.add_parser("info", help="manifest, channels, duration, misses and digest of a trace")
+    p = sub.add_parser(
+        "info",
+        help="manifest, channels, duration, misses and digest of a trace",
+        description="What TRACE holds. An MCAP file that is not a replaykit trace (a ROS bag, "
+        "say) gets what `mcap info` prints: library, profile, messages, times, compression, "
+        "channels.",
+    )
     _traces(p)
     _json(p)
     p.set_defaults(handler=cmd_info)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from ..trace.reader import read_trace
+    from ..trace.reader import TraceError, read_trace
 
-    t = read_trace(args.trace)
+    try:
+        t = read_trace(args.trace)
+    except TraceError:
+        from .doctor import foreign_info
+
+        if foreign_info(args.trace, args.json):  # another profile's MCAP file: mcap info
+            return 0
+        raise
     m = t.manifest
     data = {
         "path": t.path,
@@ -279,6 +292,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     add_verify,
     add_diff,
     add_info,
+    _lazy(".doctor", "add_doctor"),
     add_recover,
     _lazy(".forensics", "add_explain"),
     _lazy(".forensics", "add_whatif"),

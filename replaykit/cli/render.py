@@ -12,10 +12,24 @@ from rich.text import Text
 
 from ..reactor.tag import Tag, format_time
 
+#: Width for output that is not a terminal: no line is wrapped or cut to fit a screen.
+PIPE_WIDTH = 10_000
+
 
 def console(stderr: bool = False) -> Console:
-    """A console that degrades to plain text when not on a terminal."""
-    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+    """A console for stdout (or stderr). On a terminal: rich, wrapped to its width. Piped to
+    a file or a program: plain text, never wrapped, no colour or other escape codes."""
+    stream = sys.stderr if stderr else sys.stdout
+    if stream.isatty():
+        return Console(stderr=stderr, highlight=False, soft_wrap=False)
+    return Console(
+        stderr=stderr,
+        highlight=False,
+        soft_wrap=True,
+        width=PIPE_WIDTH,
+        force_terminal=False,
+        color_system=None,
+    )
 
 
 def print_json(data: Any) -> None:

@@ -9,22 +9,14 @@ from pathlib import Path
 from typing import Any
 
 from replaykit.replay.session import RunResult
-from tests.support.mcaptools import rewrite
+from tests.support.mcaptools import rewrite, ros2_bag
 
 
-def _pytest(folder: Path) -> subprocess.CompletedProcess[str]:
+def _pytest(folder: Path, *extra: str) -> subprocess.CompletedProcess[str]:
+    """pytest on ``folder`` in a subprocess (``extra``: more options)."""
+    command = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "--rootdir"]
     return subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pytest",
-            "-q",
-            "-p",
-            "no:cacheprovider",
-            "--rootdir",
-            str(folder),
-            str(folder),
-        ],
+        [*command, str(folder), *extra, str(folder)],
         capture_output=True,
         text=True,
         timeout=120,
@@ -47,3 +39,28 @@ def test_traces_collected_and_verified(oracle_trace: RunResult, tmp_path: Path) 
     assert r.returncode == 1, r.stdout + r.stderr
     assert "1 failed, 1 passed" in r.stdout
     assert "bad.mcap: diverges at tag (200000000, 0)" in r.stdout
+
+
+def test_only_replaykit_traces_are_collected(oracle_trace: RunResult, tmp_path: Path) -> None:
+    traces = tmp_path / "traces"
+    traces.mkdir()
+    shutil.copy(oracle_trace.path, traces / "good.mcap")
+    ros2_bag(str(traces / "chatter.mcap"))
+    (traces / "broken.mcap").write_bytes(b"not an mcap file at all")
+    r = _pytest(tmp_path)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "1 failed, 1 passed" in r.stdout  # the ROS 2 bag is no test at all
+    assert "chatter.mcap" not in r.stdout
+    # a damaged file is collected and fails with one line that names it once
+    assert f"\n{traces / 'broken.mcap'}: not an MCAP file (wrong magic bytes)\n" in r.stdout
+
+
+def test_collection_can_be_turned_off(oracle_trace: RunResult, tmp_path: Path) -> None:
+    shutil.copy(oracle_trace.path, tmp_path / "good.mcap")
+    on = _pytest(tmp_path)
+    off = _pytest(tmp_path, "-p", "no:replaykit")
+    (tmp_path / "pytest.ini").write_text("[pytest]\nreplaykit_collect = false\n")
+    ini = _pytest(tmp_path)
+    assert on.returncode == 0 and "1 passed" in on.stdout
+    assert off.returncode == ini.returncode == 5  # no tests collected
+    assert "no tests ran" in off.stdout and "no tests ran" in ini.stdout

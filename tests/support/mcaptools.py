@@ -94,3 +94,24 @@ def rewrite(
                 w.add_metadata(r.name, md)
         w.finish()
     return changed
+
+
+def cdr_string(text: str) -> bytes:
+    """A ``std_msgs/msg/String`` in CDR, as ROS 2 serialises it (little-endian header)."""
+    body = text.encode() + b"\0"
+    return b"\x00\x01\x00\x00" + len(body).to_bytes(4, "little") + body
+
+
+def ros2_bag(path: str, messages: int = 5, period_ns: int = 100_000_000) -> None:
+    """A small MCAP file as rosbag2 writes one: profile ``ros2``, a ``ros2msg`` schema, CDR
+    messages on ``/chatter``, zstd chunks, wall-clock log times. Not a replaykit trace."""
+    start = 1_700_000_000_000_000_000
+    with open(path, "wb") as out:
+        w = Writer(out, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library="rosbag2 (test)")
+        schema = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data\n")
+        channel = w.register_channel("/chatter", "cdr", schema, {"offered_qos_profiles": ""})
+        for i in range(messages):
+            t = start + i * period_ns
+            w.add_message(channel, t, cdr_string(f"hello {i}"), t, i)
+        w.finish()
