@@ -24,14 +24,26 @@ HEADER = """# `replay` command reference
 Generated from the command's own parser by `python tools/gen_cli_docs.py`; a test checks
 that this page matches `replay --help` and every `replay COMMAND --help`.
 
-Every command accepts `--help`. Commands that print results accept `--json` for machines.
+## Conventions
+
+- Every command accepts `--help`, and `--json` for machines (one JSON document on stdout).
+- **What a command writes is named by `-o` / `--output`**: a file for `run`, `calibrate`,
+  `recover`, `whatif`, `plot` and `shrink`; a folder for `sweep` and `fuzz`, which write
+  several files. Without it a command that must write picks a default beside its input or
+  under `traces/` (its help says where), creating missing folders. The older
+  spellings `--record` (`run`, `calibrate`) and `--save` (`sweep`, `fuzz`) still work but
+  are not shown.
+- Results go to stdout; progress bars, warnings and errors go to stderr (an error is one
+  line). On a terminal output is styled and fitted to its width; piped to a file or another
+  program it is plain text: no colour or other escape codes, no line wrapped.
+- Times are LF's: a number with a unit (`250ms`, `2.4s`, `1 s`).
 
 ## Exit codes
 
 | code | meaning |
 |---|---|
-| 0 | success: identical (verify), same outputs (diff), no property failure (fuzz) |
-| 1 | divergence or leak (verify), different outputs (diff), a failed property (fuzz, shrink) |
+| 0 | success: identical (verify), same outputs (diff), healthy (doctor), properties held (fuzz) |
+| 1 | divergence (verify), other outputs (diff), a damaged trace (doctor), a failed property |
 | 2 | unusable input: a bad trace, scenario, config or option; one line on stderr says what |
 | 3 | internal error: a bug in replaykit (one line on stderr; please report it) |
 | 130 | interrupted (Ctrl-C); a recording in progress is still finished cleanly |

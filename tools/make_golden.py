@@ -44,7 +44,7 @@ def main() -> None:
             driver,
             "--seed",
             "1",
-            "--record",
+            "-o",
             str(out),
         ]
         print(" ".join(cmd[2:]), flush=True)

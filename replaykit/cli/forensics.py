@@ -261,8 +261,12 @@ def add_sweep(sub: Sub) -> None:
         "other times) or only for the same question",
     )
     p.add_argument(
-        "--save", metavar="DIR", help="where the two boundary traces go (default: beside TRACE)"
+        "-o",
+        "--output",
+        metavar="DIR",
+        help="folder for the two boundary traces (default: beside TRACE)",
     )
+    p.add_argument("--save", dest="output", help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_sweep)
 
@@ -283,7 +287,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             tol = float(parse_time(args.tolerance)) if args.tolerance else 1e6
     except ValueError as e:
         raise EditError(str(e)) from None
-    save = args.save or os.path.dirname(os.path.abspath(args.trace))
+    save = args.output or os.path.dirname(os.path.abspath(args.trace))
     con = render.console(stderr=True)
     with con.status(f"bisecting {param} over {lo:g}..{hi:g}") as status:
         res = sweep(

@@ -55,10 +55,14 @@ def add_fuzz(sub: Sub) -> None:
     p.add_argument("--workers", type=int, default=1, help="local worker processes")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster (extra: ray)")
     p.add_argument(
-        "--save",
+        "-o",
+        "--output",
         metavar="DIR",
         default=os.path.join("traces", "fuzz"),
-        help="where shrunk failures go (default traces/fuzz)",
+        help="folder for the shrunk failures (default traces/fuzz)",
+    )
+    p.add_argument(  # the old spelling
+        "--save", dest="output", default=argparse.SUPPRESS, help=argparse.SUPPRESS
     )
     p.add_argument(
         "--time-budget", type=float, metavar="SECONDS", help="stop starting runs after this long"
@@ -177,7 +181,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
             workers=args.workers,
             ray_address=args.ray,
             time_budget=args.time_budget,
-            save=args.save,
+            save=args.output,
             shrink_limit=args.shrink_limit,
             shrink_runs=args.shrink_runs,
             progress=progress,

@@ -2,8 +2,9 @@
 
 Exit codes (also in the README and docs/cli.md):
 
-- 0: success (identical, same outputs)
-- 1: divergence (verify), different outputs (diff), property failed (fuzz)
+- 0: success (identical, same outputs, healthy)
+- 1: divergence (verify), different outputs (diff), a damaged trace (doctor), property
+  failed (fuzz)
 - 2: unusable input: a bad trace, scenario or config, a bad option
 - 3: internal error (a bug in replaykit: please report it)
 - 130: interrupted (Ctrl-C); a recording in progress is still finished cleanly

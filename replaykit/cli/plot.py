@@ -104,10 +104,12 @@ def add_calibrate(sub: Sub) -> None:
         help="unrecorded calls first (default: 1 for an LLM, 0 for the policy)",
     )
     p.add_argument(
-        "--record",
+        "-o",
+        "--output",
         metavar="FILE.mcap",
         help="trace to write (default: traces/runs/calibrate-<scenario>-<time>.mcap)",
     )
+    p.add_argument("--record", dest="output", help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--json", action="store_true", help="machine-readable result")
     p.set_defaults(handler=cmd_calibrate)
 
@@ -165,7 +167,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
     backend, key, tag = _backend(args, scenario)
     warmup = args.warmup if args.warmup is not None else (0 if args.llm == "policy" else 1)
     name = os.path.splitext(os.path.basename(args.scenario))[0]
-    path = args.record or default_trace_path(f"calibrate-{name}")
+    path = args.output or default_trace_path(f"calibrate-{name}")
     con = render.console(stderr=True)
     bar = Progress(
         TextColumn("[bold]{task.description}"),

@@ -91,10 +91,12 @@ def add_run(sub: Sub) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed for the backend (default 0)")
     p.add_argument(
-        "--record",
+        "-o",
+        "--output",
         metavar="FILE.mcap",
         help="trace to write (default: traces/runs/<scenario>-<time>.mcap)",
     )
+    p.add_argument("--record", dest="output", help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--ticks", type=int, default=30, help="oracle example only: ticks to run")
     p.add_argument("--echo-tags", action="store_true", help=argparse.SUPPRESS)
     p.add_argument(
@@ -123,7 +125,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .coach import prepare
 
         program, config, live, backend, horizon, summarize = prepare(args)
-    path = args.record or default_trace_path(os.path.splitext(os.path.basename(args.scenario))[0])
+    path = args.output or default_trace_path(os.path.splitext(os.path.basename(args.scenario))[0])
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     con = render.console(stderr=True)
     started = time.perf_counter()

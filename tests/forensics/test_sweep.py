@@ -40,9 +40,7 @@ def test_cli_json(
     stop_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert (
-        main(
-            ["sweep", stop_trace.path, "--latency-scale", "1..2", "--save", str(tmp_path), "--json"]
-        )
+        main(["sweep", stop_trace.path, "--latency-scale", "1..2", "-o", str(tmp_path), "--json"])
         == 0
     )
     data = json.loads(capsys.readouterr().out)

@@ -167,7 +167,7 @@ def test_fuzz_cli_saves_and_reproduces(tmp_path: Path, capsys: pytest.CaptureFix
             "8",
             "--shrink-runs",
             "30",
-            "--save",
+            "-o",
             str(tmp_path),
             "--json",
         ]

@@ -60,7 +60,7 @@ def test_live_embedded_run_records_and_verifies(tmp_path: Path) -> None:
             "replaykit.cli.main",
             "run",
             "stop_sign",
-            "--record",
+            "-o",
             str(out),
             "--json",
         ],

@@ -13,7 +13,7 @@ def test_run_recover_and_whatif_create_folders(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     trace = tmp_path / "new" / "runs" / "first.mcap"
-    assert main(["run", "oracle", "--ticks", "5", "--record", str(trace)]) == 0
+    assert main(["run", "oracle", "--ticks", "5", "-o", str(trace)]) == 0
     assert trace.exists()
     assert main(["verify", str(trace)]) == 0
     recovered = tmp_path / "other" / "r.mcap"

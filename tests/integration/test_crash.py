@@ -32,7 +32,7 @@ def _start(path: Path, ticks: int) -> subprocess.Popen[str]:
             "--ticks",
             str(ticks),
             "--echo-tags",
-            "--record",
+            "-o",
             str(path),
         ],
         stdout=subprocess.PIPE,
@@ -96,7 +96,7 @@ def test_hash_seed_does_not_change_digest(tmp_path: Path) -> None:
     from .conftest import replay_cli
 
     path = tmp_path / "h.mcap"
-    r = replay_cli("run", "oracle", "--ticks", "15", "--record", str(path), "--json")
+    r = replay_cli("run", "oracle", "--ticks", "15", "-o", str(path), "--json")
     assert r.returncode == 0, r.stderr
     digests = set()
     for seed in ("0", "1", "12345"):

@@ -41,7 +41,7 @@ def _run(tmp_path: Path, url: str, *extra: str) -> Path:
     scenario.write_text(SHORT)
     out = tmp_path / "run.mcap"
     argv = ["run", str(scenario), "--llm", "ollama", "--host", url, "--model", MODEL]
-    code = main([*argv, "--driver", "short", "--record", str(out), "--json", *extra])
+    code = main([*argv, "--driver", "short", "-o", str(out), "--json", *extra])
     assert code == 0
     return out
 

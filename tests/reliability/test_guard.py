@@ -272,9 +272,9 @@ def test_guarded_live_coach_run_through_ollama_is_clean(tmp_path: Path) -> None:
 
 def test_cli_run_guard(tmp_path: Path) -> None:
     oracle = str(tmp_path / "oracle.mcap")
-    assert cli(["run", "oracle", "--guard", "--record", oracle, "--json"]) == 0
+    assert cli(["run", "oracle", "--guard", "-o", oracle, "--json"]) == 0
     coach = str(tmp_path / "coach.mcap")
-    assert cli(["run", "stop_sign", "--llm", "policy", "--guard", "--record", coach, "--json"]) == 0
+    assert cli(["run", "stop_sign", "--llm", "policy", "--guard", "-o", coach, "--json"]) == 0
     assert verify(oracle).identical and verify(coach).identical
 
 

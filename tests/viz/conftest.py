@@ -14,7 +14,7 @@ SCENARIOS = ("stop_sign", "speed_change", "lane_change")
 
 def record_coach(path: Path, scenario: str, *extra: str) -> Path:
     """Record ``scenario`` with ``replay run --llm policy`` (the real CLI wiring)."""
-    code = main(["run", scenario, "--llm", "policy", "--record", str(path), "--json", *extra])
+    code = main(["run", scenario, "--llm", "policy", "-o", str(path), "--json", *extra])
     assert code == 0
     return path
 

@@ -32,7 +32,7 @@ def _calibrate(
 ) -> tuple[Path, dict[str, Any]]:
     path = tmp_path / "cal.mcap"
     capsys.readouterr()
-    assert main(["calibrate", "--record", str(path), "--json", *args]) == 0
+    assert main(["calibrate", "-o", str(path), "--json", *args]) == 0
     return path, json.loads(capsys.readouterr().out)
 
 

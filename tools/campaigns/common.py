@@ -217,7 +217,7 @@ def make_sources(
     out: dict[str, Path] = {}
     for kind in kinds:
         path = directory / f"{kind}.mcap"
-        res = run_inprocess([*argv[kind], "--record", str(path)], timeout=120)
+        res = run_inprocess([*argv[kind], "-o", str(path)], timeout=120)
         if res.code != 0 or res.failure:
             raise RuntimeError(f"recording {kind} failed: {res.label}: {res.stderr.strip()}")
         out[kind] = path

@@ -1,6 +1,6 @@
 """Crash campaign: kill live recordings at random moments, then recover and verify.
 
-Each trial starts ``replay run stop_sign --realtime --record F --echo-tags`` (the hidden
+Each trial starts ``replay run stop_sign --realtime -o F --echo-tags`` (the hidden
 ``--echo-tags`` prints ``tag <time_ns> <microstep>`` per ended tag) with the embedded
 llama.cpp backend or the policy backend and SIGKILLs it at a random moment: after a random
 number of reported tags plus a random fraction of a tag period, so a kill lands anywhere
@@ -124,7 +124,7 @@ def _default_sigint() -> None:
 
 def _start(backend: str, path: Path) -> subprocess.Popen[str]:
     argv = [sys.executable, "-m", "replaykit.cli.main", "run", "stop_sign", "--realtime"]
-    argv += ["--record", str(path), "--echo-tags", *BACKENDS[backend]]
+    argv += ["-o", str(path), "--echo-tags", *BACKENDS[backend]]
     return subprocess.Popen(
         argv,
         stdout=subprocess.PIPE,

@@ -130,7 +130,7 @@ def record_traces(out: Path, *, embedded: bool = True) -> list[Path]:
     paths = []
     for name, args in runs:
         path = out / name
-        run_replay(base, [*args, "--record", str(path), "--json"])
+        run_replay(base, [*args, "-o", str(path), "--json"])
         paths.append(path)
     return paths
 
