@@ -23,9 +23,11 @@ def add_explain(sub: Sub) -> None:
         "explain",
         help="explain every deadline miss: which call, how late, what it cascaded into",
         description="Replay TRACE (no backend) and explain each deadline miss: tag, reaction, "
-        "deadline, lag, where it was caught, the call that caused it and the later tags its "
-        "lag delayed, what the handler emitted, the modes and state, and what the body "
-        "would have emitted on time. A summary first, then the details.",
+        "deadline, lag, where it was caught, the call that contributed most to its lag (each "
+        "call's own contribution, not the first call of a chain) and the later tags that call "
+        "made late, what its server reported (a reply cut at num_predict, a cold start), what "
+        "the handler emitted, the modes and state, and what the body would have emitted on "
+        "time. A summary first, then the details.",
     )
     p.add_argument("trace", metavar="TRACE")
     p.add_argument("--tag", help="only the miss at this logical time, e.g. 2.4s or 2400ms")

@@ -8,8 +8,10 @@ the journal's clock readings and call durations, that explains every miss:
 - *where* it was caught: at reaction start (the handler ran instead of the body) or by the
   body's mid-reaction ``check_deadline()`` (the handler ran, then the body went on);
 - *why*: the call at that tag was slow, or the reaction started late because earlier calls
-  overran their period: LF's lag carries over, so a cascade is traced back to the call
-  that started it;
+  overran their period. LF's lag carries over, so the miss is put down to the call that
+  contributed most to its lag (:mod:`.attribution`), not to the first call of a chain
+  that never ends; what the call's server reported (a reply cut at ``num_predict``, a
+  cold start) is said too;
 - *what happened instead*: the handler's outputs, the mode, the state of every port;
 - *what would have happened*: for a mid-reaction miss the late reply is in the trace, and
   the body's outputs after the handler are what an on-time reply would have produced.
@@ -24,6 +26,7 @@ from typing import Any
 from ..reactor import Mode, Observer, Port, Reaction, Reactor, Tag
 from ..reactor.tag import format_duration as format_time
 from ..trace.reader import Trace
+from .attribution import Run, attribute, server_notes
 from .session import replay
 
 TagKey = tuple[int, int]
@@ -41,7 +44,7 @@ class Call:
     check_lag_ns: int | None
     deadline_ns: int
     reply: Any
-    origin: TagKey | None = None  # the call whose overrun delayed this reaction's start
+    origin: TagKey | None = None  # the call that contributed most to this start's lag
 
     @property
     def slack_ns(self) -> int | None:
@@ -60,6 +63,8 @@ class Call:
             "deadline_ns": self.deadline_ns,
             "slack_ns": self.slack_ns,
             "origin": list(self.origin) if self.origin else None,
+            "server": self.reply.get("server") if isinstance(self.reply, dict) else None,
+            "notes": server_notes(self.reply),
         }
 
 
@@ -226,13 +231,15 @@ def explain(trace: Trace) -> Explanation:
         elif e.kind == "call":
             calls_at.setdefault(key, []).append(e)
     calls: list[Call] = []
-    by_reaction: dict[str, list[tuple[TagKey, int]]] = {}
+    by_reaction: dict[str, list[Run]] = {}
     for (tag, reaction), r in sorted(reads.items()):
         start = r.get("deadline")
         check = r.get("check_deadline")
         made = calls_at.get((tag, reaction), [])
-        end = check if check is not None else (start or 0) + sum(c.duration_ns for c in made)
-        by_reaction.setdefault(reaction, []).append((tag, end))
+        spent = sum(c.duration_ns for c in made)
+        end = check if check is not None else (start or 0) + spent
+        began = start if start is not None else tag[0]
+        by_reaction.setdefault(reaction, []).append(Run(tag, began, end, spent))
         for c in made:
             calls.append(
                 Call(
@@ -246,19 +253,22 @@ def explain(trace: Trace) -> Explanation:
                     reply=c.reply,
                 )
             )
-    # Cascades: an execution started late because the previous one ended after this one's
-    # logical time; its origin is the first overrunning call of the chain.
+    # Each miss is put down to the call that contributed most to its lag; a call's
+    # cascade is the later tags it is that call for.
     origin_of: dict[tuple[TagKey, str], TagKey] = {}
+    check_origin: dict[tuple[TagKey, str], TagKey] = {}
     cascades: dict[TagKey, list[TagKey]] = {}
     for reaction, runs in by_reaction.items():
-        prev_end: int | None = None
-        prev_tag: TagKey | None = None
-        for tag, end in runs:
-            if prev_end is not None and prev_tag is not None and prev_end > tag[0]:
-                root = origin_of.get((prev_tag, reaction), prev_tag)
-                origin_of[(tag, reaction)] = root
-                cascades.setdefault(root, []).append(tag)
-            prev_end, prev_tag = end, tag
+        blame = attribute(runs)
+        for j, run in enumerate(runs):
+            for at_check, table in ((False, origin_of), (True, check_origin)):
+                found = blame.culprit(j, at_check=at_check)
+                if found is not None and found[0] != j:
+                    table[(run.tag, reaction)] = runs[found[0]].tag
+            if run.calls_ns > 0:
+                later = [runs[k].tag for k in blame.cascade(j)]
+                if later:
+                    cascades[run.tag] = later
     call_index = {(c.tag, c.reaction): c for c in calls}
     for c in calls:
         c.origin = origin_of.get((c.tag, c.reaction))
@@ -266,24 +276,27 @@ def explain(trace: Trace) -> Explanation:
     for d in trace.deadlines:
         tag = (d.time, d.microstep)
         call = call_index.get((tag, d.reaction))
-        origin_tag = origin_of.get((tag, d.reaction))
+        mattered = check_origin if d.where == "check" else origin_of
+        origin_tag = mattered.get((tag, d.reaction))
         origin = call_index.get((origin_tag, d.reaction)) if origin_tag else None
         outputs = [s for s in watcher.segment.get(tag, []) if s[0] == d.reaction]
         handler = [(p, v) for _, kind, p, v in outputs if kind == "handler"]
         body = [(p, v) for _, kind, p, v in outputs if kind == "body"]
-        late_start = origin is not None
         if d.where == "check" and call is not None:
             cause = f"call {call.name} took {format_time(call.latency_ns)}"
-            if late_start and origin is not None:
+            if origin is not None:  # an earlier call's lag mattered more than its own
                 cause += (
-                    f" after starting {format_time(call.start_lag_ns or 0)} late "
-                    f"(cascade from the call at {Tag(*origin.tag)})"
+                    f" after starting {format_time(call.start_lag_ns or 0)} late, mostly "
+                    f"because of the call at {Tag(*origin.tag)} "
+                    f"({format_time(origin.latency_ns)})"
                 )
+            cause += "".join(f"; {note}" for note in server_notes(call.reply))
         elif origin is not None:
             cause = (
-                f"started {format_time(d.lag_ns)} late: cascade from the call at "
+                f"started {format_time(d.lag_ns)} late, mostly because of the call at "
                 f"{Tag(*origin.tag)} ({format_time(origin.latency_ns)})"
             )
+            cause += "".join(f"; {note}" for note in server_notes(origin.reply))
         else:
             cause = f"started {format_time(d.lag_ns)} late"
         misses.append(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from replaykit.reactor import Tag
 from replaykit.replay.explain import explain
 from replaykit.replay.session import RunResult
 from replaykit.trace.reader import read_trace
@@ -36,41 +37,54 @@ def test_misses_and_lags_match_raw_clock_readings(stop_trace: RunResult) -> None
         assert miss.deadline_ns == 250_000_000
 
 
-def test_every_cascade_names_its_originating_call(stop_trace: RunResult) -> None:
+def test_every_miss_names_the_call_that_mattered(stop_trace: RunResult) -> None:
     raw = _raw(stop_trace.path)
-    # Independent recomputation: an LLM execution ends at its mid-reaction clock reading (or,
-    # if the handler ran instead of the body, at its start reading); the next execution
-    # started late because of it if that end is after its tag; follow the chain back.
-    start = {
-        c["time"]: c["value"]
-        for c in raw["/journal/clock"]
-        if c["reaction"] == LLM and c["reason"] == "deadline"
+    # Independent recomputation: an LLM execution starts at its start clock reading and ends
+    # at its mid-reaction reading (or, if the handler ran instead of the body, at its start).
+    # For each call, replay the whole schedule with that call taking no time (every other
+    # delay as recorded): how much earlier does each later execution start?
+    reads = {
+        (c["time"], c["reason"]): c["value"] for c in raw["/journal/clock"] if c["reaction"] == LLM
     }
-    check = {
-        c["time"]: c["value"]
-        for c in raw["/journal/clock"]
-        if c["reaction"] == LLM and c["reason"] == "check_deadline"
-    }
-    origin: dict[int, int] = {}
-    prev: tuple[int, int] | None = None
-    for t in sorted(start):
-        end = check.get(t, start[t])
-        if prev is not None and prev[1] > t:
-            origin[t] = origin.get(prev[0], prev[0])
-        prev = (t, end)
+    latency = {c["time"]: c["duration_ns"] for c in raw["/journal/call"] if c["name"] == "llm"}
+    tags = sorted(t for t, reason in reads if reason == "deadline")
+    start = {t: reads[(t, "deadline")] for t in tags}
+    end = {t: reads.get((t, "check_deadline"), start[t]) for t in tags}
+    other = {t: max(0, start[t] - max(t, end[tags[k - 1]] if k else t)) for k, t in enumerate(tags)}
+
+    def starts_without(call: int) -> dict[int, int]:
+        out, prev_end = {}, None
+        for t in tags:
+            s = max(t, prev_end if prev_end is not None else t) + other[t]
+            out[t] = s
+            prev_end = s + (end[t] - start[t]) - (latency[t] if t == call else 0)
+        return out
+
+    gains = {c: starts_without(c) for c in latency}
+
+    def mattered(t: int) -> int | None:
+        shares = {c: start[t] - gains[c][t] for c in latency if c < t}
+        best = max(shares.items(), key=lambda kv: (kv[1], kv[0]), default=(None, 0))
+        return best[0] if best[1] > 0 else None
+
     ex = explain(read_trace(stop_trace.path))
     start_misses = [m for m in ex.misses if m.where == "start"]
     assert start_misses, "the 8B latency model at a 250 ms deadline must cascade"
     for m in start_misses:
         assert m.origin is not None, m.tag
-        assert m.origin.tag[0] == origin[m.tag[0]]
+        assert m.origin.tag[0] == mattered(m.tag[0])
         assert m.tag in m.cascade
-        from replaykit.reactor import Tag
-
-        assert f"cascade from the call at {Tag(*m.origin.tag)}" in m.cause
+        assert f"mostly because of the call at {Tag(*m.origin.tag)}" in m.cause
+    cascade: dict[int, int] = {}
+    for t in tags:
+        c = mattered(t)
+        if c is not None:
+            cascade[c] = cascade.get(c, 0) + 1
     s = ex.summary()
-    longest = max(len([t for t, o in origin.items() if o == k]) for k in set(origin.values()))
-    assert s["longest_cascade"] == longest
+    assert s["longest_cascade"] == max(cascade.values())
+    assert s["longest_cascade_origin"][0] in {
+        c for c, n in cascade.items() if n == max(cascade.values())
+    }
 
 
 def test_slack_and_percentiles(stop_trace: RunResult) -> None:

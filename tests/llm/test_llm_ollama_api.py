@@ -26,6 +26,7 @@ from replaykit.llm import (
     PolicyBackend,
 )
 from replaykit.llm.ollama_server import SERVER_VERSION, keep_alive_seconds
+from replaykit.replay.attribution import COLD_START_NS, server_notes
 
 MODEL = "smollm2:135m"
 
@@ -212,3 +213,8 @@ def test_a_cold_start_shows_in_load_duration(make_request: Callable[..., ChatReq
     assert first.server.load_duration is not None and second.server.load_duration is not None
     # loading a model file takes tens of milliseconds at least; finding it loaded does not
     assert first.server.load_duration > 20_000_000 > second.server.load_duration
+    # and what explain says of such a call, when loading took that long
+    if first.server.load_duration >= COLD_START_NS:
+        (note,) = [n for n in server_notes(first.to_json()) if n.startswith("cold start")]
+        assert note.endswith(" loading the model")
+    assert not [n for n in server_notes(second.to_json()) if n.startswith("cold start")]

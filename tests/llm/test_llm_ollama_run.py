@@ -15,6 +15,7 @@ from replaykit.cli.main import main
 from replaykit.llm import EmbeddedBackend, Fault, LatencyModel, OllamaServer, PolicyBackend
 from replaykit.llm.ollama_server import SERVER_VERSION
 from replaykit.llm.protocol import STAT_FIELDS, Reply
+from replaykit.replay.explain import explain
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
 
@@ -76,6 +77,25 @@ def test_an_ollama_run_records_every_timing_field_and_the_server(
         assert reply.server.total_duration < call.duration_ns
     assert len(server.requests) == len(calls) + 1
     assert verify(str(path)).identical
+    _explain_says_the_replies_were_cut(tmp_path, path, len(calls))
+
+
+def _explain_says_the_replies_were_cut(tmp_path: Path, path: Path, calls: int) -> None:
+    """``replay explain`` shows the server's report: at a 1 ms deadline (a what-if of the
+    same run, every answer from the trace) each call is a miss whose cause says the reply
+    was cut at num_predict."""
+    tight = tmp_path / "tight.mcap"
+    assert main(["whatif", str(path), "--set", "deadline=1ms", "-o", str(tight), "--json"]) == 0
+    ex = explain(read_trace(str(tight)))
+    checked = [m for m in ex.misses if m.where == "check"]
+    assert checked and len(checked) <= calls
+    for m in checked:
+        assert m.cause.startswith("call llm took ")
+        assert m.cause.endswith("; reply cut at num_predict: 6 tokens")
+    for c in ex.calls:
+        data = c.to_json()
+        assert set(data["server"]) == {"done_reason", *STAT_FIELDS}
+        assert data["notes"] == ["reply cut at num_predict: 6 tokens"]
 
 
 def test_a_failed_warm_up_is_recorded_and_the_run_goes_on(
