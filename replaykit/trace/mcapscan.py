@@ -17,6 +17,7 @@ is a replaykit trace at all.
 from __future__ import annotations
 
 import os
+import stat
 import struct
 from collections import Counter
 from collections.abc import Callable
@@ -167,8 +168,10 @@ class Scan:
 
 def read_profile(path: str) -> str | None:
     """The profile in an MCAP file's header, or None if the file does not begin like MCAP
-    (or cannot be read). Reads a few hundred bytes at most."""
+    (or is no regular file, or cannot be read). Reads a few hundred bytes at most."""
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            return None  # opening a FIFO or a device could block or never end
         with open(path, "rb") as f:
             head = f.read(len(MAGIC) + 1 + 8 + 4)
             if len(head) < len(MAGIC) + 13 or not head.startswith(MAGIC):

@@ -1,7 +1,7 @@
 """Corruption campaign: damaged and crafted traces against every command that reads one.
 
-For each mutated file (see :mod:`.mutations`) it runs ``replay verify``, ``info``, ``diff``
-(against the original), ``explain`` and ``recover -o`` in-process through
+For each mutated file (see :mod:`.mutations`) it runs ``replay verify``, ``info``,
+``doctor``, ``diff`` (against the original), ``explain`` and ``recover -o`` in-process through
 ``replaykit.cli.main.main`` with output captured, each under a watchdog (a hang fails) and
 tracemalloc (a peak over the limit fails), then ``verify`` on whatever ``recover`` wrote. A
 sample also runs as real subprocesses, to prove that no traceback reaches a terminal.
@@ -46,7 +46,7 @@ from tools.campaigns.common import (
 )
 from tools.campaigns.mutations import Mutant, Source, mutate, plan
 
-COMMANDS = ("verify", "info", "diff", "explain", "recover", "verify(recovered)")
+COMMANDS = ("verify", "info", "doctor", "diff", "explain", "recover", "verify(recovered)")
 #: How often each source is the one mutated (the oracle trace is the quickest to replay).
 SOURCE_WEIGHTS = {
     "oracle": 6,
@@ -195,6 +195,7 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
     argvs = {
         "verify": ["verify", dst],
         "info": ["info", dst],
+        "doctor": ["doctor", dst],
         "diff": ["diff", dst, src.path],
         "explain": ["explain", dst],
         "recover": ["recover", dst, "-o", out],
