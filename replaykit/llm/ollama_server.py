@@ -266,7 +266,7 @@ class _Handler(BaseHTTPRequestHandler):
         arrived = time.perf_counter_ns()
         try:
             keep = keep_alive_seconds(body.get("keep_alive"))
-            if not body.get("messages"):
+            if body.get("messages") in (None, []):  # Ollama's load request
                 model = body.get("model")
                 if not isinstance(model, str) or not model:
                     raise ValueError("model is required")

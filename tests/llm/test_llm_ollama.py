@@ -125,11 +125,13 @@ def test_bad_request_bodies_get_400() -> None:
         not_json = httpx.post(url + "/api/chat", content=b"{nope")
         no_user = httpx.post(url + "/api/chat", json=system_only)
         no_model = httpx.post(url + "/api/chat", json={"messages": []})
+        not_a_list = httpx.post(url + "/api/chat", json={"model": MODEL, "messages": {}})
         bad_keep = httpx.post(url + "/api/chat", json={"model": MODEL, "keep_alive": "soon"})
         unknown = httpx.post(url + "/api/generate", json={})
     assert not_json.status_code == 400 and "error" in not_json.json()
     assert no_user.json() == {"error": "a user message is required"}
     assert no_model.status_code == 400 and no_model.json() == {"error": "model is required"}
+    assert not_a_list.json() == {"error": "messages must be a list of objects"}
     assert bad_keep.json() == {"error": 'time: invalid duration "soon"'}
     assert unknown.status_code == 404
 
