@@ -286,14 +286,14 @@ def explain(trace: Trace) -> Explanation:
             cause = f"call {call.name} took {format_time(call.latency_ns)}"
             if origin is not None:  # an earlier call's lag mattered more than its own
                 cause += (
-                    f" after starting {format_time(call.start_lag_ns or 0)} late, mostly "
-                    f"because of the call at {Tag(*origin.tag)} "
-                    f"({format_time(origin.latency_ns)})"
+                    f" after starting {format_time(call.start_lag_ns or 0)} late (cascade "
+                    f"mostly from the call at {Tag(*origin.tag)}, "
+                    f"{format_time(origin.latency_ns)})"
                 )
             cause += "".join(f"; {note}" for note in server_notes(call.reply))
         elif origin is not None:
             cause = (
-                f"started {format_time(d.lag_ns)} late, mostly because of the call at "
+                f"started {format_time(d.lag_ns)} late: cascade mostly from the call at "
                 f"{Tag(*origin.tag)} ({format_time(origin.latency_ns)})"
             )
             cause += "".join(f"; {note}" for note in server_notes(origin.reply))

@@ -74,7 +74,7 @@ def test_every_miss_names_the_call_that_mattered(stop_trace: RunResult) -> None:
         assert m.origin is not None, m.tag
         assert m.origin.tag[0] == mattered(m.tag[0])
         assert m.tag in m.cascade
-        assert f"mostly because of the call at {Tag(*m.origin.tag)}" in m.cause
+        assert f"cascade mostly from the call at {Tag(*m.origin.tag)}" in m.cause
     cascade: dict[int, int] = {}
     for t in tags:
         c = mattered(t)

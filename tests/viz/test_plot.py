@@ -90,7 +90,12 @@ def test_misses_carry_their_cause(coach_trace: Callable[[str], Path]) -> None:
     assert all(m.label for m in series.misses)
     cascaded = [m for m in series.misses if m.origin is not None]
     assert cascaded and all("cascade" in m.label for m in cascaded)
-    assert series.cascades and series.cascades[0].length >= len(cascaded) - 1
+    # each cascade is one call's: the misses it contributed most to, the longest first
+    assert series.cascades and {m.origin[0] / 1e9 for m in cascaded if m.origin} <= {
+        c.origin_t for c in series.cascades
+    }
+    lengths = [c.length for c in series.cascades]
+    assert lengths == sorted(lengths, reverse=True)
 
 
 def test_series_geometry(coach_trace: Callable[[str], Path]) -> None:
