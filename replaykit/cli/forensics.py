@@ -23,9 +23,11 @@ def add_explain(sub: Sub) -> None:
         "explain",
         help="explain every deadline miss: which call, how late, what it cascaded into",
         description="Replay TRACE (no backend) and explain each deadline miss: tag, reaction, "
-        "deadline, lag, where it was caught, the call that caused it and the later tags its "
-        "lag delayed, what the handler emitted, the modes and state, and what the body "
-        "would have emitted on time. A summary first, then the details.",
+        "deadline, lag, where it was caught, the call that contributed most to its lag (each "
+        "call's own contribution, not the first call of a chain) and the later tags that call "
+        "made late, what its server reported (a reply cut at num_predict, a cold start), what "
+        "the handler emitted, the modes and state, and what the body would have emitted on "
+        "time. A summary first, then the details.",
     )
     p.add_argument("trace", metavar="TRACE")
     p.add_argument("--tag", help="only the miss at this logical time, e.g. 2.4s or 2400ms")
@@ -261,8 +263,12 @@ def add_sweep(sub: Sub) -> None:
         "other times) or only for the same question",
     )
     p.add_argument(
-        "--save", metavar="DIR", help="where the two boundary traces go (default: beside TRACE)"
+        "-o",
+        "--output",
+        metavar="DIR",
+        help="folder for the two boundary traces (default: beside TRACE)",
     )
+    p.add_argument("--save", dest="output", help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_sweep)
 
@@ -283,7 +289,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             tol = float(parse_time(args.tolerance)) if args.tolerance else 1e6
     except ValueError as e:
         raise EditError(str(e)) from None
-    save = args.save or os.path.dirname(os.path.abspath(args.trace))
+    save = args.output or os.path.dirname(os.path.abspath(args.trace))
     con = render.console(stderr=True)
     with con.status(f"bisecting {param} over {lo:g}..{hi:g}") as status:
         res = sweep(

@@ -41,7 +41,7 @@ def add_import(sub: Any) -> None:
     )
     p.add_argument("--deadline", help="the run's deadline, e.g. 250ms (overrides --model's)")
     p.add_argument(
-        "-o", "--output", metavar="OUT", help="trace to write (default: RUN's name with .mcap)"
+        "-o", "--output", metavar="OUT", help="trace to write (default: beside RUN, as .mcap)"
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_import)
@@ -57,7 +57,7 @@ def cmd_import(args: argparse.Namespace) -> int:
             deadline = parse_time(args.deadline)
         except ValueError as e:
             raise OptionError(f"--deadline: {e}") from None
-    out = args.output or os.path.splitext(os.path.basename(args.run))[0] + ".mcap"
+    out = args.output or os.path.splitext(args.run)[0] + ".mcap"
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     c, _ = import_log(
         args.run, args.scenario, args.driver, out, model=args.model, deadline_ns=deadline

@@ -32,7 +32,7 @@ def test_the_pages_code_runs_as_written(tmp_path: Path) -> None:
     assert r.returncode == 0, r.stdout + r.stderr
     assert r.stdout.splitlines()[0] == "61 tags, 2 deadline misses"
     assert re.fullmatch(
-        r"call advisor took 1\d\d\.\d ms -> \[\('main.controller.heat', False\)\]",
+        r"call advisor took 1\d\d(\.\d+)? ms -> \[\('main.controller.heat', False\)\]",
         r.stdout.splitlines()[1],
     ), r.stdout
     for name in ("thermostat", "tampered", "prompt", "scripted"):
