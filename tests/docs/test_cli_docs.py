@@ -61,7 +61,7 @@ def test_exit_codes_documented_everywhere() -> None:
 
 
 #: Options that name a file a command reads (the only path options not spelled -o).
-INPUT_FILES = {("fuzz", "--reproduce")}
+INPUT_FILES = {("fuzz", "--reproduce"), ("import", "--driver")}
 
 
 def _options(sub: argparse.ArgumentParser) -> list[argparse.Action]:
@@ -102,6 +102,8 @@ def test_one_spelling_for_what_a_command_writes() -> None:
             "whatif",
             "plot",
             "shrink",
+            "tamper",
+            "import",
         }
     )
     assert folders == _writers(doc, "folder") == {"sweep", "fuzz"}
