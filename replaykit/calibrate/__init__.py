@@ -15,7 +15,7 @@ run (``replay verify`` re-executes it, ``replay info`` shows it):
   mean, sd, deciles and the suggested deadline: the worst case, rounded up to the
   millisecond as the paper's 186 / 250 / 613 ms are.
 
-The program is allow-listed as :data:`PROGRAM_ID` when this module is imported.
+The program is declared as :data:`PROGRAM_ID` in the ``replaykit.programs`` entry points.
 """
 
 from __future__ import annotations
@@ -32,8 +32,9 @@ from ..coach.prompt import build_request
 from ..coach.scenario import Scenario, load_scenario, parse_scenario
 from ..errors import ReplayKitError, ValidationError
 from ..journal.entries import CallEntry
+from ..llm import warm
 from ..llm.protocol import Backend, Reply
-from ..programs import Built, ProgramSpec, register
+from ..programs import Built, ProgramSpec
 from ..reactor import Reactor
 from ..trace.reader import Trace
 
@@ -201,19 +202,18 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     return Built(main, timeout=None)
 
 
-SPEC = register(
-    ProgramSpec(
-        PROGRAM_ID,
-        build,
-        (
-            "replaykit.calibrate",
-            "replaykit.coach.prompt",
-            "replaykit.coach.parsing",
-            "replaykit.coach.scenario",
-            "replaykit.coach.envelope",
-            "replaykit.llm.protocol",
-        ),
-    )
+#: Declared in the ``replaykit.programs`` entry-point group (pyproject.toml).
+SPEC = ProgramSpec(
+    PROGRAM_ID,
+    build,
+    (
+        "replaykit.calibrate",
+        "replaykit.coach.prompt",
+        "replaykit.coach.parsing",
+        "replaykit.coach.scenario",
+        "replaykit.coach.envelope",
+        "replaykit.llm.protocol",
+    ),
 )
 
 
@@ -344,8 +344,10 @@ def calibrate(
 
     ``model`` is a key of the scenario's deadline table (default: its ``default_model``)
     and ``model_tag`` the model name each request carries (default: that key's tag).
-    ``warmup`` calls are made first and not recorded (a cold first call is loading, not
-    inference latency); a failing warm-up call raises :class:`CalibrationError`.
+    The backend is warmed first (:func:`replaykit.llm.warm`: the model loaded, the
+    server's version and model digest learnt for the manifest); then ``warmup`` calls are
+    made and not recorded (a cold first call is loading, not inference latency); a failing
+    warm-up call raises :class:`CalibrationError`.
     ``progress(n)`` is told after each recorded call.
     """
     from ..reactor import Observer, Tag
@@ -357,6 +359,7 @@ def calibrate(
     key = model if model is not None else scenario.default_model
     tag = model_tag or (scenario.model(key).tag if key in scenario.models else key)
     grid = states(scenario, runs)
+    warm(backend, tag)
     for _ in range(warmup):
         rd, v, head, steer = grid[0]
         reply = backend.complete(build_request(scenario, tag, rd, v, head, steer))
