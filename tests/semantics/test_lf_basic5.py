@@ -3,7 +3,7 @@ imports, threads): TestForPreviousOutput, ToReactionNested, TriggerDownstreamOnl
 TriggerDownstreamOnlyIfPresent2, TriggerIssue, TriggerIssue2, UnconnectedInput,
 UnconnectedOutput, Wcet, ArrayAsType, ArraySet, StructAsType, StructPrint, Import,
 ImportRenamed, SimpleImport, ImportComposition, ImportInstanceInMode, target/AfterNoTypes,
-concurrent/AsyncCallback, concurrent/AsyncCallbackNoTimer.
+concurrent/AsyncCallback, concurrent/AsyncCallbackNoTimer, Hello, Pipeline.
 
 The import programs are re-expressed with the imported reactors as classes: what they test
 of LF's import mechanism belongs to a front-end, what they run is here.
@@ -625,3 +625,101 @@ def test_async_callback(run, with_timer):
         assert len(log) >= 2
     else:
         assert len(log) == 2
+
+
+class Reschedule(Reactor):
+    """Hello.lf's Reschedule(period, message): a timer schedules an action 200 ms later."""
+
+    def __init__(self, name: str, parent: Reactor, log: Log, period: int, message: str) -> None:
+        super().__init__(name, parent)
+        self.log, self.message = log, message
+        self.count, self.previous_time = 0, 0
+        t = self.timer("t", SEC, period)
+        self.a = self.logical_action("a")
+        self.reaction(self.tick, triggers=[t], effects=[self.a])
+        self.reaction(self.act, triggers=[self.a])
+
+    def tick(self) -> None:
+        self.a.schedule(200 * MSEC)
+        self.previous_time = self.logical_time()
+
+    def act(self) -> None:
+        self.count += 1
+        self.log.append((self.message, self.logical_time()))
+        check(self.a.value is None, "Expected a.value to be None")
+        check(self.logical_time() - self.previous_time == 200 * MSEC, "Expected 200 ms")
+
+
+def test_hello(run):
+    log: Log = []
+
+    class Inside(Reactor):
+        def __init__(self, name: str, parent: Reactor, message: str, period: int = SEC) -> None:
+            super().__init__(name, parent)
+            self.third_instance = Reschedule("third_instance", self, log, period, message)
+
+    class Main(Reactor):
+        def __init__(self) -> None:
+            super().__init__("main")
+            self.first = Reschedule("first_instance", self, log, 4 * SEC, "first")
+            self.second = Reschedule("second_instance", self, log, 2 * SEC, "second")
+            self.composite = Inside("composite_instance", self, "composite")
+
+    run(Main(), timeout=10 * SEC)
+    ms200 = 200 * MSEC
+    assert sorted(log, key=lambda x: (x[1], x[0])) == sorted(
+        [("first", t * SEC + ms200) for t in (1, 5, 9)]
+        + [("second", t * SEC + ms200) for t in (1, 3, 5, 7, 9)]
+        + [("composite", t * SEC + ms200) for t in range(1, 10)],
+        key=lambda x: (x[1], x[0]),
+    )
+
+
+def test_pipeline(run):
+    """Pipeline: four stages, three of them 200 ms apart; each adds 10000."""
+    log: Log = []
+
+    class TakeTime(Reactor):
+        def __init__(self, name: str, parent: Reactor) -> None:
+            super().__init__(name, parent)
+            self.inp, self.out = self.input("inp"), self.output("out")
+            self.reaction(self.work, triggers=[self.inp], effects=[self.out])
+
+        def work(self) -> None:
+            offset = 0
+            for _ in range(10000):
+                offset += 1
+            self.out.set(self.inp.value + offset)
+
+    class Print(Reactor):
+        def __init__(self, name: str, parent: Reactor) -> None:
+            super().__init__(name, parent)
+            self.count, self.received = 0, 0
+            self.inp = self.input("inp")
+            self.reaction(self.show, triggers=[self.inp])
+            self.reaction(lambda: check(self.received > 0, "no data"), triggers=[self.shutdown])
+
+        def show(self) -> None:
+            self.received += 1
+            log.append((self.logical_time(), self.inp.value))
+            check(self.inp.value == self.count + 40000, f"Expected {self.count + 40000}.")
+            self.count += 1
+
+    class Main(Reactor):
+        def __init__(self) -> None:
+            super().__init__("main")
+            self.count = 0
+            t = self.timer("t", 0, 200 * MSEC)
+            self.c = [TakeTime(f"c{i}", self) for i in range(1, 5)]
+            self.p = Print("p", self)
+            for a, b in zip(self.c, self.c[1:]):
+                self.connect(a.out, b.inp, after=200 * MSEC)
+            self.connect(self.c[3].out, self.p.inp)
+            self.reaction(self.feed, triggers=[t], effects=[self.c[0].inp])
+
+        def feed(self) -> None:
+            self.c[0].inp.set(self.count)
+            self.count += 1
+
+    run(Main(), timeout=2 * SEC)
+    assert log == [((600 + 200 * n) * MSEC, 40000 + n) for n in range(8)]

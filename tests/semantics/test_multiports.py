@@ -344,7 +344,7 @@ def test_bank_to_bank(run):
 
 @pytest.mark.parametrize("after", [None, ms(200)])
 def test_bank_to_bank_multiport(run, after):
-    """BankToBankMultiport (and ...After): 4 members x 4 channels, bank-major."""
+    """BankToBankMultiport and BankToBankMultiportAfter: 4 members x 4 channels, bank-major."""
     log: Log = []
 
     class Main(Reactor):
@@ -375,12 +375,14 @@ class Broadcast(Reactor):
 
 
 def test_broadcast(run):
+    """Broadcast: ``(a.out)+ -> b.inp``."""
     log: Log = []
     run(Broadcast(log, [42], 4, None), timeout=2 * SEC)
     assert log == [(0, i, 42) for i in range(4)]
 
 
 def test_broadcast_after(run):
+    """BroadcastAfter."""
     log: Log = []
     run(Broadcast(log, [42], 4, 1 * SEC), timeout=2 * SEC)
     assert log == [(1 * SEC, i, 42) for i in range(4)]
@@ -543,7 +545,8 @@ def test_multiport_to_reaction(run):
 
 @pytest.mark.parametrize("after", [None, 1 * SEC])
 def test_multiport_to_multiport2(run, after):
-    """MultiportToMultiport2 (and ...After): ``a1.out, a2.out -> b.inp``, widths 3 + 2 = 5."""
+    """MultiportToMultiport2 and MultiportToMultiport2After: ``a1.out, a2.out -> b.inp``,
+    widths 3 + 2 = 5."""
     log: Log = []
 
     class Main(Reactor):
@@ -632,7 +635,8 @@ def test_multiport_to_port(run):
 
 @pytest.mark.parametrize("after", [None, 1 * SEC])
 def test_multiport_to_bank(run, after):
-    """MultiportToBank (and ...After, where LF infers the width of the bank of delays)."""
+    """MultiportToBank and MultiportToBankAfter (where LF infers the width of the bank of
+    delays)."""
     log: Log = []
 
     class Main(Reactor):
@@ -647,6 +651,7 @@ def test_multiport_to_bank(run, after):
 
 
 def test_multiport_to_bank_hierarchy(run):
+    """MultiportToBankHierarchy."""
     log: Log = []
 
     class Container(Reactor):
@@ -669,7 +674,7 @@ def test_multiport_to_bank_hierarchy(run):
 
 @pytest.mark.parametrize("program", ["MultiportFromBank", "Hierarchy", "HierarchyAfter"])
 def test_multiport_from_bank(run, program):
-    """MultiportFromBank, MultiportFromBankHierarchy and ...HierarchyAfter."""
+    """MultiportFromBank, MultiportFromBankHierarchy and MultiportFromBankHierarchyAfter."""
     log: Log = []
     after = 1 * SEC if program == "HierarchyAfter" else None
 
@@ -982,6 +987,7 @@ class Scale(Reactor):
 
 
 def test_multiport_mutable_input(run):
+    """MultiportMutableInput."""
     log: Log = []
 
     class Main(Reactor):
@@ -998,6 +1004,7 @@ def test_multiport_mutable_input(run):
 
 
 def test_multiport_mutable_input_array(run):
+    """MultiportMutableInputArray."""
     log: Log = []
     sent = [[0, 1, 2], [3, 4, 5]]
 
