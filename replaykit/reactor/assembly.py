@@ -27,6 +27,7 @@ import itertools
 from collections import defaultdict
 from dataclasses import dataclass, field
 from operator import attrgetter
+from types import MethodType
 from typing import TYPE_CHECKING, Any
 
 from ..errors import CycleError, ValidationError
@@ -36,7 +37,7 @@ from .mode import Mode
 from .port import Input, Output, Port
 from .reaction import Reaction
 from .reactor import Reactor, check_names, checked_classes
-from .reads import check_reads
+from .reads import READ, check_reads
 from .tag import FOREVER
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
@@ -94,7 +95,6 @@ def _collect(reactor: Reactor, asm: Assembly) -> None:
         check_names(reactor)
     if reactor._modes:
         _forward_exclusive_feeders(reactor)
-    reactor._place = len(asm.reactors)
     asm.reactors.append(reactor)
     # The built-in triggers a run cannot do without (see Reactor._builtin): mode entries
     # fire those of reactors with or in modes, and the top level's startup makes the start tag.
@@ -248,7 +248,14 @@ def _check_reactions(asm: Assembly) -> None:
                 raise ValidationError(f"reaction {reaction.fqn}: {e!r} is not a valid effect")
         if reaction.handler is not None and not callable(reaction.handler):
             raise ValidationError(f"reaction {reaction.fqn}: deadline handler is not callable")
-        check_reads(reaction)
+        body = reaction.body
+        # check_reads' first step, inlined: most bodies are methods already read.
+        if (
+            type(body) is not MethodType
+            or reaction.handler is not None
+            or (body.__func__, type(body.__self__)) not in READ
+        ):
+            check_reads(reaction)
 
 
 def _readable(owner: Reactor, t: object, trigger: bool) -> bool:
@@ -332,7 +339,9 @@ def _order(asm: Assembly) -> None:
         raise CycleError(_find_cycle(labelled, {r for r, d in indeg.items() if d > 0}))
     # Downstream first, so that every successor's inferred deadline is final when read.
     # Without deadlines every reaction keeps FOREVER, its value since it was made, and the
-    # order is that of the levels alone.
+    # order is that of the levels alone. The sort is stable and asm.reactions is in
+    # declaration order (reactors depth first, each one's reactions by position), so what
+    # ties runs in declaration order.
     if asm.deadlines:
         for r in reversed(topo):
             d = r.deadline if r.deadline is not None else FOREVER
@@ -341,16 +350,10 @@ def _order(asm: Assembly) -> None:
                     d = b.inferred_deadline
             r.inferred_deadline = d
         ordered = sorted(
-            asm.reactions,
-            key=lambda r: (
-                min(r.inferred_deadline, DEADLINE_CAP),
-                r.level,
-                r.reactor._place,
-                r.position,
-            ),
+            asm.reactions, key=lambda r: (min(r.inferred_deadline, DEADLINE_CAP), r.level)
         )
     else:
-        ordered = sorted(asm.reactions, key=lambda r: (r.level, r.reactor._place, r.position))
+        ordered = sorted(asm.reactions, key=_by_level)
     for i, r in enumerate(ordered):
         r._index = i
     asm.reactions = ordered
@@ -372,6 +375,7 @@ def _order(asm: Assembly) -> None:
 
 
 _by_index = attrgetter("_index")
+_by_level = attrgetter("level")
 
 
 def _forward_exclusive_feeders(reactor: Reactor) -> None:

@@ -72,9 +72,6 @@ class Reactor:
             self._fqn = f"{parent._fqn}.{name}[{index}]" if member else f"{parent._fqn}.{name}"
             self._bank_index = index if member else 0
         self._env: Environment | None = None
-        # Its place in the program's declaration order (assembly's depth-first walk). Set
-        # here, not first at assembly: a late attribute costs every instance its fast layout.
-        self._place = 0
         self._declaring_mode: Mode | None = None
         self._enclosing_mode: Mode | None = parent._declaring_mode if parent else None
         self._names: dict[str, object] = {}

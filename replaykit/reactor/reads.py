@@ -9,7 +9,7 @@ child reactors, a port followed by ``.value`` or ``.is_present``, or a multiport
 way but ``.width``, is a read. A read of a port that is none of the reaction's triggers,
 sources or effects is a :class:`ValidationError` naming reaction and port.
 
-A body is read once per kind of reactor (see ``_READ``), as LF checks a reactor class once.
+A body is read once per kind of reactor (see ``READ``), as LF checks a reactor class once.
 What this does not see: ports reached through containers, locals, default arguments or
 helper methods the body calls, and a later reaction with an already read body that declares
 less than the first did. Those reads are not refused; they are still not declared.
@@ -38,7 +38,7 @@ _CANDIDATES: dict[CodeType, tuple[Candidate, ...]] = {}
 #: reactor class, a body is read for the first reaction that has it; later reactions with
 #: the same body in the same kind of reactor are assumed to declare alike, so that a
 #: program built a thousand times is read once.
-_READ: set[tuple[Any, ...]] = set()
+READ: set[tuple[Any, ...]] = set()
 _ROOTS = frozenset({"LOAD_FAST", "LOAD_DEREF", "LOAD_CLOSURE"})
 _ATTRS = frozenset({"LOAD_ATTR", "LOAD_METHOD"})
 _READS = frozenset({"value", "is_present"})
@@ -61,7 +61,7 @@ def _check(reaction: Reaction, body: Any) -> None:
         key = (body.__code__, *[type(_contents(c)) for c in cells])
     else:
         return  # a partial, a callable object: nothing to read
-    if key in _READ:
+    if key in READ:
         return
     for root, path, port_read in _learn(body, this, cells):
         obj = _resolve(this if root is None else _contents(cells[root]), path)
@@ -70,7 +70,7 @@ def _check(reaction: Reaction, body: Any) -> None:
                 _refuse(reaction, obj)
         elif isinstance(obj, Multiport) and not any(_declares(reaction, p) for p in obj):
             _refuse(reaction, obj)
-    _READ.add(key)
+    READ.add(key)
 
 
 def _refuse(reaction: Reaction, port: Port | Multiport[Any]) -> None:

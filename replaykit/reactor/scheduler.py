@@ -87,6 +87,8 @@ class Environment:
         self._touched: list[Trigger] = []
         self._current: Reaction | None = None
         self._transitions: dict[Reactor, tuple[Mode, bool]] = {}
+        # Each reactor's place in the declaration order, to apply transitions by (lazily).
+        self._places: dict[Reactor, int] | None = None
         self._stop_tag: Tag | None = Tag(timeout, 0) if timeout is not None else None
         self._lock = threading.Lock()
         self._cond = threading.Condition(self._lock)
@@ -464,7 +466,10 @@ class Environment:
     # ---------------------------------------------------------------- modes
 
     def _apply_transitions(self, tag: Tag) -> None:
-        pending = sorted(self._transitions.items(), key=lambda kv: kv[0]._place)
+        place = self._places
+        if place is None:  # made at the first transition: most programs have none
+            place = self._places = {r: i for i, r in enumerate(self._assembly.reactors)}
+        pending = sorted(self._transitions.items(), key=lambda kv: place[kv[0]])
         self._transitions.clear()
         for reactor, (target, history) in pending:
             old = reactor._current_mode

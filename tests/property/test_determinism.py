@@ -7,7 +7,8 @@ declared in a permuted order. Three properties follow from LF semantics:
 (a) one program run twice produces the same sequence of port writes;
 (b) the order in which siblings are instantiated and connections declared does not change
     which values are written at which tag (LF leaves reactions in one level unordered, so
-    records are compared per tag, as sorted lists);
+    records are compared per tag, as sorted lists), when reactions take no time: with costs,
+    which of two tied reactions runs first (declaration order) decides which one is late;
 (c) on a :class:`SimulatedClock`, reactions that model their duration with ``elapse`` get the
     same deadline decisions run after run. (Which of two tied reactions is charged time first
     follows the declaration order, so a permuted build may decide differently; names never
@@ -26,7 +27,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from hypothesis import HealthCheck, given, settings
@@ -465,6 +466,15 @@ def build(spec: ReactorSpec, orders: Orders | None = None, salt: int = 1) -> Gen
     return Generated(spec, None, orders if orders is not None else identity_orders(spec), salt)
 
 
+def free(spec: ReactorSpec) -> ReactorSpec:
+    """``spec`` with reactions that take no time (no lag, so no deadline is ever missed)."""
+    return replace(
+        spec,
+        children=tuple(free(c) for c in spec.children),
+        reactions=tuple(replace(r, elapse=0) for r in spec.reactions),
+    )
+
+
 # ------------------------------------------------------------------------ observing
 
 Record = tuple[Tag, str, Any]
@@ -543,7 +553,7 @@ def test_same_program_twice_writes_the_same_sequence(spec: ReactorSpec) -> None:
 @SETTINGS
 @given(st.data())
 def test_instantiation_and_connection_order_do_not_matter(data: st.DataObject) -> None:
-    spec = data.draw(programs(), label="program")
+    spec = free(data.draw(programs(), label="program"))
     orders = data.draw(permuted_orders(spec), label="orders")
     reference, _ = run(spec)
     permuted, _ = run(spec, orders)
