@@ -21,7 +21,7 @@ from ..reactor import Boundary, PhysicalAction, Tag
 from ..reactor.tag import format_time
 from .canonical import encode, roundtrip, string
 from .entries import Entry
-from .records import call_entry, clock_entry, random_entry
+from .records import call_entry, clock_entry, physical_entry, random_entry
 
 Key = tuple[int, int, str, int]
 #: Receives each journal entry as (topic, logical time, canonical bytes).
@@ -150,21 +150,38 @@ class ModelSource(LiveSource):
 class ReplaySource(Source):
     """Serves a recorded journal; any mismatch is a :class:`JournalDivergence`.
 
-    ``entries`` are pydantic entries (from a trace) or their plain-data form.
+    ``entries`` are pydantic entries (from a trace) or their plain-data form. The journal
+    is held to its rules: one entry per key, each call's ``request`` the one its
+    ``request_digest`` names, and every entry consumed by the end of the run. ``clock``
+    names how the recording read physical time, for one more rule: on the ``simulated``
+    clock every reading must be what the simulated clock says after the recorded call
+    durations (so a changed duration cannot hide); on the ``real`` clock readings never
+    go backwards. ``None`` checks neither.
     """
 
     name = "replay"
 
-    def __init__(self, entries: Iterable[Entry | Plain]) -> None:
+    def __init__(self, entries: Iterable[Entry | Plain], clock: str | None = None) -> None:
         self._by_key: dict[Key, Plain] = {}
         self._physical: list[Plain] = []
         for e in entries:
             d = e if isinstance(e, dict) else e.model_dump()
             if d["kind"] == "physical":
                 self._physical.append(d)
-            else:
-                self._by_key[(d["time"], d["microstep"], d["reaction"], d["index"])] = d
+                continue
+            key = (d["time"], d["microstep"], d["reaction"], d["index"])
+            if key in self._by_key:
+                raise JournalDivergence(
+                    f"the journal has two entries for {describe_key(key)}",
+                    Tag(key[0], key[1]),
+                    key[2],
+                    _describe(self._by_key[key]),
+                    _describe(d),
+                )
+            self._by_key[key] = d
         self._used: set[Key] = set()
+        self._clock = clock
+        self._last_reading = 0
 
     def _take(self, key: Key, kind: str, what: str, detail: str, label: str) -> Plain:
         entry = self._by_key.get(key)
@@ -190,6 +207,25 @@ class ReplaySource(Source):
     def clock(self, key: Key, reason: str) -> int:
         entry = self._take(key, "clock", "reason", reason, f"clock read ({reason})")
         value: int = entry["value"]
+        if self._clock == "simulated":
+            now = self.boundary.env.clock.now()
+            if value != now:
+                raise JournalDivergence(
+                    f"clock read ({reason}) is not the simulated clock's reading",
+                    Tag(key[0], key[1]),
+                    key[2],
+                    f"{now} ns (the simulated clock after the recorded call durations)",
+                    f"{value} ns in the journal",
+                )
+        elif self._clock == "real" and value < self._last_reading:
+            raise JournalDivergence(
+                f"clock read ({reason}) goes back in physical time",
+                Tag(key[0], key[1]),
+                key[2],
+                f"at least {self._last_reading} ns (the previous reading)",
+                f"{value} ns",
+            )
+        self._last_reading = value
         return value
 
     def call(
@@ -208,6 +244,15 @@ class ReplaySource(Source):
                 key[2],
                 f"digest {entry['request_digest'][:12]}",
                 f"digest {request_digest[:12]}",
+            )
+        recorded = hashlib.sha256(encode(entry["request"])).hexdigest()
+        if recorded != request_digest:
+            raise JournalDivergence(
+                f"call {name}: the recorded request is not the one its request_digest names",
+                Tag(key[0], key[1]),
+                key[2],
+                f"digest {request_digest[:12]}",
+                f"digest {recorded[:12]} of the recorded request",
             )
         return entry["reply"], entry["duration_ns"], entry.get("source", "live")
 
@@ -231,9 +276,11 @@ class ReplaySource(Source):
         return sorted(left, key=lambda e: (e["time"], e["microstep"], e["reaction"], e["index"]))
 
     def finish(self) -> None:
-        left = self.unconsumed(self.boundary.env.tag)
+        # Every entry, after the last tag too: a journal holds what the run consumed.
+        last = self.boundary.env.tag
+        left = self.unconsumed() + [p for p in self._physical if (p["time"], p["microstep"]) > last]
         if left:
-            first = left[0]
+            first = min(left, key=lambda e: (e["time"], e["microstep"]))
             raise JournalDivergence(
                 f"{len(left)} journal entries left unconsumed; first",
                 Tag(first["time"], first["microstep"]),
@@ -273,7 +320,18 @@ class JournalBoundary(Boundary):
     def bind(self, env: Any) -> None:
         super().bind(env)
         for p in self.source.physical_entries():
-            env.inject(env_trigger(env, p["action"]), Tag(p["time"], p["microstep"]), p["value"])
+            tag = Tag(p["time"], p["microstep"])
+            env.inject(env_trigger(env, p["action"]), tag, p["value"])
+            if self.sink is not None:  # re-recorded as the live run recorded it
+                self._sink_physical(p["action"], tag, encode(p["value"]))
+
+    def _sink_physical(self, action: str, tag: Tag, value: bytes) -> None:
+        assert self.sink is not None
+        self.sink(
+            "/journal/physical",
+            tag.time,
+            physical_entry(tag.time, tag.microstep, string(action), value),
+        )
 
     def _key(self) -> Key:
         env = self.env
@@ -341,21 +399,9 @@ class JournalBoundary(Boundary):
         return value
 
     def physical_action(self, action: PhysicalAction, tag: Tag, value: Any) -> Any:
-        plain, _data = roundtrip(value)
+        plain, data = roundtrip(value)
         if self.sink is not None:
-            self.sink(
-                "/journal/physical",
-                tag.time,
-                encode(
-                    {
-                        "action": action.fqn,
-                        "kind": "physical",
-                        "microstep": tag.microstep,
-                        "time": tag.time,
-                        "value": plain,
-                    }
-                ),
-            )
+            self._sink_physical(action.fqn, tag, data)
         return plain
 
     def finish(self) -> None:

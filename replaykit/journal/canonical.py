@@ -3,7 +3,8 @@
 "Bit-identical" means identical canonical bytes. The encoding is JSON with sorted keys, no
 whitespace, floats in their shortest round-trip form, enums by name, tuples as lists, bytes
 and non-finite floats as tagged objects, and no object identity anywhere. Each tag's records
-are chained into a SHA-256 digest, so the final digest identifies a whole run.
+are chained into a SHA-256 digest (inputs, outputs and events alike, each with its channel),
+so the final digest identifies a whole run.
 """
 
 from __future__ import annotations
@@ -16,8 +17,8 @@ from typing import Any
 
 from ..errors import ReplayKitError
 
-#: Digest every chain starts from; changing the encoding must change this.
-GENESIS = hashlib.sha256(b"replaykit canonical v1").hexdigest()
+#: Digest every chain starts from; changing the encoding or the chain must change this.
+GENESIS = hashlib.sha256(b"replaykit trace v2").hexdigest()
 
 
 class CanonicalError(ReplayKitError):
@@ -87,13 +88,20 @@ def digest(value: Any) -> str:
     return hashlib.sha256(encode(value)).hexdigest()
 
 
-def chain(previous: str, time: int, microstep: int, records: list[bytes]) -> str:
-    """The digest of one tag: previous digest, the tag, and its records in order."""
+def chain(previous: str, time: int, microstep: int, records: list[tuple[str, bytes]]) -> str:
+    """The digest of one tag: previous digest, the tag, and its (topic, data) records in order.
+
+    Each record enters as its topic and its bytes, each prefixed by its length, so a record
+    moved to another channel or split differently changes the digest.
+    """
     h = hashlib.sha256(previous.encode())
     h.update(f"|{time}|{microstep}|{len(records)}|".encode())
-    for r in records:
-        h.update(len(r).to_bytes(8, "little"))
-        h.update(r)
+    for topic, data in records:
+        t = topic.encode()
+        h.update(len(t).to_bytes(8, "little"))
+        h.update(t)
+        h.update(len(data).to_bytes(8, "little"))
+        h.update(data)
     return h.hexdigest()
 
 

@@ -112,10 +112,25 @@ class PortRecord(Record):
 
 
 class TagDigest(Record):
-    """The chained digest at the end of a tag."""
+    """The chained digest at the end of a tag: every record of the tag, inputs included."""
 
     digest: str
-    records: int = Field(ge=0)
+    records: int = Field(ge=0, description="how many records of this tag the digest covers")
+
+
+class Signature(Record):
+    """A signature over the chain digest at a flush checkpoint (the tag it names).
+
+    Reserved for signed traces: verify checks where these records stand and that ``digest``
+    is the chain digest of their tag; the signature itself is checked against a key the
+    reader supplies, never one the trace names. No digest covers them.
+    """
+
+    digest: str = Field(description="the chain digest at this tag")
+    manifest_digest: str = Field(description="SHA-256 of the manifest record's JSON, hex")
+    algorithm: str = Field(description="e.g. ed25519")
+    public_key: str = Field(description="the signer's public key, hex")
+    signature: str = Field(description="signature over manifest_digest and digest, hex")
 
 
 class DeadlineEvent(Record):

@@ -1,52 +1,51 @@
-"""Output records and their digest, computed the same way live and in replay."""
+"""Trace records and their digest, computed the same way live and in replay.
+
+Every record is spliced from pre-encoded parts in sorted key order: byte for byte the
+canonical encoding of the record's dict (a test checks), at a fraction of the cost, since a
+value is encoded once, when it is set, and a call's request and reply once, for their digest.
+"""
 
 from __future__ import annotations
 
-from typing import Any
-
-from .canonical import GENESIS, chain, encode
+from .canonical import GENESIS, chain
 
 
-def port_record(time: int, microstep: int, seq: int, reaction: str, port: str, value: Any) -> bytes:
-    """Canonical bytes of one port record: the exact message data a trace stores."""
-    return encode(
-        {
-            "time": time,
-            "microstep": microstep,
-            "seq": seq,
-            "reaction": reaction,
-            "port": port,
-            "value": value,
-        }
+def port_record(
+    time: int, microstep: int, seq: int, reaction: str, port: str, value: bytes
+) -> bytes:
+    """Canonical bytes of one port record (``reaction``, ``port`` as JSON literals,
+    ``value`` as its canonical encoding): the exact message data a trace stores."""
+    return b"".join(
+        (
+            f'{{"microstep":{microstep},"port":{port},"reaction":{reaction},"seq":{seq},'
+            f'"time":{time},"value":'.encode(),
+            value,
+            b"}",
+        )
     )
 
 
-class Digester:
-    """Accumulates one tag's port records and chains the tag digests."""
+def digest_record(time: int, microstep: int, digest: str, records: int) -> bytes:
+    """Canonical bytes of a TagDigest."""
+    return (
+        f'{{"digest":"{digest}","microstep":{microstep},"records":{records},"time":{time}}}'
+    ).encode()
 
-    __slots__ = ("digest", "records", "tags")
+
+class Digester:
+    """Chains the tag digests: each tag's (topic, data) records after the previous digest."""
+
+    __slots__ = ("digest", "tags")
 
     def __init__(self) -> None:
         self.digest = GENESIS
-        self.records: list[bytes] = []
         self.tags = 0
 
-    def add(self, record: bytes) -> None:
-        """A record of the current tag."""
-        self.records.append(record)
-
-    def end(self, time: int, microstep: int) -> tuple[str, list[bytes]]:
-        """Close the tag: return its digest and records, start the next."""
-        records = self.records
+    def end(self, time: int, microstep: int, records: list[tuple[str, bytes]]) -> str:
+        """Close a tag whose records are ``records``; return its digest."""
         self.digest = chain(self.digest, time, microstep, records)
-        self.records = []
         self.tags += 1
-        return self.digest, records
-
-
-# Journal entries, spliced from pre-encoded parts in sorted key order: byte-for-byte the
-# canonical encoding of the entry's dict (a test checks), at a fraction of the cost, since a
-# call's request and reply are encoded once, for their digest, and reused here.
+        return self.digest
 
 
 def clock_entry(
@@ -92,3 +91,15 @@ def random_entry(
         f'{{"index":{index},"kind":"random","microstep":{microstep},"name":{name},'
         f'"reaction":{reaction},"time":{time},"value":{value!r}}}'
     ).encode()
+
+
+def physical_entry(time: int, microstep: int, action: str, value: bytes) -> bytes:
+    """Canonical bytes of a PhysicalEntry (``action`` as a JSON literal)."""
+    return b"".join(
+        (
+            f'{{"action":{action},"kind":"physical","microstep":{microstep},'
+            f'"time":{time},"value":'.encode(),
+            value,
+            b"}",
+        )
+    )

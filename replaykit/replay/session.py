@@ -16,7 +16,7 @@ from typing import Any
 
 from .. import __version__, programs
 from ..errors import ReplayKitError
-from ..journal.boundary import JournalBoundary, LiveSource, ReplaySource, Source
+from ..journal.boundary import JournalBoundary, LiveSource, ReplaySource, Sink, Source
 from ..journal.entries import Manifest, Program, Summary
 from ..reactor import Environment, Observer, Observers, RealClock, SimulatedClock, Tag
 from ..trace.format import FORMAT_VERSION
@@ -159,6 +159,42 @@ def build_from_trace(
         ) from None
 
 
+def replay_environment(
+    trace: Trace,
+    *,
+    observer: Observer | None = None,
+    source: Source | None = None,
+    config: Mapping[str, Any] | None = None,
+    sink: Sink | None = None,
+) -> tuple[Environment, programs.ProgramSpec]:
+    """The program of ``trace`` rebuilt from its manifest, ready to replay (not yet run).
+
+    ``source`` answers the boundary (default: the trace's journal, held to its rules);
+    ``sink`` receives every journal entry the replay consumes, as a recorder would.
+    """
+    m = trace.manifest
+    spec = programs.get(m.program.id)
+    built = build_from_trace(spec, config if config is not None else m.config, trace.path)
+    boundary = JournalBoundary(source or ReplaySource(trace.entries, clock=m.clock), sink=sink)
+    env = Environment(
+        built.main,
+        timeout=built.timeout,
+        keepalive=built.keepalive,
+        fast=False,
+        clock=SimulatedClock(),
+        boundary=boundary,
+        observer=observer,
+    )
+    return env, spec
+
+
+def replay_end(trace: Trace) -> Tag | None:
+    """Where a replay of ``trace`` stops: at its natural end if the recording ended
+    normally, else after the trace's last complete tag (without shutdown)."""
+    complete = trace.summary is not None and trace.summary.complete
+    return None if complete else trace.end_tag
+
+
 def replay(
     trace: Trace,
     *,
@@ -167,25 +203,17 @@ def replay(
     config: Mapping[str, Any] | None = None,
     until: Tag | None = None,
     guard: bool = True,
+    sink: Sink | None = None,
 ) -> Environment:
     """Re-run the program of ``trace`` from its journal (or from ``source``).
 
-    With ``guard`` (the default) a reaction that reads the world outside the journal
-    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak`.
+    It runs to where the recording ended (:func:`replay_end`), or to ``until``. With
+    ``guard`` (the default) a reaction that reads the world outside the journal boundary
+    raises :class:`~replaykit.replay.guard.DeterminismLeak`.
     """
-    m = trace.manifest
-    spec = programs.get(m.program.id)
-    built = build_from_trace(spec, config if config is not None else m.config, trace.path)
-    boundary = JournalBoundary(source or ReplaySource(trace.entries))
-    env = Environment(
-        built.main,
-        timeout=m.timeout_ns,
-        keepalive=m.keepalive,
-        fast=False,
-        clock=SimulatedClock(),
-        boundary=boundary,
-        observer=observer,
+    env, spec = replay_environment(
+        trace, observer=observer, source=source, config=config, sink=sink
     )
     with guarded(env, guard, spec.modules):
-        env.run(until=trace.end_tag if until is None else until)
+        env.run(until=replay_end(trace) if until is None else until)
     return env

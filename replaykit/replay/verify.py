@@ -1,36 +1,57 @@
-"""``replay verify``: re-execute a trace and prove its outputs bit-identical.
+"""``replay verify``: prove a trace by re-recording its replay.
 
-The replay's output records are encoded exactly as the recorder encodes them and compared
-tag by tag, record by record, with the trace's bytes and digests. The first difference stops
-the run and becomes a :class:`Divergence`: the tag, reaction and port, expected and actual
-values, and the journal entries that tag consumed.
+The invariant (``docs/trace-format.md``): a trace verifies if and only if every record in
+it is either a canonical journal entry that the replay consumed exactly once, or a record
+that re-recording the program on that journal produces, byte for byte, in the same order.
+
+So the replay runs through the recorder's own code (:class:`MemoryRecorder`, the journal
+boundary as its sink), under a journal source that holds the journal to its rules
+(:class:`ReplaySource`). Each tag's re-recorded records (journal entries, outputs, deadline
+and mode events, logs, the digest) are compared with the trace's as the tag ends; then the
+summary, the manifest fields the program determines, the signatures' places, and finally
+the whole file: the re-recording written out by :class:`TraceWriter` with the trace's
+manifest must be the trace, byte for byte (channels, schemas, chunks, indexes, times).
+The first difference becomes a :class:`Divergence`: the tag, reaction and port, expected
+and actual, and the journal entries that tag consumed.
+
+:func:`proven` is the same check for the forensics commands: they observe the one replay
+and report only if it proves the trace.
 """
 
 from __future__ import annotations
 
+import io
 import json
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
 from .. import programs
 from ..errors import ReplayKitError
-from ..journal.boundary import JournalDivergence
-from ..journal.records import Digester, port_record
-from ..reactor import Observer, Port, Reaction, Tag
-from ..trace.reader import Trace, TraceError, read_trace
-from .guard import DeterminismLeak
-from .session import replay
+from ..journal.boundary import JournalDivergence, ReplaySource
+from ..reactor import Environment, Observer, Observers, Tag
+from ..trace.reader import MAGIC, Trace, TraceError, read_trace
+from ..trace.recorder import MemoryRecorder, Message, split_tags, write_trace
+from .guard import DeterminismLeak, guarded
+from .session import replay_end, replay_environment
 
 
 class SourceChanged(ReplayKitError):
     """``--strict``: the program's source differs from the one that recorded the trace."""
 
 
+class Unverified(ReplayKitError):
+    """A command that reports only on proven traces was given one that does not verify."""
+
+    exit_code = 1
+
+
 @dataclass
 class Divergence:
-    """The first place a replay differs from its trace."""
+    """The first place a trace differs from its re-recorded replay."""
 
-    kind: str  # "output", "digest", "journal", "length"
+    #: output, journal, event, digest, length, summary, manifest, signature, file, error
+    kind: str
     tag: tuple[int, int] | None
     message: str
     reaction: str = ""
@@ -90,93 +111,382 @@ class _Stop(BaseException):
     """Raised inside the replay to stop at the first divergence."""
 
 
-class _Comparer(Observer):
-    """Compares the replay's records with the trace's as the run goes."""
+def _plain(data: bytes) -> Any:
+    try:
+        return json.loads(data)
+    except ValueError:
+        return data.decode(errors="replace")
 
-    def __init__(self, trace: Trace) -> None:
+
+def _what(topic: str) -> str:
+    if topic.startswith("/port/"):
+        return f"output {topic[6:]}"
+    return {
+        "/journal/clock": "clock reading",
+        "/journal/call": "call",
+        "/journal/random": "random draw",
+        "/journal/physical": "physical action",
+        "/digest": "tag digest",
+        "/events/deadline": "deadline event",
+        "/events/mode": "mode event",
+        "/foxglove/log": "log message",
+        "/signature": "signature",
+    }.get(topic, f"record on {topic}")
+
+
+def _kind(topic: str) -> str:
+    if topic.startswith("/port/"):
+        return "output"
+    if topic.startswith("/journal/"):
+        return "journal"
+    if topic == "/digest":
+        return "digest"
+    return "event"
+
+
+def _fields(a: Any, b: Any) -> str:
+    """The fields in which two records differ, for a one-line message."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        keys = [k for k in sorted(set(a) | set(b)) if a.get(k, _ABSENT) != b.get(k, _ABSENT)]
+        if keys:
+            return ", ".join(keys)
+        return "encoding (same content, other bytes: not canonical JSON)"
+    return "content"
+
+
+_ABSENT = object()
+
+
+class _Rerecorder(MemoryRecorder):
+    """Re-records the replay and compares each ended tag with the trace's records."""
+
+    def __init__(self, trace: Trace, log_ports: frozenset[str]) -> None:
+        super().__init__(log_ports)
         self.trace = trace
-        self.expected = trace.ports_by_tag()
-        self.digests = trace.digests
-        self.digester = Digester()
-        self.seq = 0
-        self.tag_index = 0
-        self.outputs = 0
+        self.expected, self.after, self.signatures = split_tags(trace.messages)
         self.divergence: Divergence | None = None
 
-    def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
-        data = port_record(tag.time, tag.microstep, self.seq, reaction.fqn, port.fqn, value)
-        expected = self.expected.get((tag.time, tag.microstep), [])
-        if self.seq >= len(expected) or expected[self.seq].data != data:
-            exp = expected[self.seq].record if self.seq < len(expected) else None
-            self.divergence = Divergence(
-                kind="output",
-                tag=(tag.time, tag.microstep),
-                message=_output_message(exp, reaction.fqn, port.fqn, value),
-                reaction=reaction.fqn,
-                port=port.fqn,
-                expected=None if exp is None else exp.value,
-                actual=json.loads(data)["value"],
-                expected_records=[json.loads(p.data) for p in expected],
-                actual_records=[json.loads(r) for r in self.digester.records] + [json.loads(data)],
-            )
-            raise _Stop
-        self.digester.add(data)
-        self.seq += 1
-        self.outputs += 1
-
     def tag_ended(self, tag: Tag) -> None:
-        expected = self.expected.get((tag.time, tag.microstep), [])
-        if self.seq != len(expected):
-            missing = expected[self.seq].record
-            self.divergence = Divergence(
-                kind="output",
-                tag=(tag.time, tag.microstep),
-                message=f"replay did not write {missing.port} (recorded by {missing.reaction})",
-                reaction=missing.reaction,
-                port=missing.port,
-                expected=missing.value,
-                actual="<not written>",
-                expected_records=[json.loads(p.data) for p in expected],
-                actual_records=[json.loads(r) for r in self.digester.records],
-            )
-            raise _Stop
-        digest, _ = self.digester.end(tag.time, tag.microstep)
-        self.seq = 0
-        if self.tag_index >= len(self.digests):
+        records = self.enc.end(tag)
+        i = len(self.tags)
+        key = (tag.time, tag.microstep)
+        if i >= len(self.expected):
             self.divergence = Divergence(
                 kind="length",
-                tag=(tag.time, tag.microstep),
+                tag=key,
                 message=f"replay continues past the trace's last tag to {tag}",
             )
             raise _Stop
-        d = self.digests[self.tag_index]
-        self.tag_index += 1
-        if (d.time, d.microstep) != (tag.time, tag.microstep):
+        want = self.expected[i]
+        if want.tag != tag:
             self.divergence = Divergence(
                 kind="length",
-                tag=(tag.time, tag.microstep),
-                message=f"replay processed tag {tag} where the trace has "
-                f"{Tag(d.time, d.microstep)}",
+                tag=key,
+                message=f"replay processed tag {tag} where the trace has {Tag(*want.tag)}",
             )
             raise _Stop
-        if d.digest != digest:
-            self.divergence = Divergence(
-                kind="digest",
-                tag=(tag.time, tag.microstep),
-                message=f"digest differs at tag {tag} though every record matched "
-                "(the trace's digest chain was altered)",
-                expected=d.digest,
-                actual=digest,
-            )
+        self.compare(tag, records.messages, want.messages, whole=True)
+        self.tags.append(records)
+
+    def compare(self, tag: Tag, got: list[Message], want: list[Message], whole: bool) -> None:
+        """First difference between the replay's records at ``tag`` and the trace's."""
+        for k, (g, w) in enumerate(zip(got, want, strict=False)):
+            if g != w:
+                self.divergence = self._differ(tag, got, want, k)
+                raise _Stop
+        if len(got) > len(want):
+            self.divergence = self._differ(tag, got, want, len(want))
+            raise _Stop
+        if whole and len(want) > len(got):
+            self.divergence = self._differ(tag, got, want, len(got))
             raise _Stop
 
+    def _differ(self, tag: Tag, got: list[Message], want: list[Message], k: int) -> Divergence:
+        key = (tag.time, tag.microstep)
+        g = got[k] if k < len(got) else None
+        w = want[k] if k < len(want) else None
+        exp_ports = [_plain(m[2]) for m in want if m[0].startswith("/port/")]
+        act_ports = [_plain(m[2]) for m in got[: k + 1] if m[0].startswith("/port/")]
+        if g is not None and g[0].startswith("/port/") and (w is None or w[0].startswith("/port/")):
+            rec = _plain(g[2])
+            port, reaction = rec["port"], rec["reaction"]
+            exp = _plain(w[2]) if w is not None else None
+            if exp is None:
+                message = f"replay wrote an extra value to {port} (from {reaction})"
+            elif exp["port"] != port:
+                message = f"replay wrote {port} where the trace has {exp['port']}"
+            elif w is not None and w[0] != g[0]:
+                message = f"the trace's record of {port} is on channel {w[0]}"
+            elif exp["value"] != rec["value"]:
+                message = f"{port} differs"
+            else:
+                message = f"output record of {port} differs in {_fields(exp, rec)}"
+            return Divergence(
+                kind="output",
+                tag=key,
+                message=message,
+                reaction=reaction,
+                port=port,
+                expected=None if exp is None else exp["value"],
+                actual=rec["value"],
+                expected_records=exp_ports,
+                actual_records=act_ports,
+            )
+        if g is None:
+            assert w is not None
+            rec = _plain(w[2])
+            if w[0].startswith("/port/") and isinstance(rec, dict) and "port" in rec:
+                return Divergence(
+                    kind="output",
+                    tag=key,
+                    message=f"replay did not write {rec['port']} (recorded by {rec['reaction']})",
+                    reaction=rec["reaction"],
+                    port=rec["port"],
+                    expected=rec.get("value"),
+                    actual="<not written>",
+                    expected_records=exp_ports,
+                    actual_records=act_ports,
+                )
+            return Divergence(
+                kind=_kind(w[0]),
+                tag=key,
+                message=f"the trace has a {_what(w[0])} the replay does not produce",
+                reaction=rec.get("reaction", "") if isinstance(rec, dict) else "",
+                expected=rec,
+                actual="<nothing>",
+            )
+        exp = _plain(w[2]) if w is not None else None
+        act = _plain(g[2])
+        if w is None:
+            message = f"replay produces a {_what(g[0])} the trace lacks"
+        elif w[0] != g[0]:
+            message = f"replay produces a {_what(g[0])} where the trace has a {_what(w[0])}"
+        elif g[0] == "/digest":
+            message = (
+                f"digest differs at tag {tag} though every record matched "
+                "(the trace's digest chain was altered)"
+            )
+        elif w[1] != g[1]:
+            message = f"{_what(g[0])} logged at {w[1]} ns, not at its tag's time {g[1]} ns"
+        else:
+            message = f"{_what(g[0])} differs from the replay's in {_fields(exp, act)}"
+        return Divergence(
+            kind=_kind(g[0]),
+            tag=key,
+            message=message,
+            reaction=act.get("reaction", "") if isinstance(act, dict) else "",
+            expected=exp,
+            actual=act,
+        )
 
-def _output_message(expected: Any, reaction: str, port: str, value: Any) -> str:
-    if expected is None:
-        return f"replay wrote an extra value to {port} (from {reaction})"
-    if expected.port != port:
-        return f"replay wrote {port} where the trace has {expected.port}"
-    return f"{port} differs"
+
+def _partial(rec: _Rerecorder, env: Environment | None) -> None:
+    """After the replay stopped mid-tag: does a record made before it already differ?"""
+    if env is None or len(rec.tags) >= len(rec.expected):
+        return
+    tag = env.tag
+    want = rec.expected[len(rec.tags)]
+    if want.tag != tag:
+        return
+    got = rec.enc.physical.get((tag.time, tag.microstep), []) + rec.enc.pending
+    try:
+        rec.compare(tag, got, want.messages, whole=False)
+    except _Stop:
+        pass
+
+
+_STOPPED_BY = re.compile(r"(end|interrupt|recovered|error: [A-Za-z_][A-Za-z0-9_]*)\Z")
+
+
+def check(trace: Trace, *, observer: Observer | None = None, guard: bool = True) -> VerifyReport:
+    """Verify a trace read into memory, with ``observer`` watching the same replay."""
+    m = trace.manifest
+    spec = programs.get(m.program.id)
+    source_changed = spec.source_digest() != m.program.source_digest
+    rec = _Rerecorder(trace, spec.log_ports)
+    div: Divergence | None = None
+    env: Environment | None = None
+    summary = trace.summary
+    complete = summary is not None and summary.complete
+
+    try:
+        env, _ = replay_environment(
+            trace,
+            observer=rec if observer is None else Observers(rec, observer),
+            source=ReplaySource(trace.entries, clock=m.clock),
+            sink=rec.entry,
+        )
+        with guarded(env, guard, spec.modules):
+            env.run(until=replay_end(trace))
+    except _Stop:
+        div = rec.divergence
+    except (DeterminismLeak, TraceError):
+        # A leak is its own report; a manifest the program cannot be built from is
+        # unusable input (exit 2), not a divergence.
+        raise
+    except JournalDivergence as e:
+        _partial(rec, env)
+        div = rec.divergence or Divergence(
+            kind="journal",
+            tag=(e.tag.time, e.tag.microstep) if e.tag else None,
+            message=str(e),
+            reaction=e.reaction,
+            expected=e.expected,
+            actual=e.actual,
+        )
+    except ReplayKitError as e:
+        # Anything else the replayed program raised is a divergence from a run that did not.
+        _partial(rec, env)
+        div = rec.divergence or Divergence(kind="error", tag=None, message=str(e))
+    if div is None:
+        div = _after(trace, rec, env)
+    if div is not None and div.tag is not None:
+        div.inputs = [e.model_dump() for e in trace.entries if (e.time, e.microstep) == div.tag]
+    return VerifyReport(
+        path=trace.path,
+        identical=div is None,
+        tags=rec.enc.digester.tags,
+        outputs=rec.enc.counts[0],
+        final_digest=rec.enc.digester.digest,
+        expected_digest=trace.final_digest,
+        source_changed=source_changed,
+        divergence=div,
+        truncated=not complete,
+    )
+
+
+def _after(trace: Trace, rec: _Rerecorder, env: Environment | None) -> Divergence | None:
+    """Everything past the per-tag records: the rest of the trace, summary, manifest, file."""
+    done = len(rec.tags)
+    if done < len(rec.expected):
+        nxt = rec.expected[done].tag
+        return Divergence(
+            kind="length",
+            tag=(nxt.time, nxt.microstep),
+            message=f"replay ended before the trace's tag {nxt}",
+        )
+    if rec.after:
+        topic, time, data = rec.after[0]
+        body = _plain(data)
+        tag = (time, body.get("microstep", 0)) if isinstance(body, dict) else None
+        return Divergence(
+            kind=_kind(topic),
+            tag=tag,
+            message=f"the trace has a {_what(topic)} after its last tag's digest",
+            expected=body,
+            actual="<nothing>",
+        )
+    summary = trace.summary
+    assert summary is not None and env is not None
+    if not _STOPPED_BY.match(summary.stopped_by):
+        return Divergence(
+            kind="summary",
+            tag=None,
+            message=f"summary.stopped_by {summary.stopped_by[:40]!r} is not how a recording stops",
+        )
+    want = rec.enc.summary(summary.stopped_by)
+    for name in type(want).model_fields:
+        a, b = getattr(summary, name), getattr(want, name)
+        if a != b:
+            return Divergence(
+                kind="summary",
+                tag=None,
+                message=f"summary.{name} says {a!r}, the replay has {b!r}",
+                expected=a,
+                actual=b,
+            )
+    m = trace.manifest
+    for name, built in (("timeout_ns", env.timeout), ("keepalive", env.keepalive)):
+        if getattr(m, name) != built:
+            return Divergence(
+                kind="manifest",
+                tag=None,
+                message=f"manifest.{name} says {getattr(m, name)!r}, the program built from "
+                f"its config has {built!r}",
+                expected=getattr(m, name),
+                actual=built,
+            )
+    return _signatures_and_file(trace, rec)
+
+
+def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
+    left = dict(rec.signatures)
+    bad: list[Divergence] = []
+
+    def sign(tag: Tag, digest: str, manifest_digest: str) -> bytes | None:
+        data = left.pop(tag, None)
+        if data is not None and not bad:
+            body = _plain(data)
+            for name, want in (("digest", digest), ("manifest_digest", manifest_digest)):
+                if body.get(name) != want:
+                    bad.append(
+                        Divergence(
+                            kind="signature",
+                            tag=(tag.time, tag.microstep),
+                            message=f"the signature at tag {tag} names {name} "
+                            f"{str(body.get(name))[:16]}, the trace's is {want[:16]}",
+                            expected=want,
+                            actual=body.get(name),
+                        )
+                    )
+        return data
+
+    out = io.BytesIO()
+    write_trace(out, trace.manifest, rec.tags, rec.enc.summary(trace.summary.stopped_by), sign)  # type: ignore[union-attr]
+    if bad:
+        return bad[0]
+    if left:
+        tag = min(left)
+        return Divergence(
+            kind="signature",
+            tag=(tag.time, tag.microstep),
+            message=f"a signature at tag {tag}, which is not a flush checkpoint",
+        )
+    want = out.getvalue()
+    if want == trace.raw:
+        return None
+    return _file_difference(want, trace.raw)
+
+
+def _file_difference(want: bytes, got: bytes) -> Divergence:
+    """Name the first record at which the file differs from the re-recorded one."""
+    at = next((i for i, (a, b) in enumerate(zip(want, got)) if a != b), min(len(want), len(got)))
+    name, start = _record_at(want, at)
+    message = (
+        f"the file differs from what the recorder writes for this run, in its {name} "
+        f"record at byte {start}"
+    )
+    if at >= len(want):
+        message = f"the file has {len(got) - len(want)} bytes after the end the recorder writes"
+    return Divergence(kind="file", tag=None, message=message)
+
+
+_RECORDS = {
+    0x01: "header",
+    0x02: "footer",
+    0x03: "schema",
+    0x04: "channel",
+    0x05: "message",
+    0x06: "chunk",
+    0x07: "message index",
+    0x08: "chunk index",
+    0x0B: "statistics",
+    0x0C: "metadata",
+    0x0D: "metadata index",
+    0x0E: "summary offset",
+    0x0F: "data end",
+}
+
+
+def _record_at(raw: bytes, offset: int) -> tuple[str, int]:
+    """The top-level record of ``raw`` that holds byte ``offset`` (the file is well framed)."""
+    pos = len(MAGIC)
+    while pos + 9 <= len(raw):
+        end = pos + 9 + int.from_bytes(raw[pos + 1 : pos + 9], "little")
+        if offset < end:
+            return _RECORDS.get(raw[pos], "unknown"), pos
+        pos = end
+    return "closing magic", pos
 
 
 def verify(
@@ -190,51 +500,27 @@ def verify(
     """
     trace = trace if trace is not None else read_trace(path)
     spec = programs.get(trace.manifest.program.id)
-    source_changed = spec.source_digest() != trace.manifest.program.source_digest
-    if source_changed and strict:
+    if strict and spec.source_digest() != trace.manifest.program.source_digest:
         raise SourceChanged(
             f"{path}: program {spec.id} source differs from the one that recorded this trace"
         )
-    comparer = _Comparer(trace)
-    try:
-        replay(trace, observer=comparer, guard=guard)
-    except _Stop:
-        pass
-    except (DeterminismLeak, TraceError):
-        # A leak is its own report; a manifest the program cannot be built from is
-        # unusable input (exit 2), not a divergence.
-        raise
-    except JournalDivergence as e:
-        comparer.divergence = Divergence(
-            kind="journal",
-            tag=(e.tag.time, e.tag.microstep) if e.tag else None,
-            message=str(e),
-            reaction=e.reaction,
-            expected=e.expected,
-            actual=e.actual,
+    report = check(trace, guard=guard)
+    report.path = path
+    return report
+
+
+def proven(trace: Trace, observer: Observer | None = None, *, what: str = "this command") -> None:
+    """Replay ``trace`` under ``observer`` and prove it; :class:`Unverified` if it does not.
+
+    The forensics commands observe this one replay, so what they report (misses, latencies,
+    outcomes) comes from the replay of a trace that verifies, never from unchecked records.
+    """
+    report = check(trace, observer=observer)
+    if not report.identical:
+        d = report.divergence
+        assert d is not None
+        at = f" at tag {Tag(*d.tag)}" if d.tag else ""
+        raise Unverified(
+            f"{trace.path}: does not verify (diverges{at}: {d.message}); {what} reports only "
+            "on traces that verify (`replay verify` shows the divergence)"
         )
-    except ReplayKitError as e:
-        # Anything else the replayed program raised is a divergence from a run that did not.
-        comparer.divergence = Divergence(kind="error", tag=None, message=str(e))
-    if comparer.divergence is None and comparer.tag_index != len(trace.digests):
-        nxt = trace.digests[comparer.tag_index]
-        comparer.divergence = Divergence(
-            kind="length",
-            tag=(nxt.time, nxt.microstep),
-            message=f"replay ended before the trace's tag {Tag(nxt.time, nxt.microstep)}",
-        )
-    div = comparer.divergence
-    if div is not None and div.tag is not None:
-        div.inputs = [e.model_dump() for e in trace.entries if (e.time, e.microstep) == div.tag]
-    expected_digest = trace.final_digest
-    return VerifyReport(
-        path=path,
-        identical=div is None,
-        tags=comparer.digester.tags,
-        outputs=comparer.outputs,
-        final_digest=comparer.digester.digest,
-        expected_digest=expected_digest,
-        source_changed=source_changed,
-        divergence=div,
-        truncated=trace.summary is None or not trace.summary.complete,
-    )

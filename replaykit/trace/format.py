@@ -1,10 +1,13 @@
-"""The trace contract: format version, channel names and their schemas.
+"""The trace contract: format version, channel names, their schemas, and what is exempt.
 
-See ``docs/trace-format.md`` for the prose version. Everything a reader relies on is here.
+See ``docs/trace-format.md`` for the prose version. Everything a reader relies on is here,
+and every schema text a trace carries is produced here, once: verify compares whatever the
+recorder writes.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 
 from pydantic import BaseModel
@@ -18,16 +21,20 @@ from ..journal.entries import (
     PhysicalEntry,
     PortRecord,
     RandomEntry,
+    Signature,
     TagDigest,
 )
 
-#: The version this replaykit writes; it reads this one and older.
-FORMAT_VERSION = 1
+#: The version this replaykit writes and reads (version 1 is refused: see the format doc).
+FORMAT_VERSION = 2
 PROFILE = "replaykit"
+#: The MCAP header's library field (no version in it: a verified trace is byte-identical
+#: to what any replaykit of this format writes).
+LIBRARY = "replaykit"
 MANIFEST = "replaykit.manifest"
 SUMMARY = "replaykit.summary"
 
-#: Topic -> model, for the fixed channels.
+#: Topic -> model, for the fixed channels (registered up front, in this order).
 CHANNELS: dict[str, type[BaseModel]] = {
     "/journal/clock": ClockEntry,
     "/journal/call": CallEntry,
@@ -40,9 +47,13 @@ CHANNELS: dict[str, type[BaseModel]] = {
 }
 #: Output channels are one per port: ``/port/<fully qualified port name>``.
 PORT_PREFIX = "/port/"
+#: Signature records at flush checkpoints (registered when the first one is written). No
+#: digest covers them; verify checks them separately.
+SIGNATURE = "/signature"
+DIGEST = "/digest"
 
-#: Every model with a registered schema.
-MODELS: tuple[type[BaseModel], ...] = (*CHANNELS.values(), PortRecord)
+#: Every model with a registered schema, in registration order.
+MODELS: tuple[type[BaseModel], ...] = (*CHANNELS.values(), PortRecord, Signature)
 
 ENTRY_TOPICS = {
     "clock": "/journal/clock",
@@ -50,6 +61,22 @@ ENTRY_TOPICS = {
     "random": "/journal/random",
     "physical": "/journal/physical",
 }
+
+#: Manifest fields that describe the recording itself, not the run: the only ones verify
+#: does not derive or check (they must still parse strictly and be canonical JSON).
+EXEMPT_MANIFEST_FIELDS = (
+    "versions",
+    "wall_clock_start",
+    "command",
+    "backend",
+    "fast",
+    "fuzz",
+    "edits",
+    "origin",
+)
+
+#: A flush checkpoint at least once per this much logical time (ns).
+CHECKPOINT_EVERY = 1_000_000_000
 
 
 def schema_name(model: type[BaseModel]) -> str:
@@ -59,6 +86,7 @@ def schema_name(model: type[BaseModel]) -> str:
     return f"replaykit.{model.__name__}"
 
 
+@functools.cache
 def schema_text(model: type[BaseModel]) -> bytes:
     """The JSON Schema registered with a model's channel."""
     return json.dumps(model.model_json_schema(), sort_keys=True).encode()
@@ -68,4 +96,6 @@ def model_for(topic: str) -> type[BaseModel] | None:
     """The model of a topic, or None if replaykit does not know it."""
     if topic.startswith(PORT_PREFIX):
         return PortRecord
+    if topic == SIGNATURE:
+        return Signature
     return CHANNELS.get(topic)

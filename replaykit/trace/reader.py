@@ -1,9 +1,15 @@
 """Reading traces, which are untrusted input.
 
 Every failure is a :class:`TraceError` with one line saying what is wrong (exit code 2):
-a missing or empty file, wrong magic, a cut or corrupt record, a record over the size limit,
-an unknown or newer format, a message that violates its channel's schema. Nothing in a
-trace is executed, imported or used as a path.
+a missing or empty file, wrong magic, a cut or corrupt record, a record or a file over a
+bound, an unknown or older or newer format, a record the format does not have, a message
+that violates its channel's schema (checked in pydantic's strict mode: no string for a
+number, no float for an integer). Nothing in a trace is executed, imported or used as a path.
+
+The reader walks the MCAP framing itself, so every bound holds for the whole file: its
+size, the number of records, chunk sizes; chunks are never decompressed (the format stores
+them uncompressed), so no record can inflate. What the reader accepts is still only what
+the trace *says*: :mod:`replaykit.replay.verify` proves it.
 """
 
 from __future__ import annotations
@@ -15,15 +21,11 @@ import stat
 import struct
 import zlib
 from collections import Counter
-from collections.abc import Iterator
 from dataclasses import dataclass, field
-from typing import IO, Any, cast
+from typing import Any, NamedTuple
 
 from mcap.data_stream import ReadDataStream
-from mcap.exceptions import McapError
-from mcap.opcode import Opcode
-from mcap.records import Channel, Chunk, DataEnd, Footer, McapRecord, Message, Metadata, Schema
-from mcap.stream_reader import CRCValidationError, StreamReader
+from mcap.records import Channel, Chunk, Header, Metadata, Schema
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ReplayKitError
@@ -35,15 +37,39 @@ from ..journal.entries import (
     Manifest,
     ModeEvent,
     PortRecord,
+    Signature,
     Summary,
     TagDigest,
 )
 from ..reactor import Tag
-from .format import FORMAT_VERSION, MANIFEST, PORT_PREFIX, SUMMARY, model_for
+from .format import (
+    DIGEST,
+    FORMAT_VERSION,
+    MANIFEST,
+    PORT_PREFIX,
+    PROFILE,
+    SIGNATURE,
+    SUMMARY,
+    model_for,
+)
 
-#: Largest trace file replaykit opens (bytes).
-MAX_TRACE_BYTES = 2 * 1024**3
 MAGIC = b"\x89MCAP0\r\n"
+#: Largest trace file replaykit opens (bytes).
+MAX_TRACE_BYTES = 1024**3
+#: Largest record (a chunk, in practice) replaykit reads (bytes).
+MAX_CHUNK_BYTES = 4 * MAX_RECORD_BYTES
+#: Most records (of any kind, inside chunks included) a trace may have.
+MAX_RECORDS = 1_000_000
+
+# MCAP opcodes.
+_HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+_METADATA, _DATA_END, _ATTACHMENT, _ATTACHMENT_INDEX = 0x0C, 0x0F, 0x09, 0x0A
+#: Index and summary records: the reader passes over them (verify proves them byte for byte).
+_INDEXES = frozenset({0x07, 0x08, 0x0B, 0x0D, 0x0E})
+#: channel id (2), sequence (4), log time (8), publish time (8).
+_MESSAGE_HEADER = 22
+_message_header = struct.Struct("<HIQQ").unpack_from
+_u64 = struct.Struct("<Q").unpack_from
 
 
 class TraceError(ReplayKitError):
@@ -57,6 +83,16 @@ class TraceError(ReplayKitError):
         super().__init__(f"{path}: {problem}")
 
 
+class RawMessage(NamedTuple):
+    """One message as the file holds it."""
+
+    topic: str
+    log_time: int
+    publish_time: int
+    sequence: int
+    data: bytes
+
+
 @dataclass
 class Port:
     """One recorded output: the parsed record and its exact bytes."""
@@ -67,7 +103,7 @@ class Port:
 
 @dataclass
 class Trace:
-    """A trace read into memory."""
+    """A trace read into memory: what it says, not yet proven (see ``replay verify``)."""
 
     path: str
     manifest: Manifest
@@ -78,8 +114,13 @@ class Trace:
     deadlines: list[DeadlineEvent] = field(default_factory=list)
     modes: list[ModeEvent] = field(default_factory=list)
     logs: list[FoxgloveLog] = field(default_factory=list)
+    signatures: list[Signature] = field(default_factory=list)
     counts: Counter[str] = field(default_factory=Counter)
     truncated: str | None = None
+    #: Every message, in file order.
+    messages: list[RawMessage] = field(default_factory=list)
+    #: The file's bytes (verify compares them with a re-recording).
+    raw: bytes = b""
 
     @property
     def end_tag(self) -> Tag:
@@ -107,140 +148,26 @@ class Trace:
 def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
     """Read and validate a whole trace.
 
-    With ``tolerate_truncation`` (used by recovery), a file cut short yields what its
-    complete records hold, with :attr:`Trace.truncated` saying where it broke.
+    With ``tolerate_truncation`` (used by recovery), a file cut short or damaged part way
+    yields what its complete records before the damage hold, with :attr:`Trace.truncated`
+    saying where it broke.
     """
     _check_file(path)
-    with open(path, "rb") as f:
-        head = f.read(len(MAGIC))
-        if head != MAGIC:
-            raise TraceError(path, "not an MCAP file (wrong magic bytes)")
-        f.seek(0)
-        bounded = _BoundedFile(f, os.fstat(f.fileno()).st_size)
-        reader = StreamReader(
-            cast(IO[bytes], bounded),  # it only ever calls read()
-            validate_crcs=True,
-            emit_chunks=True,
-            record_size_limit=MAX_CHUNK_BYTES,
-        )
-        return _consume(path, _records(reader), tolerate_truncation)
-
-
-#: Largest record (a chunk, in practice) replaykit reads, compressed or not (bytes).
-MAX_CHUNK_BYTES = 4 * MAX_RECORD_BYTES
-
-
-class _ImpossibleLength(ValueError):
-    """A length field claims more bytes than any record of a trace can have."""
-
-
-class _Unsupported(ValueError):
-    """A chunk compression replaykit cannot (or will not) read."""
-
-
-class _BoundedFile:
-    """A trace file whose reads never ask for more than a record can hold or the file has.
-
-    The mcap reader trusts the length fields inside records and hands them to ``read``; a
-    corrupt one claiming gigabytes would make the buffered reader allocate that much before
-    finding out the file is short. Here a claim no record can hold (over the record size
-    limit, or negative: a record shorter than its own header) is corrupt data and one past
-    the end of the file a cut-short file, each raised before anything is allocated.
-    """
-
-    def __init__(self, f: IO[bytes], size: int) -> None:
-        self._f = f
-        self._size = size
-        self._pos = f.tell()
-
-    def read(self, n: int = -1) -> bytes:
-        if n < 0 or n > MAX_CHUNK_BYTES:
-            raise _ImpossibleLength(f"a length field claims {n} bytes")
-        if n > self._size - self._pos:
-            raise EOFError("record runs past the end of the file")
-        data = self._f.read(n)
-        self._pos += len(data)
-        return data
-
-
-def _records(reader: StreamReader) -> Iterator[McapRecord]:
-    """The reader's records with every chunk opened here, under replaykit's limits."""
-    for record in reader.records:
-        if isinstance(record, Chunk):
-            yield from _chunk_records(record)
-        else:
-            yield record
-
-
-def _chunk_records(chunk: Chunk) -> list[McapRecord]:
-    """The records of a chunk: bounded decompression, CRC check, then the framing.
-
-    Replaces mcap's ``breakup_chunk``, which inflates a compressed chunk to whatever size
-    it expands to (a few kilobytes of zstd can claim gigabytes) and reads a message whose
-    length is shorter than its header as the whole rest of the chunk.
-    """
-    data = _inflate(chunk)
-    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
-    stream = ReadDataStream(io.BytesIO(data))
-    out: list[McapRecord] = []
-    while stream.count < len(data):
-        opcode = stream.read1()
-        length = stream.read8()
-        if length > len(data) - stream.count:
-            raise _ImpossibleLength(f"a record in a chunk claims {length} bytes")
-        start = stream.count
-        if opcode == Opcode.CHANNEL:
-            out.append(Channel.read(stream))
-        elif opcode == Opcode.SCHEMA:
-            out.append(Schema.read(stream))
-        elif opcode == Opcode.MESSAGE:
-            if length < _MESSAGE_HEADER:
-                raise _ImpossibleLength(f"a message record of {length} bytes")
-            out.append(Message.read(stream, length))
-        if stream.count - start > length:
-            raise _ImpossibleLength("a record in a chunk is longer than its length says")
-        skip = length - (stream.count - start)
-        if skip:
-            stream.read(skip)
-    return out
-
-
-#: channel id (2), sequence (4), log time (8), publish time (8).
-_MESSAGE_HEADER = 22
-
-
-def _inflate(chunk: Chunk) -> bytes:
-    """A chunk's records, decompressed to at most :data:`MAX_CHUNK_BYTES`."""
-    if chunk.compression == "":
-        return chunk.data
-    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
-        raise _ImpossibleLength(f"a chunk claims {chunk.uncompressed_size} uncompressed bytes")
-    limit = chunk.uncompressed_size
-    if chunk.compression == "zstd":
-        try:
-            import zstandard
-        except ImportError:
-            raise _Unsupported("zstd-compressed chunks need the zstandard package") from None
-        try:
-            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
-                data = r.read(limit + 1)
-        except zstandard.ZstdError as e:
-            raise _Unsupported(f"zstd chunk does not decompress: {e}") from None
-    elif chunk.compression == "lz4":
-        try:
-            import lz4.frame  # type: ignore[import-untyped]
-        except ImportError:
-            raise _Unsupported("lz4-compressed chunks need the lz4 package") from None
-        try:
-            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
-        except RuntimeError as e:
-            raise _Unsupported(f"lz4 chunk does not decompress: {e}") from None
-    else:
-        raise _Unsupported(f"unknown chunk compression {chunk.compression[:40]!r}")
-    if len(data) != limit:
-        raise _ImpossibleLength(f"a chunk inflates to other than its {limit} bytes")
-    return bytes(data)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(MAX_TRACE_BYTES + 1)
+    except OSError as e:
+        raise TraceError(path, f"cannot read: {e.strerror or e}") from None
+    except MemoryError:
+        raise TraceError(path, "not enough memory to read it") from None
+    if len(raw) > MAX_TRACE_BYTES:
+        raise TraceError(path, f"over the {MAX_TRACE_BYTES} byte limit")
+    if raw[: len(MAGIC)] != MAGIC:
+        raise TraceError(path, "not an MCAP file (wrong magic bytes)")
+    try:
+        return _Reader(path, raw, tolerate_truncation).read()
+    except MemoryError:
+        raise TraceError(path, "not enough memory to read it") from None
 
 
 def _check_file(path: str) -> None:
@@ -250,6 +177,8 @@ def _check_file(path: str) -> None:
         raise TraceError(path, "no such file") from None
     except OSError as e:
         raise TraceError(path, f"cannot read: {e.strerror or e}") from None
+    except ValueError:  # e.g. a NUL byte in the path
+        raise TraceError(path, "not a usable path") from None
     if stat.S_ISDIR(st.st_mode):
         raise TraceError(path, "is a directory, not a trace")
     if not stat.S_ISREG(st.st_mode):
@@ -261,126 +190,289 @@ def _check_file(path: str) -> None:
         raise TraceError(path, f"{size} bytes is over the {MAX_TRACE_BYTES} byte limit")
 
 
-def _consume(path: str, it: Iterator[McapRecord], tolerate: bool) -> Trace:
-    schemas: dict[int, Schema] = {}
-    channels: dict[int, tuple[str, type[BaseModel]]] = {}
-    manifest: Manifest | None = None
-    summary: Summary | None = None
-    found_footer = False
-    collected: dict[str, list[Any]] = {
-        "entries": [],
-        "ports": [],
-        "digests": [],
-        "deadlines": [],
-        "modes": [],
-        "logs": [],
-    }
-    counts: Counter[str] = Counter()
-    truncated: str | None = None
-    while True:
+class _Broken(Exception):
+    """The framing is damaged here; ``cut`` if the file merely ends too soon."""
+
+    def __init__(self, problem: str, cut: bool = False) -> None:
+        super().__init__(problem)
+        self.problem = problem
+        self.cut = cut
+
+
+class _Refused(Exception):
+    """Well-formed MCAP that is not the replaykit format (never tolerated)."""
+
+
+_NAMES = {
+    _HEADER: "header",
+    _FOOTER: "footer",
+    _SCHEMA: "schema",
+    _CHANNEL: "channel",
+    _MESSAGE: "message",
+    _CHUNK: "chunk",
+    _METADATA: "metadata",
+    _DATA_END: "data end",
+}
+
+
+class _Reader:
+    """One pass over the framing of a trace held in memory."""
+
+    def __init__(self, path: str, raw: bytes, tolerate: bool) -> None:
+        self.path = path
+        self.raw = raw
+        self.tolerate = tolerate
+        self.records = 0
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, tuple[str, type[BaseModel]]] = {}
+        self.manifest: Manifest | None = None
+        self.summary: Summary | None = None
+        self.header = False
+        self.data_ended = False
+        self.trace_lists: dict[str, list[Any]] = {
+            "entries": [],
+            "ports": [],
+            "digests": [],
+            "deadlines": [],
+            "modes": [],
+            "logs": [],
+            "signatures": [],
+        }
+        self.messages: list[RawMessage] = []
+        self.counts: Counter[str] = Counter()
+
+    def fail(self, problem: str) -> TraceError:
+        return TraceError(self.path, problem)
+
+    def read(self) -> Trace:
+        truncated: str | None = None
         try:
-            record = next(it)
-        except StopIteration:
-            break
-        except (
-            McapError,
-            EOFError,
-            ValueError,
-            OSError,
-            MemoryError,
-            OverflowError,
-            UnicodeDecodeError,
-            KeyError,
-            IndexError,
-            TypeError,
-            struct.error,
-        ) as e:
-            # The mcap reader raises many shapes of error on damaged input; all mean the
-            # same to a user: this record is unreadable.
-            problem = _describe_break(e)
-            if tolerate:
-                truncated = problem
-                break
-            hint = (
-                ""
-                if isinstance(e, _Unsupported)
-                else (" (if the recording was cut short, try `replay recover`)")
+            self._walk()
+        except _Refused as e:
+            raise self.fail(str(e)) from None
+        except _Broken as e:
+            if not self.tolerate:
+                hint = " (if the recording was cut short, try `replay recover`)"
+                raise self.fail(e.problem + hint) from None
+            truncated = e.problem
+        if self.manifest is None:
+            raise self.fail("no replaykit manifest: not a replaykit trace, or cut before it")
+        lists = self.trace_lists
+        return Trace(
+            path=self.path,
+            manifest=self.manifest,
+            summary=self.summary,
+            entries=lists["entries"],
+            ports=lists["ports"],
+            digests=lists["digests"],
+            deadlines=lists["deadlines"],
+            modes=lists["modes"],
+            logs=lists["logs"],
+            signatures=lists["signatures"],
+            counts=self.counts,
+            truncated=truncated,
+            messages=self.messages,
+            raw=self.raw,
+        )
+
+    def _count(self, n: int = 1) -> None:
+        self.records += n
+        if self.records > MAX_RECORDS:
+            raise _Refused(f"more than {MAX_RECORDS} records (the limit a trace may have)")
+
+    def _walk(self) -> None:
+        raw = self.raw
+        n = len(raw)
+        pos = len(MAGIC)
+        while True:
+            if pos == n:
+                raise _Broken("trace is cut short (no footer)", cut=True)
+            if n - pos < 9:
+                raise _Broken("trace is cut short (truncated record)", cut=True)
+            op = raw[pos]
+            (length,) = _u64(raw, pos + 1)
+            body, end = pos + 9, pos + 9 + length
+            if length > MAX_CHUNK_BYTES:
+                raise _Broken(f"a record claims {length} bytes (over the {MAX_CHUNK_BYTES} limit)")
+            if end > n:
+                raise _Broken("trace is cut short (truncated record)", cut=True)
+            self._count()
+            if op == _CHUNK:
+                self._chunk(body, end, pos)
+            elif op == _FOOTER:
+                if raw[end:] != MAGIC:
+                    raise _Broken("the file does not end with the MCAP magic after its footer")
+                return
+            elif op in _INDEXES:
+                pass
+            elif op == _DATA_END:
+                self.data_ended = True
+            elif op == _METADATA:
+                self._metadata(body, end)
+            elif op == _HEADER:
+                self._header(body, end)
+            elif op in (_SCHEMA, _CHANNEL):
+                if not self.data_ended:  # the summary section repeats them: proven by verify
+                    self._definition(op, raw, body, end)
+            elif op == _MESSAGE:
+                self._message(raw, body, end)
+            elif op in (_ATTACHMENT, _ATTACHMENT_INDEX):
+                raise _Refused("an attachment: the replaykit format has none")
+            else:
+                raise _Refused(f"a record of unknown type {op:#04x} at byte {pos}")
+            if not self.header:
+                raise _Refused("the file does not start with an MCAP header")
+            pos = end
+
+    def _stream(self, body: int, end: int) -> ReadDataStream:
+        return ReadDataStream(io.BytesIO(self.raw[body:end]))
+
+    def _parse(self, what: str, body: int, end: int, read: Any) -> Any:
+        stream = self._stream(body, end)
+        try:
+            record = read(stream)
+        except MemoryError:
+            raise
+        except Exception:  # struct.error, UnicodeDecodeError, mcap's EndOfFile...
+            raise _Broken(f"a {what} record is shorter than its fields (corrupt data)") from None
+        if stream.count != end - body:
+            raise _Broken(f"a {what} record's fields do not fill its length (corrupt data)")
+        return record
+
+    def _header(self, body: int, end: int) -> None:
+        if self.header:
+            raise _Refused("a second MCAP header")
+        header: Header = self._parse("header", body, end, Header.read)
+        if header.profile != PROFILE:
+            raise _Refused(f"MCAP profile {header.profile[:40]!r}: not a replaykit trace")
+        self.header = True
+
+    def _chunk(self, body: int, end: int, at: int) -> None:
+        if self.data_ended:
+            raise _Refused("a chunk after the data section")
+        if self.summary is not None:
+            raise _Refused("records after the summary")
+        chunk: Chunk = self._parse("chunk", body, end, Chunk.read)
+        if chunk.compression != "":
+            raise _Refused(
+                f"a {chunk.compression[:20]!r}-compressed chunk: the replaykit format stores "
+                "chunks uncompressed"
             )
-            raise TraceError(path, problem + hint) from None
+        data = chunk.data
+        if chunk.uncompressed_size != len(data):
+            raise _Broken("a chunk's size field disagrees with its data (corrupt data)")
+        if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+            raise _Broken("a chunk fails its CRC check (corrupt data)")
+        self._inner(bytes(data))
+
+    def _inner(self, data: bytes) -> None:
+        pos, n = 0, len(data)
+        while pos < n:
+            if n - pos < 9:
+                raise _Broken("a record in a chunk is cut short (corrupt data)")
+            op = data[pos]
+            (length,) = _u64(data, pos + 1)
+            body, end = pos + 9, pos + 9 + length
+            if end > n:
+                raise _Broken("a record in a chunk claims more bytes than the chunk has")
+            self._count()
+            if op == _MESSAGE:
+                self._message(data, body, end)
+            elif op in (_SCHEMA, _CHANNEL):
+                self._definition(op, data, body, end)
+            else:
+                name = _NAMES.get(op, f"unknown type {op:#04x}")
+                raise _Refused(f"a {name} record inside a chunk")
+            pos = end
+
+    def _definition(self, op: int, data: bytes, body: int, end: int) -> None:
+        stream = ReadDataStream(io.BytesIO(data[body:end]))
+        what = "schema" if op == _SCHEMA else "channel"
+        try:
+            record = Schema.read(stream) if op == _SCHEMA else Channel.read(stream)
+        except MemoryError:
+            raise
+        except Exception:  # struct.error, UnicodeDecodeError, mcap's EndOfFile...
+            raise _Broken(f"a {what} record is shorter than its fields (corrupt data)") from None
+        if stream.count != end - body:
+            raise _Broken(f"a {what} record's fields do not fill its length (corrupt data)")
         if isinstance(record, Schema):
-            schemas[record.id] = record
-        elif isinstance(record, Channel):
-            model = model_for(record.topic)
-            if model is None:
-                raise TraceError(path, f"unknown channel {record.topic!r}: not a replaykit trace")
-            if record.message_encoding != "json":
-                raise TraceError(path, f"channel {record.topic} is not JSON-encoded")
-            channels[record.id] = (record.topic, model)
-        elif isinstance(record, Message):
-            if record.channel_id not in channels:
-                raise TraceError(path, f"message on undeclared channel id {record.channel_id}")
-            topic, model = channels[record.channel_id]
-            if len(record.data) > MAX_RECORD_BYTES:
-                raise TraceError(path, f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
-            try:
-                parsed = model.model_validate_json(record.data)
-            except ValidationError as e:
-                err = e.errors()[0]
-                loc = ".".join(str(x) for x in err["loc"]) or "message"
-                raise TraceError(
-                    path, f"message on {topic} violates its schema: {loc}: {err['msg']}"
-                ) from None
-            _check_fields(path, topic, parsed)
-            counts[topic] += 1
-            if topic.startswith(PORT_PREFIX):
-                assert isinstance(parsed, PortRecord)
-                collected["ports"].append(Port(parsed, bytes(record.data)))
-            elif topic.startswith("/journal/"):
-                collected["entries"].append(parsed)
-            elif topic == "/digest":
-                collected["digests"].append(parsed)
-            elif topic == "/events/deadline":
-                collected["deadlines"].append(parsed)
-            elif topic == "/events/mode":
-                collected["modes"].append(parsed)
-            elif topic == "/foxglove/log":
-                collected["logs"].append(parsed)
-        elif isinstance(record, Metadata):
-            if record.name == MANIFEST:
-                manifest = _parse_manifest(path, record.metadata)
-            elif record.name == SUMMARY:
-                summary = _parse_json_model(path, record.metadata, "summary", Summary)
-                _check_summary(path, summary)
-        elif isinstance(record, Footer):
-            found_footer = True
-        elif isinstance(record, Chunk | DataEnd):
-            pass
-    if manifest is None:
-        raise TraceError(path, "no replaykit manifest: not a replaykit trace, or cut before it")
-    if not found_footer and truncated is None:
-        truncated = "file ends without a footer"
-        if not tolerate:
-            raise TraceError(path, "trace is cut short (no footer); try `replay recover`")
-    return Trace(
-        path=path,
-        manifest=manifest,
-        summary=summary,
-        entries=collected["entries"],
-        ports=collected["ports"],
-        digests=collected["digests"],
-        deadlines=collected["deadlines"],
-        modes=collected["modes"],
-        logs=collected["logs"],
-        counts=counts,
-        truncated=truncated,
-    )
+            self.schemas[record.id] = record
+            return
+        model = model_for(record.topic)
+        if model is None:
+            raise _Refused(f"unknown channel {record.topic[:80]!r}: not a replaykit trace")
+        if record.message_encoding != "json":
+            raise _Refused(f"channel {record.topic[:80]!r} is not JSON-encoded")
+        self.channels[record.id] = (record.topic, model)
+
+    def _message(self, data: bytes, body: int, end: int) -> None:
+        if end - body < _MESSAGE_HEADER:
+            raise _Broken(f"a message record of {end - body} bytes (corrupt data)")
+        if self.manifest is None:
+            raise _Refused("a message before the manifest")
+        if self.summary is not None or self.data_ended:
+            raise _Refused("records after the summary")
+        channel_id, sequence, log_time, publish_time = _message_header(data, body)
+        payload = data[body + _MESSAGE_HEADER : end]
+        known = self.channels.get(channel_id)
+        if known is None:
+            raise _Refused(f"message on undeclared channel id {channel_id}")
+        topic, model = known
+        if len(payload) > MAX_RECORD_BYTES:
+            raise _Refused(f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
+        try:
+            parsed = model.model_validate_json(payload, strict=True)
+        except ValidationError as e:
+            err = e.errors()[0]
+            loc = ".".join(str(x) for x in err["loc"]) or "message"
+            raise _Refused(f"message on {topic} violates its schema: {loc}: {err['msg']}") from None
+        _check_fields(topic, parsed)
+        self.counts[topic] += 1
+        self.messages.append(RawMessage(topic, log_time, publish_time, sequence, payload))
+        lists = self.trace_lists
+        if topic.startswith(PORT_PREFIX):
+            lists["ports"].append(Port(parsed, payload))  # type: ignore[arg-type]
+        elif topic.startswith("/journal/"):
+            lists["entries"].append(parsed)
+        elif topic == DIGEST:
+            lists["digests"].append(parsed)
+        elif topic == "/events/deadline":
+            lists["deadlines"].append(parsed)
+        elif topic == "/events/mode":
+            lists["modes"].append(parsed)
+        elif topic == "/foxglove/log":
+            lists["logs"].append(parsed)
+        elif topic == SIGNATURE:
+            lists["signatures"].append(parsed)
+
+    def _metadata(self, body: int, end: int) -> None:
+        record: Metadata = self._parse("metadata", body, end, Metadata.read)
+        if self.data_ended:
+            raise _Refused("metadata after the data section")
+        if record.name == MANIFEST:
+            if self.manifest is not None:
+                raise _Refused("a second manifest")
+            if self.records != 2:  # the header, then this
+                raise _Refused("the manifest is not the first record after the header")
+            self.manifest = _parse_manifest(self.path, record.metadata)
+        elif record.name == SUMMARY:
+            if self.summary is not None:
+                raise _Refused("a second summary")
+            if self.manifest is None:
+                raise _Refused("a summary before the manifest")
+            summary: Summary = _parse_json_model(self.path, record.metadata, "summary", Summary)
+            _check_summary(self.path, summary)
+            self.summary = summary
+        else:
+            raise _Refused(f"metadata {record.name[:40]!r}: not part of the replaykit format")
 
 
 #: Integers in a trace are nanoseconds, counts and indexes: they fit MCAP's 64 bits.
 _INT_RANGE = range(-(2**63), 2**63)
 
 
-def _check_fields(path: str, topic: str, parsed: BaseModel) -> None:
+def _check_fields(topic: str, parsed: BaseModel) -> None:
     """What the models' types do not say: 64-bit integers, a port record's value present.
 
     An integer past 64 bits would overflow float arithmetic on the clock; a port record
@@ -389,17 +481,17 @@ def _check_fields(path: str, topic: str, parsed: BaseModel) -> None:
     """
     for name, value in parsed:
         if type(value) is int and value not in _INT_RANGE:
-            raise TraceError(
-                path, f"message on {topic} violates its schema: {name}: outside the 64-bit range"
+            raise _Refused(
+                f"message on {topic} violates its schema: {name}: outside the 64-bit range"
             )
     if isinstance(parsed, FoxgloveLog):
         stamp = parsed.timestamp
         if stamp.sec * 1_000_000_000 + stamp.nsec not in _INT_RANGE:
-            raise TraceError(
-                path, f"message on {topic} violates its schema: timestamp: outside the 64-bit range"
+            raise _Refused(
+                f"message on {topic} violates its schema: timestamp: outside the 64-bit range"
             )
     if isinstance(parsed, PortRecord) and "value" not in parsed.model_fields_set:
-        raise TraceError(path, f"message on {topic} violates its schema: value: Field required")
+        raise _Refused(f"message on {topic} violates its schema: value: Field required")
 
 
 def _check_summary(path: str, summary: Summary) -> None:
@@ -407,24 +499,6 @@ def _check_summary(path: str, summary: Summary) -> None:
     for name, value in summary:
         if type(value) is int and value not in range(2**63):
             raise TraceError(path, f"summary.{name}: not a non-negative 64-bit integer")
-
-
-def _describe_break(e: BaseException) -> str:
-    name = type(e).__name__
-    text = str(e).splitlines()[0] if str(e) else ""
-    if isinstance(e, EOFError) or "EndOfFile" in name:
-        return "trace is cut short (truncated record)"
-    if isinstance(e, struct.error):  # a record inside a chunk ends before its fields do
-        return "a record is shorter than its fields (corrupt data)"
-    if isinstance(e, _ImpossibleLength):
-        return "a record claims an impossible length (corrupt data)"
-    if isinstance(e, _Unsupported):
-        return str(e)
-    if "CRC" in name:
-        return "a chunk fails its CRC check (corrupt data)"
-    if "RecordLength" in name:
-        return "a record claims an impossible length (corrupt data)"
-    return f"corrupt record ({name}{': ' + text[:80] if text else ''})"
 
 
 def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
@@ -435,20 +509,29 @@ def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
     if not isinstance(data, dict):
         raise TraceError(path, "manifest is not a JSON object")
     version = data.get("format_version")
-    if isinstance(version, int) and not isinstance(version, bool) and version > FORMAT_VERSION:
-        raise TraceError(
-            path,
-            f"trace format version {version} is newer than this replaykit "
-            f"reads (up to {FORMAT_VERSION}); upgrade replaykit",
-        )
-    return _validate(path, data, "manifest", Manifest)
+    if isinstance(version, int) and not isinstance(version, bool):
+        if version > FORMAT_VERSION:
+            raise TraceError(
+                path,
+                f"trace format version {version} is newer than this replaykit "
+                f"reads (up to {FORMAT_VERSION}); upgrade replaykit",
+            )
+        if version < FORMAT_VERSION:
+            raise TraceError(
+                path,
+                f"trace format version {version}: its digests do not cover the inputs, so "
+                f"it cannot be proven; convert it with `replay upgrade {os.path.basename(path)}"
+                " -o NEW.mcap` (which replays and re-records it)",
+            )
+    return _validate(path, raw, "manifest", Manifest)
 
 
 def _parse_json_model(path: str, metadata: dict[str, str], key: str, model: type[Any]) -> Any:
     raw = metadata.get(key)
     if raw is None:
         raise TraceError(path, f"{key} metadata has no '{key}' field")
-    return _validate(path, _load_json(path, raw, key), key, model)
+    _load_json(path, raw, key)
+    return _validate(path, raw, key, model)
 
 
 #: Deepest nesting of lists and objects replaykit accepts in metadata JSON (the manifest's
@@ -457,7 +540,8 @@ MAX_JSON_DEPTH = 100
 
 
 def _load_json(path: str, raw: str, what: str) -> Any:
-    """``json.loads`` of a metadata value, refusing bad JSON and deep nesting in one line."""
+    """``json.loads`` of a metadata value, refusing bad JSON, deep nesting and text that is
+    not Unicode (a lone surrogate escape) in one line."""
     try:
         data = json.loads(raw)
     except RecursionError:
@@ -466,6 +550,12 @@ def _load_json(path: str, raw: str, what: str) -> Any:
         raise TraceError(path, f"{what} is not valid JSON") from None
     if _depth(data) > MAX_JSON_DEPTH:
         raise TraceError(path, f"{what} nests deeper than {MAX_JSON_DEPTH} levels")
+    try:
+        json.dumps(data, ensure_ascii=False).encode()
+    except UnicodeEncodeError:
+        raise TraceError(
+            path, f"{what} holds a lone surrogate (\\ud800-\\udfff): not text"
+        ) from None
     return data
 
 
@@ -488,9 +578,9 @@ def _depth(data: Any) -> int:
     return deepest
 
 
-def _validate(path: str, data: Any, what: str, model: type[Any]) -> Any:
+def _validate(path: str, raw: str, what: str, model: type[Any]) -> Any:
     try:
-        return model.model_validate(data)
+        return model.model_validate_json(raw, strict=True)
     except ValidationError as e:
         err = e.errors()[0]
         loc = ".".join(str(x) for x in err["loc"]) or what

@@ -1,14 +1,17 @@
 """Recorders: observe a run and turn it into a trace.
 
-Both recorders share one :class:`TagEncoder`, which encodes records canonically, chains the
-per-tag digests and releases a tag's messages only once the tag has ended, so that every
-chunk of a file holds whole tags.
+Every recorder shares one :class:`TagEncoder`, which encodes records canonically, chains
+the per-tag digests over all of a tag's records (inputs, outputs, events) and releases a
+tag's records only once the tag has ended, and one :class:`TraceWriter`, which lays them out
+in MCAP with the format's one chunking rule (a flush checkpoint after the first tag, then at
+least once per logical second, and at the end). So the same run written by any of them is
+the same file, byte for byte, and ``replay verify`` can re-record a replay and compare.
 
-- :class:`Recorder` writes a file while the run goes on. The reaction thread only enqueues
-  plain tuples (the probe effect must stay small); one writer thread owns the MCAP writer,
-  which is not thread-safe. It flushes a chunk at least once per logical second, so a crash
-  loses at most that much, and :meth:`Recorder.stopped` finishes the file on every exit path,
-  Ctrl-C included.
+- :class:`Recorder` writes a file while the run goes on. The reaction thread encodes each
+  value when it is set (a mutable value changed later must not change the record) and
+  enqueues bytes; one writer thread owns the MCAP writer, which is not thread-safe. A crash
+  loses at most the logical second since the last checkpoint, and :meth:`Recorder.stopped`
+  finishes the file on every exit path, Ctrl-C included.
 - :class:`MemoryRecorder` keeps the trace in memory and writes it on request: fuzzing
   records every run but saves only the failures, and a what-if run knows its full manifest
   (every filled-in answer) only at the end.
@@ -16,79 +19,133 @@ chunk of a file holds whole tags.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
 import queue
+import tempfile
 import threading
-from collections.abc import Iterable
-from typing import IO, Any
+from collections.abc import Callable, Iterable
+from typing import IO, Any, NamedTuple
 
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
 from ..errors import ReplayKitError
-from ..journal.canonical import encode
-from ..journal.entries import Manifest, PortRecord, Summary
-from ..journal.records import Digester, port_record
+from ..journal.canonical import encode, string
+from ..journal.entries import Manifest, PortRecord, Signature, Summary
+from ..journal.records import Digester, digest_record, port_record
 from ..reactor import Environment, Mode, Observer, Port, Reaction, Reactor, Tag
-from ..reactor.tag import SEC
 from .format import (
     CHANNELS,
+    CHECKPOINT_EVERY,
+    DIGEST,
+    LIBRARY,
     MANIFEST,
     MODELS,
     PORT_PREFIX,
     PROFILE,
+    SIGNATURE,
     SUMMARY,
     schema_name,
     schema_text,
 )
 
+#: (topic, logical time, canonical data): one message of a trace.
 Message = tuple[str, int, bytes]
+#: ``sign(tag, chain digest, manifest digest)`` -> Signature message data, or None.
+Signer = Callable[[Tag, str, str], bytes | None]
+
+#: Largest chunk the writer builds before a checkpoint forces one (bytes).
+CHUNK_BYTES = 8 * 1024 * 1024
+#: No attachments ever: an empty attachment index group is a doctor error.
+INDEXES = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
+
+_PHYSICAL = "/journal/physical"
 
 
 class RecordingError(ReplayKitError):
     """The trace could not be written (disk full, bad path)."""
 
 
+class TagRecords(NamedTuple):
+    """One ended tag: its chain digest and its messages, the digest record last."""
+
+    tag: Tag
+    digest: str
+    messages: list[Message]
+
+
+def tally(topic: str, counts: list[int]) -> None:
+    """Count one message into ``[outputs, entries, deadline misses]`` (the summary's)."""
+    if topic.startswith(PORT_PREFIX):
+        counts[0] += 1
+    elif topic.startswith("/journal/"):
+        counts[1] += 1
+    elif topic == "/events/deadline":
+        counts[2] += 1
+
+
+def summary_of(
+    end: Tag | None, tags: int, digest: str, counts: list[int], stopped_by: str
+) -> Summary:
+    """The summary of a recording whose last ended tag is ``end``."""
+    end = end if end is not None else Tag(0, 0)
+    return Summary(
+        complete=stopped_by == "end",
+        end_time=end.time,
+        end_microstep=end.microstep,
+        tags=tags,
+        final_digest=digest,
+        outputs=counts[0],
+        entries=counts[1],
+        deadline_misses=counts[2],
+        stopped_by=stopped_by,
+        recovered=stopped_by == "recovered",
+    )
+
+
 class TagEncoder:
-    """Turns a run's events into trace messages, one ended tag at a time."""
+    """Turns a run's events into trace messages, one ended tag at a time.
+
+    A physical action's entry is held until its tag ends and opens that tag's records: it
+    is written with the tag that consumed it, and never if the run ends before that tag.
+    """
 
     def __init__(self, log_ports: frozenset[str] = frozenset()) -> None:
         self.log_ports = log_ports
         self.digester = Digester()
         self.pending: list[Message] = []
+        self.physical: dict[tuple[int, int], list[Message]] = {}
         self.seq = 0
         self.last_end: Tag | None = None
-        self.outputs = 0
-        self.entries = 0
-        self.misses = 0
+        self.counts = [0, 0, 0]
+        self._literals: dict[str, str] = {}
 
-    def port(self, tag: Tag, reaction: str, port: str, value: Any) -> None:
-        data = port_record(tag.time, tag.microstep, self.seq, reaction, port, value)
+    def _literal(self, name: str) -> str:
+        lit = self._literals.get(name)
+        if lit is None:
+            lit = self._literals[name] = string(name)
+        return lit
+
+    def port(self, tag: Tag, reaction: str, port: str, value: bytes) -> None:
+        """A value (already canonical bytes) a reaction set on ``port``."""
+        data = port_record(
+            tag.time, tag.microstep, self.seq, self._literal(reaction), self._literal(port), value
+        )
         self.seq += 1
-        self.digester.add(data)
         self.pending.append((PORT_PREFIX + port, tag.time, data))
-        if port in self.log_ports and isinstance(value, str) and value:
-            self.pending.append(
-                (
-                    "/foxglove/log",
-                    tag.time,
-                    encode(
-                        {
-                            "timestamp": {
-                                "sec": tag.time // 1_000_000_000,
-                                "nsec": tag.time % 1_000_000_000,
-                            },
-                            "level": 2,
-                            "message": value,
-                            "name": port,
-                            "file": "",
-                            "line": 0,
-                        }
-                    ),
-                )
-            )
+        if port in self.log_ports and value[:1] == b'"':
+            text = json.loads(value)
+            if text:
+                self.pending.append(("/foxglove/log", tag.time, _log(tag, port, text)))
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
-        self.pending.append((topic, time, data))
+        """A journal entry, in canonical form (the journal boundary's sink)."""
+        if topic == _PHYSICAL:
+            key = (time, int(json.loads(data)["microstep"]))
+            self.physical.setdefault(key, []).append((topic, time, data))
+        else:
+            self.pending.append((topic, time, data))
 
     def deadline(self, tag: Tag, reaction: str, deadline: int | None, lag: int, where: str) -> None:
         self.pending.append(
@@ -126,59 +183,87 @@ class TagEncoder:
             )
         )
 
-    def end(self, tag: Tag) -> list[Message]:
-        """Close ``tag``: its messages, ending with its digest."""
-        digest, records = self.digester.end(tag.time, tag.microstep)
-        out = self.pending
-        out.append(
-            (
-                "/digest",
-                tag.time,
-                encode(
-                    {
-                        "time": tag.time,
-                        "microstep": tag.microstep,
-                        "digest": digest,
-                        "records": len(records),
-                    }
-                ),
-            )
-        )
+    def end(self, tag: Tag) -> TagRecords:
+        """Close ``tag``: its messages, ending with its digest record."""
+        out = self.physical.pop((tag.time, tag.microstep), [])
+        out.extend(self.pending)
+        digest = self.digester.end(tag.time, tag.microstep, [(t, d) for t, _, d in out])
         for topic, _, _ in out:
-            if topic.startswith(PORT_PREFIX):
-                self.outputs += 1
-            elif topic.startswith("/journal/"):
-                self.entries += 1
-            elif topic == "/events/deadline":
-                self.misses += 1
+            tally(topic, self.counts)
+        out.append((DIGEST, tag.time, digest_record(tag.time, tag.microstep, digest, len(out))))
         self.pending = []
         self.seq = 0
         self.last_end = tag
-        return out
+        return TagRecords(tag, digest, out)
 
     def summary(self, stopped_by: str) -> Summary:
         """The summary of everything ended so far; a tag that never ended is dropped."""
-        end = self.last_end if self.last_end is not None else Tag(0, 0)
-        return Summary(
-            complete=stopped_by == "end",
-            end_time=end.time,
-            end_microstep=end.microstep,
-            tags=self.digester.tags,
-            final_digest=self.digester.digest,
-            outputs=self.outputs,
-            entries=self.entries,
-            deadline_misses=self.misses,
-            stopped_by=stopped_by,
+        return summary_of(
+            self.last_end, self.digester.tags, self.digester.digest, self.counts, stopped_by
         )
 
 
-class TraceWriter:
-    """An MCAP file of the replaykit format, written message by message."""
+def _log(tag: Tag, port: str, text: str) -> bytes:
+    return encode(
+        {
+            "timestamp": {"sec": tag.time // 1_000_000_000, "nsec": tag.time % 1_000_000_000},
+            "level": 2,
+            "message": text,
+            "name": port,
+            "file": "",
+            "line": 0,
+        }
+    )
 
-    def __init__(self, stream: IO[bytes], manifest: Manifest) -> None:
-        self.w = Writer(stream, chunk_size=8 * 1024 * 1024, compression=CompressionType.NONE)
-        self.w.start(profile=PROFILE, library="replaykit")
-        self.w.add_metadata(MANIFEST, {"manifest": manifest.model_dump_json()})
+
+def split_tags(
+    messages: Iterable[tuple[str, int, int, int, bytes]],
+) -> tuple[list[TagRecords], list[Message], dict[Tag, bytes]]:
+    """A trace's messages (topic, log time, publish time, sequence, data) as the recorder
+    wrote them: the ended tags, the messages after the last digest record (a cut tag, or
+    records a recorder never writes there), and the signature records by checkpoint tag."""
+    tags: list[TagRecords] = []
+    group: list[Message] = []
+    signatures: dict[Tag, bytes] = {}
+    for topic, time, _publish, _sequence, data in messages:
+        if topic == SIGNATURE:
+            d = json.loads(data)
+            signatures[Tag(d["time"], d["microstep"])] = data
+            continue
+        group.append((topic, time, data))
+        if topic == DIGEST:
+            d = json.loads(data)
+            tags.append(TagRecords(Tag(d["time"], d["microstep"]), d["digest"], group))
+            group = []
+    return tags, group, signatures
+
+
+def manifest_json(manifest: Manifest) -> str:
+    """The manifest as a trace stores it: canonical JSON."""
+    return encode(manifest.model_dump()).decode()
+
+
+def summary_json(summary: Summary) -> str:
+    """The summary as a trace stores it: canonical JSON."""
+    return encode(summary.model_dump()).decode()
+
+
+class TraceWriter:
+    """An MCAP file of the replaykit format, written one ended tag at a time.
+
+    A *flush checkpoint* follows the first tag, every tag that reaches the next logical
+    second, and the last tag: there the chunk is closed (and a signer, if any, signs the
+    chain digest), so a crash loses at most a logical second.
+    """
+
+    def __init__(self, stream: IO[bytes], manifest: Manifest, sign: Signer | None = None) -> None:
+        self.w = Writer(
+            stream, chunk_size=CHUNK_BYTES, compression=CompressionType.NONE, index_types=INDEXES
+        )
+        self.w.start(profile=PROFILE, library=LIBRARY)
+        text = manifest_json(manifest)
+        self.manifest_digest = hashlib.sha256(text.encode()).hexdigest()
+        self.w.add_metadata(MANIFEST, {"manifest": text})
         self.schemas = {
             model: self.w.register_schema(schema_name(model), "jsonschema", schema_text(model))
             for model in MODELS
@@ -187,24 +272,88 @@ class TraceWriter:
             topic: self.w.register_channel(topic, "json", self.schemas[model])
             for topic, model in CHANNELS.items()
         }
+        self.sign = sign
         self.seq = 0
-
-    def write(self, messages: Iterable[Message]) -> None:
-        for topic, time, data in messages:
-            ch = self.channels.get(topic)
-            if ch is None:
-                ch = self.channels[topic] = self.w.register_channel(
-                    topic, "json", self.schemas[PortRecord]
-                )
-            self.w.add_message(ch, time, data, time, self.seq)
-            self.seq += 1
-
-    def flush(self) -> None:
+        self.next_checkpoint = 0
+        self.last: TagRecords | None = None
+        self.checkpointed = True
         self.w.flush()
 
+    def write_tag(self, records: TagRecords) -> bool:
+        """Write one ended tag; return whether it was a flush checkpoint."""
+        add = self.w.add_message
+        channels = self.channels
+        for topic, time, data in records.messages:
+            ch = channels.get(topic)
+            if ch is None:
+                ch = channels[topic] = self.w.register_channel(
+                    topic, "json", self.schemas[PortRecord]
+                )
+            add(ch, time, data, time, self.seq)
+            self.seq += 1
+        self.last = records
+        self.checkpointed = False
+        if records.tag.time >= self.next_checkpoint:
+            self._checkpoint(records)
+            return True
+        return False
+
+    def _checkpoint(self, records: TagRecords) -> None:
+        tag = records.tag
+        if self.sign is not None:
+            data = self.sign(tag, records.digest, self.manifest_digest)
+            if data is not None:
+                ch = self.channels.get(SIGNATURE)
+                if ch is None:
+                    ch = self.channels[SIGNATURE] = self.w.register_channel(
+                        SIGNATURE, "json", self.schemas[Signature]
+                    )
+                self.w.add_message(ch, tag.time, data, tag.time, self.seq)
+                self.seq += 1
+        self.w.flush()
+        self.checkpointed = True
+        self.next_checkpoint = (tag.time // CHECKPOINT_EVERY + 1) * CHECKPOINT_EVERY
+
     def finish(self, summary: Summary) -> None:
-        self.w.add_metadata(SUMMARY, {"summary": summary.model_dump_json()})
+        """The last checkpoint, the summary, the index: the file is complete."""
+        if self.last is not None and not self.checkpointed:
+            self._checkpoint(self.last)
+        self.w.add_metadata(SUMMARY, {"summary": summary_json(summary)})
         self.w.finish()
+
+
+def write_trace(
+    stream: IO[bytes],
+    manifest: Manifest,
+    tags: Iterable[TagRecords],
+    summary: Summary,
+    sign: Signer | None = None,
+) -> None:
+    """A whole trace from its ended tags (what every recorder writes for them)."""
+    out = TraceWriter(stream, manifest, sign)
+    for records in tags:
+        out.write_tag(records)
+    out.finish(summary)
+
+
+def save_atomically(path: str, write: Callable[[IO[bytes]], None]) -> None:
+    """Write a file through ``write`` into a temporary file beside ``path``, then rename it:
+    a failure leaves no half-written trace (and an existing ``path`` untouched)."""
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=".replaykit-", suffix=".mcap.tmp", dir=folder)
+    except OSError as e:
+        raise RecordingError(f"cannot write trace {path}: {e.strerror}") from None
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+        os.replace(tmp, path)
+    except OSError as e:
+        os.unlink(tmp)
+        raise RecordingError(f"cannot write trace {path}: {e.strerror}") from None
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 def _stopped_by(error: BaseException | None) -> str:
@@ -225,13 +374,13 @@ class Recorder(Observer):
         self,
         path: str,
         manifest: Manifest,
-        flush_every: int = SEC,
         log_ports: frozenset[str] = frozenset(),
+        sign: Signer | None = None,
     ) -> None:
         self.path = path
         self.log_ports = log_ports
         self.manifest = manifest
-        self.flush_every = flush_every
+        self.sign = sign
         try:
             self._stream: IO[bytes] = open(path, "wb")  # noqa: SIM115 (the writer closes it)
         except OSError as e:
@@ -245,14 +394,15 @@ class Recorder(Observer):
         )
         self._thread.start()
 
-    # ------------------------------------------- reaction-thread side: enqueue only
+    # ----------------------------------- reaction-thread side: encode and enqueue only
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
         """Journal sink: one nondeterministic input, already in canonical form."""
         self._q.put(("entry", topic, time, data))
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
-        self._q.put(("port", tag, reaction.fqn, port.fqn, value))
+        # Encoded now: the program may change a mutable value after setting it.
+        self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value)))
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
         self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
@@ -295,13 +445,10 @@ class Recorder(Observer):
                     return
 
     def _write_all(self) -> None:
-        out = TraceWriter(self._stream, self.manifest)
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
-        out.flush()
+        out = TraceWriter(self._stream, self.manifest, self.sign)
         enc = TagEncoder(self.log_ports)
-        # The first tag is flushed at once, then at least once per logical second.
-        next_flush = 0
         get = self._q.get
         while True:
             item = get()
@@ -311,11 +458,7 @@ class Recorder(Observer):
             elif kind == "entry":
                 enc.entry(item[1], item[2], item[3])
             elif kind == "end":
-                tag = item[1]
-                out.write(enc.end(tag))
-                if tag.time >= next_flush:
-                    out.flush()
-                    next_flush = (tag.time // self.flush_every + 1) * self.flush_every
+                out.write_tag(enc.end(item[1]))
             elif kind == "deadline":
                 enc.deadline(*item[1:])
             elif kind == "mode":
@@ -332,7 +475,7 @@ class MemoryRecorder(Observer):
 
     def __init__(self, log_ports: frozenset[str] = frozenset()) -> None:
         self.enc = TagEncoder(log_ports)
-        self.messages: list[Message] = []
+        self.tags: list[TagRecords] = []
         self.summary: Summary | None = None
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
@@ -340,7 +483,7 @@ class MemoryRecorder(Observer):
         self.enc.entry(topic, time, data)
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
-        self.enc.port(tag, reaction.fqn, port.fqn, value)
+        self.enc.port(tag, reaction.fqn, port.fqn, encode(value))
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
         self.enc.deadline(tag, reaction.fqn, reaction.deadline, lag, where)
@@ -351,10 +494,15 @@ class MemoryRecorder(Observer):
         self.enc.mode(tag, reactor.fqn, old.name if old else None, new.name, history)
 
     def tag_ended(self, tag: Tag) -> None:
-        self.messages.extend(self.enc.end(tag))
+        self.tags.append(self.enc.end(tag))
 
     def stopped(self, env: Environment, error: BaseException | None) -> None:
         self.summary = self.enc.summary(_stopped_by(error))
+
+    @property
+    def messages(self) -> list[Message]:
+        """Every message of the ended tags, in order."""
+        return [m for t in self.tags for m in t.messages]
 
     @property
     def final_digest(self) -> str:
@@ -366,13 +514,8 @@ class MemoryRecorder(Observer):
         return [json.loads(d) for t, _, d in self.messages if t.startswith("/journal/")]
 
     def save(self, path: str, manifest: Manifest) -> None:
-        """Write the recorded run as a trace file."""
-        if self.summary is None:
+        """Write the recorded run as a trace file (whole or not at all)."""
+        summary = self.summary
+        if summary is None:
             raise RecordingError("the run has not stopped yet")
-        try:
-            with open(path, "wb") as f:
-                out = TraceWriter(f, manifest)
-                out.write(self.messages)
-                out.finish(self.summary)
-        except OSError as e:
-            raise RecordingError(f"cannot write trace {path}: {e.strerror}") from None
+        save_atomically(path, lambda f: write_trace(f, manifest, self.tags, summary))
