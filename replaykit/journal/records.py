@@ -33,12 +33,17 @@ def digest_record(time: int, microstep: int, digest: str, records: int) -> bytes
 
 
 class Digester:
-    """Chains the tag digests: each tag's (topic, data) records after the previous digest."""
+    """Chains the tag digests: each tag's (topic, data) records after the previous digest.
 
-    __slots__ = ("digest", "tags")
+    The chain starts from ``genesis`` (a trace's is the digest of its manifest's identity:
+    see ``replaykit.trace.format.genesis``).
+    """
 
-    def __init__(self) -> None:
-        self.digest = GENESIS
+    __slots__ = ("digest", "genesis", "tags")
+
+    def __init__(self, genesis: str = GENESIS) -> None:
+        self.genesis = genesis
+        self.digest = genesis
         self.tags = 0
 
     def end(self, time: int, microstep: int, records: list[tuple[str, bytes]]) -> str:

@@ -162,11 +162,13 @@ class CounterfactualSource(LiveSource):
         k = calls.asked
         calls.asked += 1
         rec = calls.recorded[k] if k < len(calls.recorded) else None
-        origin = "replay"
         if rec is not None and (
             self.match == "position" or rec["request_digest"] == request_digest
         ):
             reply, duration = rec["reply"], int(rec["duration_ns"])
+            # A reused answer is the recorded input, origin included (so no edits is the
+            # original run, digest for digest).
+            origin = rec.get("source", "live")
             if (rec["time"], rec["microstep"], rec["reaction"], rec["index"]) != key or (
                 rec["request_digest"] != request_digest
             ):

@@ -30,6 +30,7 @@ from .. import programs
 from ..errors import ReplayKitError
 from ..journal.boundary import JournalDivergence, ReplaySource
 from ..reactor import Environment, Observer, Observers, Tag
+from ..trace.format import genesis
 from ..trace.reader import MAGIC, Trace, TraceError, read_trace
 from ..trace.recorder import MemoryRecorder, Message, split_tags, write_trace
 from .guard import DeterminismLeak, guarded
@@ -161,7 +162,7 @@ class _Rerecorder(MemoryRecorder):
     """Re-records the replay and compares each ended tag with the trace's records."""
 
     def __init__(self, trace: Trace, log_ports: frozenset[str]) -> None:
-        super().__init__(log_ports)
+        super().__init__(log_ports, genesis(trace.manifest))
         self.trace = trace
         self.expected, self.after, self.signatures = split_tags(trace.messages)
         self.divergence: Divergence | None = None

@@ -8,15 +8,18 @@ recorder writes.
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 
 from pydantic import BaseModel
 
+from ..journal.canonical import encode
 from ..journal.entries import (
     CallEntry,
     ClockEntry,
     DeadlineEvent,
     FoxgloveLog,
+    Manifest,
     ModeEvent,
     PhysicalEntry,
     PortRecord,
@@ -74,6 +77,24 @@ EXEMPT_MANIFEST_FIELDS = (
     "edits",
     "origin",
 )
+
+#: Manifest fields that say which run this is: the digest chain starts from a digest of
+#: them, so the final digest names the program, its configuration and its clock too.
+IDENTITY_FIELDS = ("format_version", "program.id", "config", "clock", "timeout_ns", "keepalive")
+
+
+def genesis(manifest: Manifest) -> str:
+    """The digest the chain of a trace with this manifest starts from."""
+    identity = {
+        "format_version": manifest.format_version,
+        "program": manifest.program.id,
+        "config": manifest.config,
+        "clock": manifest.clock,
+        "timeout_ns": manifest.timeout_ns,
+        "keepalive": manifest.keepalive,
+    }
+    return hashlib.sha256(b"replaykit trace v2|" + encode(identity)).hexdigest()
+
 
 #: A flush checkpoint at least once per this much logical time (ns).
 CHECKPOINT_EVERY = 1_000_000_000

@@ -31,7 +31,7 @@ from typing import IO, Any, NamedTuple
 from mcap.writer import CompressionType, IndexType, Writer
 
 from ..errors import ReplayKitError
-from ..journal.canonical import encode, string
+from ..journal.canonical import GENESIS, chain, encode, string
 from ..journal.entries import Manifest, PortRecord, Signature, Summary
 from ..journal.records import Digester, digest_record, port_record
 from ..reactor import Environment, Mode, Observer, Port, Reaction, Reactor, Tag
@@ -46,6 +46,7 @@ from .format import (
     PROFILE,
     SIGNATURE,
     SUMMARY,
+    genesis,
     schema_name,
     schema_text,
 )
@@ -111,9 +112,9 @@ class TagEncoder:
     is written with the tag that consumed it, and never if the run ends before that tag.
     """
 
-    def __init__(self, log_ports: frozenset[str] = frozenset()) -> None:
+    def __init__(self, log_ports: frozenset[str] = frozenset(), genesis: str = GENESIS) -> None:
         self.log_ports = log_ports
-        self.digester = Digester()
+        self.digester = Digester(genesis)
         self.pending: list[Message] = []
         self.physical: dict[tuple[int, int], list[Message]] = {}
         self.seq = 0
@@ -236,6 +237,22 @@ def split_tags(
             tags.append(TagRecords(Tag(d["time"], d["microstep"]), d["digest"], group))
             group = []
     return tags, group, signatures
+
+
+def rechain(tags: list[TagRecords], start: str) -> list[TagRecords]:
+    """The same tags with their digest chain started from ``start`` instead."""
+    out = []
+    digest = start
+    for t in tags:
+        records = t.messages[:-1]
+        digest = chain(digest, t.tag.time, t.tag.microstep, [(m[0], m[2]) for m in records])
+        last = (
+            DIGEST,
+            t.tag.time,
+            digest_record(t.tag.time, t.tag.microstep, digest, len(records)),
+        )
+        out.append(TagRecords(t.tag, digest, [*records, last]))
+    return out
 
 
 def manifest_json(manifest: Manifest) -> str:
@@ -448,7 +465,7 @@ class Recorder(Observer):
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
         out = TraceWriter(self._stream, self.manifest, self.sign)
-        enc = TagEncoder(self.log_ports)
+        enc = TagEncoder(self.log_ports, genesis(self.manifest))
         get = self._q.get
         while True:
             item = get()
@@ -471,10 +488,14 @@ class Recorder(Observer):
 
 
 class MemoryRecorder(Observer):
-    """Records a run in memory; :meth:`save` writes it as a trace file."""
+    """Records a run in memory; :meth:`save` writes it as a trace file.
 
-    def __init__(self, log_ports: frozenset[str] = frozenset()) -> None:
-        self.enc = TagEncoder(log_ports)
+    The digest chain starts from ``genesis``; a trace saved with a manifest of another
+    identity has its chain started from that manifest's (see :func:`genesis`).
+    """
+
+    def __init__(self, log_ports: frozenset[str] = frozenset(), genesis: str = GENESIS) -> None:
+        self.enc = TagEncoder(log_ports, genesis)
         self.tags: list[TagRecords] = []
         self.summary: Summary | None = None
 
@@ -518,4 +539,11 @@ class MemoryRecorder(Observer):
         summary = self.summary
         if summary is None:
             raise RecordingError("the run has not stopped yet")
-        save_atomically(path, lambda f: write_trace(f, manifest, self.tags, summary))
+        tags = self.tags
+        start = genesis(manifest)
+        if start != self.enc.digester.genesis:
+            tags = rechain(tags, start)
+            summary = summary.model_copy(
+                update={"final_digest": tags[-1].digest if tags else start}
+            )
+        save_atomically(path, lambda f: write_trace(f, manifest, tags, summary))

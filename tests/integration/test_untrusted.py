@@ -102,7 +102,7 @@ def test_foreign_mcap(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
         w.add_message(ch, 0, b'{"x": 1}', 0)
         w.finish()
     assert main(["verify", str(path)]) == 2
-    assert "unknown channel '/robot/pose'" in _one_line_error(capsys)
+    assert "MCAP profile '': not a replaykit trace" in _one_line_error(capsys)
 
 
 def test_schema_violating_message(
@@ -128,14 +128,34 @@ def test_newer_format_refused(
 
     def meta(name: str, md: dict[str, str]) -> dict[str, str]:
         if name == "replaykit.manifest":
-            return {"manifest": md["manifest"].replace('"format_version":1', '"format_version":99')}
+            return {"manifest": md["manifest"].replace('"format_version":2', '"format_version":99')}
         return md
 
     rewrite(oracle_trace.path, dst, meta=meta)
     assert main(["info", dst]) == 2
-    assert "format version 99 is newer than this replaykit reads (up to 1)" in _one_line_error(
+    assert "format version 99 is newer than this replaykit reads (up to 2)" in _one_line_error(
         capsys
     )
+
+
+def test_format_v1_refused_with_the_upgrade_command(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dst = str(tmp_path / "v1.mcap")
+
+    def meta(name: str, md: dict[str, str]) -> dict[str, str]:
+        if name == "replaykit.manifest":
+            return {"manifest": md["manifest"].replace('"format_version":2', '"format_version":1')}
+        return md
+
+    rewrite(oracle_trace.path, dst, meta=meta)
+    for command in ("info", "verify", "explain"):
+        assert main([command, dst]) == 2
+        assert _one_line_error(capsys) == (
+            f"replay: error: {dst}: trace format version 1: its digests do not cover the "
+            "inputs, so it cannot be proven; convert it with `replay upgrade v1.mcap -o "
+            "NEW.mcap` (which replays and re-records it)"
+        )
 
 
 def test_program_outside_allow_list(

@@ -13,7 +13,8 @@ from typing import Any
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+
+from tools.campaigns import retrace
 
 Transform = Callable[[str, dict[str, Any]], dict[str, Any] | None]
 
@@ -51,46 +52,39 @@ def rewrite(
 ) -> int:
     """Copy ``src`` to ``dst`` applying ``transform(topic, message_json)`` to each message.
 
-    Returning None drops the message. Returns how many messages the transform changed.
+    Returning None drops the message. The copy keeps the original's layout record for
+    record (see :mod:`tools.campaigns.retrace`), so it differs only where an edit changed
+    something. Returns how many messages the transform changed.
     """
+    layout = retrace.load(src)
+    topics = layout.topics()
     changed = 0
-    with open(src, "rb") as f:
-        records = list(StreamReader(f).records)
-    with open(dst, "wb") as out:
-        w = Writer(out, compression=CompressionType.NONE)
-        w.start(profile="replaykit", library="test")
-        schema_ids: dict[int, int] = {}
-        channel_ids: dict[int, int] = {}
-        topics: dict[int, str] = {}
-        for r in records:
-            if isinstance(r, Schema):
-                schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
-            elif isinstance(r, Channel):
-                channel_ids[r.id] = w.register_channel(
-                    r.topic, r.message_encoding, schema_ids[r.schema_id], dict(r.metadata)
-                )
-                topics[r.id] = r.topic
-            elif isinstance(r, Message):
-                data = r.data
-                if transform is not None:
-                    msg = json.loads(data)
-                    new = transform(topics[r.channel_id], msg)
-                    if new is None:
-                        changed += 1
-                        continue
-                    encoded = json.dumps(
-                        new, sort_keys=True, separators=(",", ":"), ensure_ascii=False
-                    ).encode()
-                    if encoded != data:
-                        changed += 1
-                        data = encoded
-                w.add_message(
-                    channel_ids[r.channel_id], r.log_time, data, r.publish_time, r.sequence
-                )
-            elif isinstance(r, Metadata):
-                md = dict(r.metadata)
-                if meta is not None:
-                    md = meta(r.name, md)
-                w.add_metadata(r.name, md)
-        w.finish()
+    for item in layout.items:
+        if item.metadata is not None:
+            if meta is not None:
+                md = meta(item.metadata.name, dict(item.metadata.metadata))
+                item.metadata = Metadata(name=item.metadata.name, metadata=md)
+            continue
+        kept: list[retrace.Record] = []
+        for r in item.records:
+            if isinstance(r, Message) and transform is not None:
+                new = transform(topics[r.channel_id], json.loads(r.data))
+                if new is None:
+                    changed += 1
+                    continue
+                encoded = json.dumps(
+                    new, sort_keys=True, separators=(",", ":"), ensure_ascii=False
+                ).encode()
+                if encoded != r.data:
+                    changed += 1
+                    r = Message(
+                        channel_id=r.channel_id,
+                        log_time=r.log_time,
+                        data=encoded,
+                        publish_time=r.publish_time,
+                        sequence=r.sequence,
+                    )
+            kept.append(r)
+        item.records = kept
+    retrace.write(layout, dst)
     return changed

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+
 import enum
 import math
 
@@ -51,10 +53,17 @@ def test_roundtrip_turns_tuples_into_lists() -> None:
     assert roundtrip({"t": (1, 2)}) == ({"t": [1, 2]}, b'{"t":[1,2]}')
 
 
-def test_chain_depends_on_tag_order_and_records() -> None:
-    a = chain(GENESIS, 0, 0, [b"x", b"y"])
-    assert a == chain(GENESIS, 0, 0, [b"x", b"y"])
-    assert a != chain(GENESIS, 0, 0, [b"y", b"x"])
-    assert a != chain(GENESIS, 0, 1, [b"x", b"y"])
-    assert a != chain(GENESIS, 0, 0, [b"xy"])
+def test_chain_depends_on_tag_order_records_and_channels() -> None:
+    x, y = ("/port/a", b"x"), ("/port/a", b"y")
+    a = chain(GENESIS, 0, 0, [x, y])
+    assert a == chain(GENESIS, 0, 0, [x, y])
+    assert a != chain(GENESIS, 0, 0, [y, x])
+    assert a != chain(GENESIS, 0, 1, [x, y])
+    assert a != chain(GENESIS, 1, 0, [x, y])
+    assert a != chain(GENESIS, 0, 0, [("/port/a", b"xy")])
+    # The same bytes on another channel are another record.
+    assert a != chain(GENESIS, 0, 0, [("/port/b", b"x"), y])
+    assert a != chain(GENESIS, 0, 0, [("/port/a", b"x"), ("/port/", b"ay")])
+    assert a != chain(a, 0, 0, [x, y])
     assert len(a) == 64
+    assert GENESIS == hashlib.sha256(b"replaykit trace v2").hexdigest()

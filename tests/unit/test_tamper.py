@@ -52,7 +52,11 @@ def test_changed_reply(oracle_trace: RunResult, tmp_path: Path) -> None:
     assert any(e["kind"] == "call" and e["reply"]["advice"] == "brake" for e in d.inputs)
 
 
-def test_changed_clock_reading_flips_deadline(oracle_trace: RunResult, tmp_path: Path) -> None:
+def test_changed_clock_reading_is_not_the_simulated_clock(
+    oracle_trace: RunResult, tmp_path: Path
+) -> None:
+    # On the simulated clock every reading follows from the tag times and the recorded
+    # call durations: a reading made on time (lag 0) where the calls made it late is named.
     trace = read_trace(oracle_trace.path)
     first = trace.deadlines[0]
     reason = "deadline" if first.where == "start" else "check_deadline"
@@ -63,16 +67,19 @@ def test_changed_clock_reading_flips_deadline(oracle_trace: RunResult, tmp_path:
         lambda m: (
             m["reason"] == reason and (m["time"], m["microstep"]) == (first.time, first.microstep)
         ),
-        lambda m: {**m, "value": m["time"]},  # lag 0: on time after all
+        lambda m: {**m, "value": m["time"], "lag_ns": 0},
     )
     d = verify(path).divergence
-    assert d is not None and d.kind == "output"
+    assert d is not None and d.kind == "journal"
     assert d.tag == (hit["time"], hit["microstep"]) == (first.time, first.microstep)
-    # The handler no longer runs: where the trace has its 'late' output, the body writes.
-    assert d.port == "main.controller.command"
-    assert (
-        d.message == "replay wrote main.controller.command where the trace has main.controller.late"
+    assert d.reaction == "main.controller.decide"
+    assert d.message.startswith(
+        f"clock read ({reason}) is not the simulated clock's reading at tag "
     )
+    assert d.expected == (
+        f"{hit['value']} ns (the simulated clock after the recorded call durations)"
+    )
+    assert d.actual == f"{hit['time']} ns in the journal"
 
 
 def test_changed_output_value(oracle_trace: RunResult, tmp_path: Path) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
@@ -51,21 +52,42 @@ def test_independent_reader_validates_every_message(oracle_trace: RunResult) -> 
 
 
 def test_digest_chain_recomputed_from_raw_records(oracle_trace: RunResult) -> None:
+    # Format v2: a tag's digest covers every record of the tag (inputs, outputs, events),
+    # each with its channel, in file order; the digest record closes the tag.
     msgs = raw_messages(oracle_trace.path)
-    per_tag: dict[tuple[int, int], list[bytes]] = {}
-    digests = []
+    group: list[tuple[str, bytes]] = []
+    # The chain starts from a digest of the manifest's identity (program, config, clock).
+    m = json.loads(metadata(oracle_trace.path)["replaykit.manifest"]["manifest"])
+    identity = {
+        "format_version": 2,
+        "program": m["program"]["id"],
+        "config": m["config"],
+        "clock": m["clock"],
+        "timeout_ns": m["timeout_ns"],
+        "keepalive": m["keepalive"],
+    }
+    text = json.dumps(identity, sort_keys=True, separators=(",", ":"), ensure_ascii=False)
+    d = hashlib.sha256(b"replaykit trace v2|" + text.encode()).hexdigest()
+    assert d != GENESIS
+    tags = 0
+    seen: set[str] = set()
     for topic, msg, _ in msgs:
         body = json.loads(msg.data)
-        if topic.startswith("/port/"):
-            per_tag.setdefault((body["time"], body["microstep"]), []).append(bytes(msg.data))
-        elif topic == "/digest":
-            digests.append(body)
-    d = GENESIS
-    for rec in digests:
-        records = per_tag.get((rec["time"], rec["microstep"]), [])
-        d = chain(d, rec["time"], rec["microstep"], records)
-        assert rec["digest"] == d
-        assert rec["records"] == len(records)
+        if topic != "/digest":
+            group.append((topic, bytes(msg.data)))
+            seen.add(topic.split("/")[1])
+            continue
+        d = chain(d, body["time"], body["microstep"], group)
+        assert body["digest"] == d
+        assert body["records"] == len(group)
+        assert all(
+            json.loads(data)["time"] == body["time"] for t, data in group if t != "/foxglove/log"
+        )
+        tags += 1
+        group = []
+    assert group == []
+    assert seen >= {"journal", "port", "events"}
+    assert tags == oracle_trace.summary.tags
     assert d == oracle_trace.summary.final_digest
 
 
