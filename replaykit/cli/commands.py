@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 from rich.table import Table
+from rich.text import Text
 
 from ..reactor.tag import format_time
 from . import render
@@ -30,10 +31,12 @@ def _json(p: argparse.ArgumentParser) -> None:
 def add_verify(sub: Sub) -> None:
     p = sub.add_parser(
         "verify",
-        help="re-execute traces and prove their outputs bit-identical",
-        description="Rebuild each trace's program from its manifest, re-execute "
-        "it from the recorded inputs and compare every output record and digest. "
-        "Exit 0 identical, 1 divergence, 2 unusable input.",
+        help="prove traces: every record is what replaying its journal records",
+        description="Rebuild each trace's program from its manifest, replay it from the "
+        "recorded inputs through the recorder's own code, and compare every record (journal "
+        "entries, outputs, deadline and mode events, logs, digests, summary, schemas, "
+        "channels, times) and finally the whole file byte for byte. Exit 0 identical, "
+        "1 divergence, 2 unusable input.",
     )
     _traces(p, many=True)
     p.add_argument(
@@ -66,22 +69,27 @@ def cmd_verify(args: argparse.Namespace) -> int:
             if args.json:
                 reports.append({"path": path, "error": str(e), "exit_code": e.exit_code})
             else:
-                print(f"replay: error: {e}", file=sys.stderr)
+                print(f"replay: error: {render.error_line(str(e))}", file=sys.stderr)
             worst = max(worst, e.exit_code)
             continue
         reports.append(rep.to_json())
         if rep.source_changed and not args.json:
             print(
-                f"replay: warning: {path}: the program's source differs from the one "
-                "that recorded it (use --strict to refuse)",
+                f"replay: warning: {render.error_line(path)}: the program's source differs "
+                "from the one that recorded it (use --strict to refuse)",
                 file=sys.stderr,
             )
         if rep.identical:
             if not args.json:
                 prefix = " (recovered prefix)" if rep.truncated else ""
                 con.print(
-                    f"[green]✓[/] {path}: identical{prefix}: {rep.tags} tags, "
-                    f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
+                    Text.assemble(
+                        ("✓", "green"),
+                        render.clean(
+                            f" {path}: identical{prefix}: {rep.tags} tags, "
+                            f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
+                        ),
+                    )
                 )
         else:
             worst = max(worst, 1)
@@ -90,7 +98,10 @@ def cmd_verify(args: argparse.Namespace) -> int:
                 render.divergence(con, path, rep.divergence.to_json())
             tag = render.tag_text(rep.divergence.tag)
             print(
-                f"replay: {path}: diverges at tag {tag}: {rep.divergence.message}", file=sys.stderr
+                render.error_line(
+                    f"replay: {path}: diverges at tag {tag}: {rep.divergence.message}"
+                ),
+                file=sys.stderr,
             )
     if args.json:
         render.print_json(reports if len(reports) != 1 else reports[0])
@@ -101,26 +112,61 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def add_info(sub: Sub) -> None:
-    p = sub.add_parser("info", help="manifest, channels, duration, misses and digest of a trace")
+    p = sub.add_parser(
+        "info",
+        help="manifest, channels, duration, misses and digest of a trace, and whether it verifies",
+        description="Describe TRACE: its program, configuration, clock, channels and status. "
+        "It is verified first (as `replay verify` does): the duration, deadline misses and "
+        "final digest are shown only for a trace that verifies, since anything else is a "
+        "claim nothing has checked. Exit 0 whether or not it verifies, 2 if it is unusable.",
+    )
     _traces(p)
+    p.add_argument(
+        "--no-verify",
+        dest="verify",
+        action="store_false",
+        help="do not replay the trace (its figures are then not shown)",
+    )
     _json(p)
     p.set_defaults(handler=cmd_info)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from ..errors import ReplayKitError
+    from ..replay.verify import check
     from ..trace.reader import read_trace
 
     t = read_trace(args.trace)
     m = t.manifest
+    verified: bool | None = None
+    why = "not replayed (--no-verify)"
+    if args.verify:
+        try:
+            rep = check(t)
+        except ReplayKitError as e:  # e.g. a program outside the allow-list: unusable
+            if e.exit_code == 2:
+                raise
+            verified, why = False, str(e)
+        else:
+            verified = rep.identical
+            d = rep.divergence
+            why = (
+                "identical"
+                if d is None
+                else f"diverges at tag {render.tag_text(d.tag)}: {d.message}"
+            )
+    proven = bool(verified)
     data = {
         "path": t.path,
         "manifest": m.model_dump(),
         "channels": dict(sorted(t.counts.items())),
-        "logical_duration_ns": t.end_tag.time,
-        "end_tag": list(t.end_tag),
-        "tags": len(t.digests),
-        "deadline_misses": len(t.deadlines),
-        "final_digest": t.final_digest,
+        "verified": verified,
+        "verification": why,
+        "logical_duration_ns": t.end_tag.time if proven else None,
+        "end_tag": list(t.end_tag) if proven else None,
+        "tags": len(t.digests) if proven else None,
+        "deadline_misses": len(t.deadlines) if proven else None,
+        "final_digest": t.final_digest if proven else None,
         "complete": bool(t.summary and t.summary.complete),
         "recovered": bool(t.summary and t.summary.recovered),
     }
@@ -128,43 +174,61 @@ def cmd_info(args: argparse.Namespace) -> int:
         render.print_json(data)
         return 0
     con = render.console()
-    con.print(f"[bold]{t.path}[/]")
+    con.print(render.text(t.path, "bold"))
     table = Table(show_header=False, show_edge=False, box=None)
-    table.add_row("program", f"{m.program.id}  (source {m.program.source_digest[:12]})")
-    table.add_row("format", str(m.format_version))
-    table.add_row("clock", f"{m.clock}" + (" (fast)" if m.fast else ""))
+    row = table.add_row
+    txt = render.text
+    row("program", txt(f"{m.program.id}  (source {m.program.source_digest[:12]})"))
+    row("format", str(m.format_version))
+    row("clock", txt(m.clock + (" (fast)" if m.fast else "")))
     if m.backend:
-        table.add_row(
+        row(
             "backend",
-            ", ".join(f"{k}={v}" for k, v in sorted(m.backend.items()) if not isinstance(v, dict)),
+            txt(
+                ", ".join(
+                    f"{k}={v}" for k, v in sorted(m.backend.items()) if not isinstance(v, dict)
+                )
+            ),
         )
     for k in sorted(m.config):
         if not isinstance(m.config[k], dict | list):
-            table.add_row(f"config.{k}", str(m.config[k]))
-    table.add_row(
+            row(txt(f"config.{k}"), txt(m.config[k]))
+    row(
         "recorded",
-        f"{m.wall_clock_start}  replaykit {m.versions.get('replaykit')}, "
-        f"python {m.versions.get('python')}",
+        txt(
+            f"{m.wall_clock_start}  replaykit {m.versions.get('replaykit')}, "
+            f"python {m.versions.get('python')}"
+        ),
     )
-    table.add_row("duration", f"{format_time(t.end_tag.time)} logical, {len(t.digests)} tags")
-    table.add_row("deadline misses", str(len(t.deadlines)))
+    if verified is None:
+        row("verified", txt(f"no: {why}", "yellow"))
+    elif verified:
+        row("verified", txt("yes: every record is what replaying its journal records", "green"))
+    else:
+        row("verified", txt(f"NO: {why}", "bold red"))
+    if proven:
+        row("duration", f"{format_time(t.end_tag.time)} logical, {len(t.digests)} tags")
+        row("deadline misses", str(len(t.deadlines)))
+    else:
+        row("duration, misses", txt("not shown: the trace is not verified", "dim"))
     status = (
         "complete"
         if data["complete"]
         else ("recovered prefix" if data["recovered"] else "incomplete")
     )
-    table.add_row("status", status)
-    table.add_row("final digest", t.final_digest)
+    row("status", status)
+    if proven:
+        row("final digest", t.final_digest)
     if m.fuzz:
-        table.add_row("fuzz", ", ".join(f"{k}={v}" for k, v in sorted(m.fuzz.items())))
+        row("fuzz", txt(", ".join(f"{k}={v}" for k, v in sorted(m.fuzz.items()))))
     if m.edits:
-        table.add_row("edits", "; ".join(str(e) for e in m.edits))
+        row("edits", txt("; ".join(str(e) for e in m.edits)))
     con.print(table)
     ch = Table(title="channels")
     ch.add_column("topic")
     ch.add_column("messages", justify="right")
     for topic, n in sorted(t.counts.items()):
-        ch.add_row(topic, str(n))
+        ch.add_row(txt(topic), str(n))
     con.print(ch)
     return 0
 
@@ -173,7 +237,14 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def add_diff(sub: Sub) -> None:
-    p = sub.add_parser("diff", help="where two runs part, and why (exit 0 same outputs, 1 not)")
+    p = sub.add_parser(
+        "diff",
+        help="where two runs part, and why (exit 0 same outputs, 1 not)",
+        description="Align A and B by tag and show the first tag where their inputs differ, "
+        "the first where their outputs differ, how many tags differ, and the neighbourhood "
+        "of the first output difference side by side. It compares what the two traces say; "
+        "`replay verify` proves each. Exit 0 same outputs, 1 different, 2 unusable input.",
+    )
     p.add_argument("a", metavar="A", help="first trace")
     p.add_argument("b", metavar="B", help="second trace")
     p.add_argument("--context", type=int, default=2, help="tags shown around the first difference")
@@ -200,28 +271,33 @@ def cmd_diff(args: argparse.Namespace) -> int:
         con.print("inputs: identical")
     else:
         con.print(
-            f"inputs first differ at tag {render.tag_text(rep.first_input)}: "
-            f"{rep.first_input_detail}",
-            markup=False,
+            render.text(
+                f"inputs first differ at tag {render.tag_text(rep.first_input)}: "
+                f"{rep.first_input_detail}"
+            )
         )
     if rep.same_outputs:
         con.print(f"[green]outputs: identical[/] ({rep.tags_a} tags)")
         return 0
     con.print(
-        f"[red]outputs first differ at tag {render.tag_text(rep.first_output)}[/]: "
-        f"{rep.first_output_detail}"
+        Text.assemble(
+            (f"outputs first differ at tag {render.tag_text(rep.first_output)}", "red"),
+            ": ",
+            render.text(rep.first_output_detail),
+        )
     )
     con.print(f"{rep.differing_tags} tags differ ({rep.tags_a} vs {rep.tags_b} tags)")
     table = Table(title="around the first difference")
     table.add_column("tag")
-    table.add_column(os.path.basename(args.a))
-    table.add_column(os.path.basename(args.b))
+    table.add_column(render.text(os.path.basename(args.a)))
+    table.add_column(render.text(os.path.basename(args.b)))
     for row in rep.neighbourhood:
 
-        def cell(v: Any) -> str:
+        def cell(v: Any) -> Text:
             if v is None:
-                return "<no tag>"
-            return "\n".join(f"{p.rsplit('.', 1)[-1]}={render.short(x, 28)}" for p, x in v) or "-"
+                return Text("<no tag>")
+            lines = [f"{render.esc(p.rsplit('.', 1)[-1])}={render.short(x, 28)}" for p, x in v]
+            return Text.from_markup("\n".join(lines) or "-", emoji=False)
 
         style = "dim" if row["same"] else "red"
         table.add_row(render.tag_text(row["tag"]), cell(row["a"]), cell(row["b"]), style=style)
@@ -233,7 +309,14 @@ def cmd_diff(args: argparse.Namespace) -> int:
 
 
 def add_recover(sub: Sub) -> None:
-    p = sub.add_parser("recover", help="salvage a trace cut short by a crash")
+    p = sub.add_parser(
+        "recover",
+        help="salvage a trace cut short by a crash",
+        description="Write OUT with every complete tag of TRACE (a recording cut short by a "
+        "crash or a full disk), ending at the last tag whose digest survived, with a summary "
+        "marked recovered; `replay verify OUT` then proves it. OUT is written whole or not at "
+        "all, and never over TRACE itself (nor a link to it).",
+    )
     _traces(p)
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="recovered trace to write")
     _json(p)
@@ -243,7 +326,7 @@ def add_recover(sub: Sub) -> None:
 def cmd_recover(args: argparse.Namespace) -> int:
     from ..trace.recover import recover
 
-    os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)
+    _output_folder(args.output)
     t = recover(args.trace, args.output)
     data = {
         "output": args.output,
@@ -257,8 +340,55 @@ def cmd_recover(args: argparse.Namespace) -> int:
         render.print_json(data)
     else:
         render.console().print(
-            f"recovered {len(t.digests)} tags up to {render.tag_text(t.end_tag)} "
-            f"({len(t.entries)} inputs, {len(t.ports)} outputs) -> {args.output}"
+            render.text(
+                f"recovered {len(t.digests)} tags up to {render.tag_text(t.end_tag)} "
+                f"({len(t.entries)} inputs, {len(t.ports)} outputs) -> {args.output}"
+            )
+        )
+    return 0
+
+
+def _output_folder(path: str) -> None:
+    from ..trace.reader import TraceError
+
+    try:
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    except OSError as e:
+        raise TraceError(path, f"cannot create its folder: {e.strerror}") from None
+
+
+# ----------------------------------------------------------------- upgrade
+
+
+def add_upgrade(sub: Sub) -> None:
+    p = sub.add_parser(
+        "upgrade",
+        help="convert a format-1 trace to the current format, after proving it",
+        description="Replay a format-1 TRACE, check it by format 1's rules (every output "
+        "record and digest of its output-only chain, every journal entry consumed) and, if "
+        "it holds, write the same run as a current trace to OUT, whose digest chain covers "
+        "its inputs too. Exit 0 written, 1 the old trace does not prove, 2 unusable input.",
+    )
+    _traces(p)
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="trace to write")
+    _json(p)
+    p.set_defaults(handler=cmd_upgrade)
+
+
+def cmd_upgrade(args: argparse.Namespace) -> int:
+    from ..replay.upgrade import upgrade
+    from ..trace.reader import TraceError
+
+    if os.path.abspath(args.trace) == os.path.abspath(args.output):
+        raise TraceError(args.output, "refusing to overwrite the trace being upgraded")
+    _output_folder(args.output)
+    t = upgrade(args.trace, args.output)
+    data = {"output": args.output, "tags": len(t.digests), "final_digest": t.final_digest}
+    if args.json:
+        render.print_json(data)
+    else:
+        render.console().print(
+            render.text(f"upgraded {len(t.digests)} tags to format 2 -> {args.output}")
         )
     return 0
 
@@ -280,6 +410,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     add_diff,
     add_info,
     add_recover,
+    add_upgrade,
     _lazy(".forensics", "add_explain"),
     _lazy(".forensics", "add_whatif"),
     _lazy(".forensics", "add_sweep"),

@@ -16,7 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from ..errors import ReplayKitError
-from . import commands
+from . import commands, render
 
 EXIT_OK, EXIT_DIFF, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 1, 2, 3, 130
 
@@ -54,7 +54,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         code: int = args.handler(args)
         return code
     except ReplayKitError as e:
-        print(f"replay: error: {e}", file=sys.stderr)
+        # A trace's own text reaches many messages: cleaned, it cannot break the one line.
+        print(f"replay: error: {render.error_line(str(e))}", file=sys.stderr)
         return e.exit_code
     except KeyboardInterrupt:
         print("replay: interrupted", file=sys.stderr)
@@ -62,7 +63,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:
         return EXIT_OK
     except Exception as e:  # never a traceback for users; the one line names the bug
-        print(f"replay: internal error: {type(e).__name__}: {e}", file=sys.stderr)
+        print(
+            f"replay: internal error: {type(e).__name__}: {render.error_line(str(e))}",
+            file=sys.stderr,
+        )
         return EXIT_INTERNAL
 
 

@@ -1,25 +1,75 @@
-"""Rendering helpers: rich consoles, tables and the divergence report."""
+"""Rendering helpers: rich consoles, tables and the divergence report.
+
+Everything a trace says is untrusted text. Before it reaches a terminal it goes through
+:func:`clean` (escape sequences, C0 and C1 control characters and bidirectional overrides
+removed, lone surrogates made visible) and is never parsed as rich markup: it enters a
+:class:`~rich.text.Text` (:func:`text`), or a markup string only escaped (:func:`esc`).
+Consoles print no emoji codes and highlight nothing.
+"""
 
 from __future__ import annotations
 
 import json
+import re
 import sys
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 from rich.text import Text
 
 from ..reactor.tag import Tag, format_time
 
+#: ESC sequences: CSI (``ESC [ ... final``), OSC/DCS/APC/PM/SOS strings (to BEL or ST), and
+#: two-character escapes; then C1 controls spelled as single code points (CSI is U+009B).
+_ESCAPES = re.compile(
+    r"\x1b\[[0-?]*[ -/]*[@-~]?"
+    r"|\x1b[\]PX^_][^\x07\x1b\x9c]*(?:\x07|\x1b\\|\x9c)?"
+    r"|\x9b[0-?]*[ -/]*[@-~]?"
+    r"|[\x90\x98\x9d\x9e\x9f][^\x07\x1b\x9c]*(?:\x07|\x1b\\|\x9c)?"
+    r"|\x1b[ -~]?"
+)
+#: What remains to drop: C0 (tab and newlines become spaces), DEL, C1, and the bidi
+#: embedding, override and isolate controls that reorder what a terminal shows.
+_CONTROLS = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
+_SPACES = re.compile(r"[\t\n\r]")
+_SURROGATES = re.compile(r"[\ud800-\udfff]")
+
+
+def clean(value: Any) -> str:
+    """``value`` as text safe for a terminal: no escape sequence or control character."""
+    s = value if isinstance(value, str) else str(value)
+    if s.isprintable():
+        return s
+    s = _ESCAPES.sub("", s)
+    s = _SPACES.sub(" ", s)
+    s = _CONTROLS.sub("", s)
+    return _SURROGATES.sub(lambda m: f"\\u{ord(m.group()):04x}", s)
+
+
+def text(value: Any, style: str = "") -> Text:
+    """Untrusted text as a rich Text: cleaned, never parsed as markup."""
+    return Text(clean(value), style=style)
+
+
+def esc(value: Any) -> str:
+    """Untrusted text to put inside a markup string: cleaned and markup-escaped."""
+    return escape(clean(value))
+
 
 def console(stderr: bool = False) -> Console:
     """A console that degrades to plain text when not on a terminal."""
-    return Console(stderr=stderr, highlight=False, soft_wrap=False)
+    return Console(stderr=stderr, highlight=False, soft_wrap=False, emoji=False)
+
+
+def error_line(message: str) -> str:
+    """A one-line message for stderr: cleaned, so a trace's text cannot break the line."""
+    return clean(message)
 
 
 def print_json(data: Any) -> None:
-    """Machine output for ``--json``."""
+    """Machine output for ``--json`` (ASCII: every control character is escaped)."""
     sys.stdout.write(json.dumps(data, indent=2, sort_keys=True, default=str) + "\n")
 
 
@@ -31,19 +81,22 @@ def tag_text(tag: Any) -> str:
 
 
 def short(value: Any, width: int = 48) -> str:
-    """A value in at most ``width`` characters."""
+    """A value in at most ``width`` characters, safe to print and to put in markup."""
     s = json.dumps(value, sort_keys=True) if not isinstance(value, str) else repr(value)
-    return s if len(s) <= width else s[: width - 3] + "..."
+    s = clean(s)
+    return escape(s if len(s) <= width else s[: width - 3] + "...")
 
 
 def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
     """Hypothesis-style: what differed, ``...`` for what agreed, and the inputs consumed."""
-    con.print(Text(f"✗ {path}: diverges at tag {tag_text(div['tag'])}", style="bold red"))
-    con.print(f"  {div['message']}")
+    con.print(text(f"✗ {path}: diverges at tag {tag_text(div['tag'])}", "bold red"))
+    con.print(text(f"  {div['message']}"))
     if div.get("reaction"):
         con.print(
-            f"  reaction: {div['reaction']}"
-            + (f"   port: {div['port']}" if div.get("port") else "")
+            text(
+                f"  reaction: {div['reaction']}"
+                + (f"   port: {div['port']}" if div.get("port") else "")
+            )
         )
     if div["kind"] in ("output",):
         con.print(f"  expected: {short(div['expected'], 80)}")
@@ -58,11 +111,11 @@ def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
             e = exp[i] if i < len(exp) else None
             a = act[i] if i < len(act) else None
             if e is not None and a is not None and e == a:
-                table.add_row(str(i), e["port"], "...", "...", style="dim")
+                table.add_row(str(i), text(e["port"]), "...", "...", style="dim")
             else:
                 table.add_row(
                     str(i),
-                    (e or a or {}).get("port", ""),
+                    text((e or a or {}).get("port", "")),
                     short(e["value"]) if e else "<none>",
                     short(a["value"]) if a else "<none>",
                     style="red",
@@ -80,14 +133,20 @@ def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
         for e in div["inputs"]:
             kind = e["kind"]
             if kind == "clock":
-                what = f"{e['reason']} = {format_time(e['value'])}"
+                what = f"{esc(e['reason'])} = {format_time(e['value'])}"
             elif kind == "call":
-                what = f"{e['name']} -> {short(e['reply'], 50)} in {format_time(e['duration_ns'])}"
+                what = (
+                    f"{esc(e['name'])} -> {short(e['reply'], 50)} in "
+                    f"{format_time(e['duration_ns'])}"
+                )
             elif kind == "random":
-                what = f"{e['name']} = {e['value']}"
+                what = f"{esc(e['name'])} = {e['value']}"
             else:
                 what = f"value {short(e['value'])}"
             table.add_row(
-                kind, e.get("reaction") or e.get("action", ""), str(e.get("index", "")), what
+                text(kind),
+                text(e.get("reaction") or e.get("action", "")),
+                str(e.get("index", "")),
+                what,
             )
         con.print(table)

@@ -124,7 +124,7 @@ def replay_in_memory(run: FuzzRun) -> str | None:
         timeout=built.timeout,
         keepalive=built.keepalive,
         clock=SimulatedClock(),
-        boundary=JournalBoundary(ReplaySource(run.recorder.journal())),
+        boundary=JournalBoundary(ReplaySource(run.recorder.journal()), sink=again.entry),
         observer=again,
     )
     try:

@@ -212,7 +212,7 @@ def save_shrunk(
         m.program.id,
         m.config,
         backend={**m.backend, "shrunk": True},
-        simulated=True,
+        simulated=m.clock == "simulated",  # reused real-clock readings are measured ones
         fast=True,
         timeout=m.timeout_ns,
         keepalive=m.keepalive,

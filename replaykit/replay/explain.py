@@ -1,9 +1,11 @@
 """Forensics of deadline misses, from a trace alone.
 
-The trace is replayed (deterministically, with no backend) under an observer that sees
-what the recorded outputs do not say: which reaction segments were handler and which were
-body, which port values were current, which mode each modal reactor was in. Combined with
-the journal's clock readings and call durations, that explains every miss:
+The trace is replayed (deterministically, with no backend) and proven as ``replay verify``
+proves it, in the same replay: nothing is reported from a trace that does not verify, and
+the misses are the replay's own. An observer sees what the recorded outputs do not say:
+which reaction segments were handler and which were body, which port values were current,
+which mode each modal reactor was in. Combined with the journal's clock readings and call
+durations (proven records by then), that explains every miss:
 
 - *where* it was caught: at reaction start (the handler ran instead of the body) or by the
   body's mid-reaction ``check_deadline()`` (the handler ran, then the body went on);
@@ -24,7 +26,7 @@ from typing import Any
 from ..reactor import Mode, Observer, Port, Reaction, Reactor, Tag
 from ..reactor.tag import format_duration as format_time
 from ..trace.reader import Trace
-from .session import replay
+from .verify import proven
 
 TagKey = tuple[int, int]
 
@@ -175,7 +177,8 @@ class _Watcher(Observer):
         self.state: dict[str, Any] = {}
         self.state_at: dict[TagKey, dict[str, Any]] = {}
         self.deadlines: dict[str, int] = {}
-        self._missed: set[tuple[TagKey, str]] = set()
+        #: Every miss of the replay: (tag, reaction, deadline, lag, where).
+        self.missed: list[tuple[TagKey, str, int, int, str]] = []
 
     def started(self, env: Any) -> None:
         for r in env.reactions:
@@ -194,6 +197,7 @@ class _Watcher(Observer):
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
         # Modes and state as they were when the miss happened, before this tag's writes.
         key = (tag.time, tag.microstep)
+        self.missed.append((key, reaction.fqn, reaction.deadline or 0, lag, where))
         self.modes_at[key] = dict(self.modes)
         self.state_at[key] = dict(self.state)
 
@@ -210,9 +214,9 @@ class _Watcher(Observer):
 
 
 def explain(trace: Trace) -> Explanation:
-    """Explain every deadline miss of ``trace``."""
+    """Explain every deadline miss of ``trace``; :class:`Unverified` if it does not verify."""
     watcher = _Watcher()
-    replay(trace, observer=watcher)
+    proven(trace, watcher, what="explain")
     deadlines = watcher.deadlines
     # Per (tag, reaction) of a reaction with a deadline: its clock readings and calls.
     reads: dict[tuple[TagKey, str], dict[str, int]] = {}
@@ -263,16 +267,15 @@ def explain(trace: Trace) -> Explanation:
     for c in calls:
         c.origin = origin_of.get((c.tag, c.reaction))
     misses: list[Miss] = []
-    for d in trace.deadlines:
-        tag = (d.time, d.microstep)
-        call = call_index.get((tag, d.reaction))
-        origin_tag = origin_of.get((tag, d.reaction))
-        origin = call_index.get((origin_tag, d.reaction)) if origin_tag else None
-        outputs = [s for s in watcher.segment.get(tag, []) if s[0] == d.reaction]
+    for tag, reaction, deadline_ns, lag_ns, where in watcher.missed:
+        call = call_index.get((tag, reaction))
+        origin_tag = origin_of.get((tag, reaction))
+        origin = call_index.get((origin_tag, reaction)) if origin_tag else None
+        outputs = [s for s in watcher.segment.get(tag, []) if s[0] == reaction]
         handler = [(p, v) for _, kind, p, v in outputs if kind == "handler"]
         body = [(p, v) for _, kind, p, v in outputs if kind == "body"]
         late_start = origin is not None
-        if d.where == "check" and call is not None:
+        if where == "check" and call is not None:
             cause = f"call {call.name} took {format_time(call.latency_ns)}"
             if late_start and origin is not None:
                 cause += (
@@ -281,18 +284,18 @@ def explain(trace: Trace) -> Explanation:
                 )
         elif origin is not None:
             cause = (
-                f"started {format_time(d.lag_ns)} late: cascade from the call at "
+                f"started {format_time(lag_ns)} late: cascade from the call at "
                 f"{Tag(*origin.tag)} ({format_time(origin.latency_ns)})"
             )
         else:
-            cause = f"started {format_time(d.lag_ns)} late"
+            cause = f"started {format_time(lag_ns)} late"
         misses.append(
             Miss(
                 tag=tag,
-                reaction=d.reaction,
-                deadline_ns=d.deadline_ns,
-                lag_ns=d.lag_ns,
-                where=d.where,
+                reaction=reaction,
+                deadline_ns=deadline_ns,
+                lag_ns=lag_ns,
+                where=where,
                 cause=cause,
                 call=call,
                 origin=origin,

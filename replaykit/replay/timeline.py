@@ -1,9 +1,10 @@
 """``replay timeline``: what happened at each tag around a moment.
 
-The trace is replayed under an observer that records, per tag, the reactions that ran (body
-or deadline handler, and where a body resumed after a mid-reaction handler), the outputs
-they wrote, and the mode changes; the journal supplies the inputs each tag consumed and the
-deadline checks (clock readings and their lag).
+The trace is replayed, and proven as ``replay verify`` proves it in the same replay (a trace
+that does not verify is refused), under an observer that records, per tag, the reactions
+that ran (body or deadline handler, and where a body resumed after a mid-reaction handler),
+the outputs they wrote, and the mode changes; the journal supplies the inputs each tag
+consumed and the deadline checks (clock readings and their lag).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from typing import Any
 
 from ..reactor import Mode, Observer, Port, Reaction, Reactor, Tag
 from ..trace.reader import Trace
-from .session import replay
+from .verify import proven
 
 TagKey = tuple[int, int]
 
@@ -109,7 +110,7 @@ def timeline(trace: Trace, around: int, window: int = 3) -> list[TagView]:
     centre = next((i for i, t in enumerate(tags) if t[0] >= around), len(tags) - 1)
     lo, hi = tags[max(0, centre - window)], tags[min(len(tags) - 1, centre + window)]
     watcher = _Timeline(lo, hi)
-    replay(trace, observer=watcher)
+    proven(trace, watcher, what="timeline")
     for e in trace.entries:
         key = (e.time, e.microstep)
         if key in watcher.views:

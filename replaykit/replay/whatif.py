@@ -30,7 +30,8 @@ from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder
 from .counterfactual import CounterfactualSource, Edit, Filled
 from .diff import DiffReport, diff
-from .session import build_from_trace, make_manifest, replay
+from .session import build_from_trace, make_manifest
+from .verify import proven
 
 
 class EditError(ReplayKitError):
@@ -55,7 +56,8 @@ class Counterfactual:
             m.program.id,
             self.config,
             backend=m.backend,
-            simulated=True,
+            # Readings reused from a real-clock trace are measured, not simulated ones.
+            simulated=m.clock == "simulated",
             fast=False,
             timeout=m.timeout_ns,
             keepalive=m.keepalive,
@@ -199,12 +201,13 @@ def run_counterfactual(
 
 
 def original_outcome(trace: Trace) -> dict[str, Any]:
-    """The outcome summary of the recorded run (by replaying it)."""
+    """The outcome summary of the recorded run (by replaying it; it must verify)."""
     spec = programs.get(trace.manifest.program.id)
     if spec.outcome is None:
+        proven(trace, what="whatif")
         return {}
     outcome = spec.outcome()
-    replay(trace, observer=outcome)
+    proven(trace, outcome, what="whatif")
     result: dict[str, Any] = outcome.summary()
     return result
 
@@ -214,6 +217,7 @@ def whatif(
 ) -> WhatIf:
     """Apply the edits, run, save the new trace to ``out`` and compare it with ``trace``."""
     spec = programs.get(trace.manifest.program.id)
+    before = original_outcome(trace)  # proves the trace first: nothing from unproven records
     config = dict(trace.manifest.config)
     edits: list[Edit] = []
     for text in texts:
@@ -222,7 +226,6 @@ def whatif(
     cf = run_counterfactual(trace, edits, config, texts, match)
     cf.save(trace, out, command)
     new = read_trace(out)
-    before = original_outcome(trace)
     changes = {k: [before.get(k), v] for k, v in cf.outcome.items() if before.get(k) != v}
     return WhatIf(
         out,
@@ -289,6 +292,7 @@ def sweep(
     spec = programs.get(trace.manifest.program.id)
     if spec.verdict is None:
         raise EditError(f"program {spec.id} declares no outcome verdict to sweep on")
+    proven(trace, what="sweep")
     verdict = spec.verdict
     base = dict(trace.manifest.config)
     runs: dict[float, Counterfactual] = {}

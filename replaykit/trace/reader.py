@@ -145,12 +145,15 @@ class Trace:
         return out
 
 
-def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
+def read_trace(
+    path: str, *, tolerate_truncation: bool = False, version: int = FORMAT_VERSION
+) -> Trace:
     """Read and validate a whole trace.
 
     With ``tolerate_truncation`` (used by recovery), a file cut short or damaged part way
     yields what its complete records before the damage hold, with :attr:`Trace.truncated`
-    saying where it broke.
+    saying where it broke. ``version=1`` reads a format-1 trace (only ``replay upgrade``
+    does, to prove and convert it).
     """
     _check_file(path)
     try:
@@ -165,7 +168,7 @@ def read_trace(path: str, *, tolerate_truncation: bool = False) -> Trace:
     if raw[: len(MAGIC)] != MAGIC:
         raise TraceError(path, "not an MCAP file (wrong magic bytes)")
     try:
-        return _Reader(path, raw, tolerate_truncation).read()
+        return _Reader(path, raw, tolerate_truncation, version).read()
     except MemoryError:
         raise TraceError(path, "not enough memory to read it") from None
 
@@ -218,7 +221,8 @@ _NAMES = {
 class _Reader:
     """One pass over the framing of a trace held in memory."""
 
-    def __init__(self, path: str, raw: bytes, tolerate: bool) -> None:
+    def __init__(self, path: str, raw: bytes, tolerate: bool, version: int) -> None:
+        self.version = version
         self.path = path
         self.raw = raw
         self.tolerate = tolerate
@@ -350,7 +354,7 @@ class _Reader:
     def _chunk(self, body: int, end: int, at: int) -> None:
         if self.data_ended:
             raise _Refused("a chunk after the data section")
-        if self.summary is not None:
+        if self.summary is not None and self.version >= 2:
             raise _Refused("records after the summary")
         chunk: Chunk = self._parse("chunk", body, end, Chunk.read)
         if chunk.compression != "":
@@ -411,7 +415,7 @@ class _Reader:
             raise _Broken(f"a message record of {end - body} bytes (corrupt data)")
         if self.manifest is None:
             raise _Refused("a message before the manifest")
-        if self.summary is not None or self.data_ended:
+        if self.data_ended or (self.summary is not None and self.version >= 2):
             raise _Refused("records after the summary")
         channel_id, sequence, log_time, publish_time = _message_header(data, body)
         payload = data[body + _MESSAGE_HEADER : end]
@@ -455,7 +459,7 @@ class _Reader:
                 raise _Refused("a second manifest")
             if self.records != 2:  # the header, then this
                 raise _Refused("the manifest is not the first record after the header")
-            self.manifest = _parse_manifest(self.path, record.metadata)
+            self.manifest = _parse_manifest(self.path, record.metadata, self.version)
         elif record.name == SUMMARY:
             if self.summary is not None:
                 raise _Refused("a second summary")
@@ -501,7 +505,7 @@ def _check_summary(path: str, summary: Summary) -> None:
             raise TraceError(path, f"summary.{name}: not a non-negative 64-bit integer")
 
 
-def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
+def _parse_manifest(path: str, metadata: dict[str, str], expected: int) -> Manifest:
     raw = metadata.get("manifest")
     if raw is None:
         raise TraceError(path, "manifest metadata has no 'manifest' field")
@@ -516,7 +520,9 @@ def _parse_manifest(path: str, metadata: dict[str, str]) -> Manifest:
                 f"trace format version {version} is newer than this replaykit "
                 f"reads (up to {FORMAT_VERSION}); upgrade replaykit",
             )
-        if version < FORMAT_VERSION:
+        if version != expected and expected != FORMAT_VERSION:
+            raise TraceError(path, f"trace format version {version}, not {expected}")
+        if version < expected:
             raise TraceError(
                 path,
                 f"trace format version {version}: its digests do not cover the inputs, so "
