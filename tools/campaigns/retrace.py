@@ -11,10 +11,11 @@ valid, the framing faithful, one statement of the trace changed.
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 
 from mcap.reader import breakup_chunk
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -52,53 +53,65 @@ class Layout:
 
 def load(path: str) -> Layout:
     """The layout of the trace at ``path``."""
+    with open(path, "rb") as f:
+        return loads(f.read())
+
+
+def loads(raw: bytes) -> Layout:
+    """The layout of a trace held in memory."""
     header: Header | None = None
     items: list[Item] = []
-    with open(path, "rb") as f:
-        for r in StreamReader(f, emit_chunks=True, validate_crcs=True).records:
-            if isinstance(r, Header):
-                header = r
-            elif isinstance(r, Chunk):
-                inner = breakup_chunk(r, validate_crc=True)
-                items.append(Item(records=[x for x in inner if isinstance(x, Record)]))
-            elif isinstance(r, Metadata):
-                items.append(Item(metadata=r))
-            elif hasattr(r, "summary_start"):  # the footer: the data section is done
-                break
-    assert header is not None, f"{path}: no MCAP header"
+    for r in StreamReader(io.BytesIO(raw), emit_chunks=True, validate_crcs=True).records:
+        if isinstance(r, Header):
+            header = r
+        elif isinstance(r, Chunk):
+            inner = breakup_chunk(r, validate_crc=True)
+            items.append(Item(records=[x for x in inner if isinstance(x, Record)]))
+        elif isinstance(r, Metadata):
+            items.append(Item(metadata=r))
+        elif isinstance(r, Footer):  # the data section is done
+            break
+    assert header is not None, "no MCAP header"
     return Layout(header, items)
 
 
 def write(layout: Layout, path: str) -> None:
     """Write ``layout`` with the raw mcap writer, one chunk per chunk item."""
-    with open(path, "wb") as out:
-        w = Writer(
-            out,
-            chunk_size=1 << 40,
-            compression=CompressionType.NONE,
-            index_types=IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA,
-        )
-        w.start(profile=layout.header.profile, library=layout.header.library)
-        schema_ids: dict[int, int] = {}
-        channel_ids: dict[int, int] = {}
-        for it in layout.items:
-            if it.metadata is not None:
-                w.add_metadata(it.metadata.name, dict(it.metadata.metadata))
-                continue
-            for r in it.records:
-                if isinstance(r, Schema):
-                    schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
-                elif isinstance(r, Channel):
-                    channel_ids[r.id] = w.register_channel(
-                        r.topic, r.message_encoding, schema_ids.get(r.schema_id, 0), r.metadata
-                    )
-                else:
-                    w.add_message(
-                        channel_ids.get(r.channel_id, r.channel_id),
-                        r.log_time,
-                        r.data,
-                        r.publish_time,
-                        r.sequence,
-                    )
-            w.flush()
-        w.finish()
+    with open(path, "wb") as f:
+        f.write(dumps(layout))
+
+
+def dumps(layout: Layout) -> bytes:
+    """``layout`` as file bytes."""
+    out = io.BytesIO()
+    w = Writer(
+        out,
+        chunk_size=1 << 40,
+        compression=CompressionType.NONE,
+        index_types=IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA,
+    )
+    w.start(profile=layout.header.profile, library=layout.header.library)
+    schema_ids: dict[int, int] = {}
+    channel_ids: dict[int, int] = {}
+    for it in layout.items:
+        if it.metadata is not None:
+            w.add_metadata(it.metadata.name, dict(it.metadata.metadata))
+            continue
+        for r in it.records:
+            if isinstance(r, Schema):
+                schema_ids[r.id] = w.register_schema(r.name, r.encoding, r.data)
+            elif isinstance(r, Channel):
+                channel_ids[r.id] = w.register_channel(
+                    r.topic, r.message_encoding, schema_ids.get(r.schema_id, 0), r.metadata
+                )
+            else:
+                w.add_message(
+                    channel_ids.get(r.channel_id, r.channel_id),
+                    r.log_time,
+                    r.data,
+                    r.publish_time,
+                    r.sequence,
+                )
+        w.flush()
+    w.finish()
+    return out.getvalue()
