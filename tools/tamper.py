@@ -10,14 +10,18 @@ other record is copied unchanged. ``replay verify OUT.mcap`` then names the dive
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
+from pathlib import Path
 
-from mcap.records import Channel, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, Writer
+if __package__ in (None, ""):  # run as a file: make ``tools.campaigns`` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mcap.records import Message
 
 from replaykit.reactor.tag import parse_time
+from tools.campaigns import retrace
 
 
 def main() -> None:
@@ -31,45 +35,31 @@ def main() -> None:
     group.add_argument("--reply", help="new reply text of a call")
     args = ap.parse_args()
     at = parse_time(args.at)
-    with open(args.src, "rb") as f:
-        records = list(StreamReader(f).records)
+    layout = retrace.load(args.src)  # rewritten record for record: only the edit differs
+    topics = layout.topics()
     done = False
-    with open(args.dst, "wb") as out:
-        w = Writer(out, compression=CompressionType.NONE)
-        w.start(profile="replaykit", library="tamper")
-        schemas: dict[int, int] = {}
-        channels: dict[int, int] = {}
-        topics: dict[int, str] = {}
-        for r in records:
-            if isinstance(r, Schema):
-                schemas[r.id] = w.register_schema(r.name, r.encoding, r.data)
-            elif isinstance(r, Channel):
-                channels[r.id] = w.register_channel(
-                    r.topic, r.message_encoding, schemas[r.schema_id], dict(r.metadata)
-                )
-                topics[r.id] = r.topic
-            elif isinstance(r, Message):
-                data = r.data
-                if not done and topics[r.channel_id] == args.topic and r.log_time == at:
-                    msg = json.loads(data)
-                    if args.reply is not None:
-                        reply = msg["reply"]
-                        msg["reply"] = (
-                            {**reply, "text": args.reply} if isinstance(reply, dict) else args.reply
-                        )
-                    else:
-                        msg["value"] = json.loads(args.value)
-                    data = json.dumps(
-                        msg, sort_keys=True, separators=(",", ":"), ensure_ascii=False
-                    ).encode()
-                    done = True
-                w.add_message(channels[r.channel_id], r.log_time, data, r.publish_time, r.sequence)
-            elif isinstance(r, Metadata):
-                w.add_metadata(r.name, dict(r.metadata))
-        w.finish()
+    for item in layout.items:
+        for k, r in enumerate(item.records):
+            if done or not isinstance(r, Message):
+                continue
+            if topics[r.channel_id] == args.topic and r.log_time == at:
+                msg = json.loads(r.data)
+                if args.reply is not None:
+                    reply = msg["reply"]
+                    msg["reply"] = (
+                        {**reply, "text": args.reply} if isinstance(reply, dict) else args.reply
+                    )
+                else:
+                    msg["value"] = json.loads(args.value)
+                data = json.dumps(
+                    msg, sort_keys=True, separators=(",", ":"), ensure_ascii=False
+                ).encode()
+                item.records[k] = dataclasses.replace(r, data=data)
+                done = True
     if not done:
         print(f"tamper: no message on {args.topic} at {args.at}", file=sys.stderr)
         sys.exit(2)
+    retrace.write(layout, args.dst)
     print(f"changed one message on {args.topic} at {args.at} -> {args.dst}")
 
 
