@@ -158,7 +158,9 @@ def read_trace(
     _check_file(path)
     try:
         with open(path, "rb") as f:
-            raw = f.read(MAX_TRACE_BYTES + 1)
+            size = os.fstat(f.fileno()).st_size
+            # Never more than the limit, and no buffer sized by the limit: by the file.
+            raw = f.read(min(size, MAX_TRACE_BYTES) + 1)
     except OSError as e:
         raise TraceError(path, f"cannot read: {e.strerror or e}") from None
     except MemoryError:
@@ -216,6 +218,17 @@ _NAMES = {
     _METADATA: "metadata",
     _DATA_END: "data end",
 }
+
+
+class _Exact(ReadDataStream):
+    """A record's fields, each read whole: a length field claiming more than the record
+    holds is damage (mcap's stream would hand back a shorter read)."""
+
+    def read(self, length: int) -> bytes:
+        data = super().read(length)
+        if len(data) != length:
+            raise _Broken("a length field inside a record claims more than the record holds")
+        return data
 
 
 class _Reader:
@@ -297,7 +310,10 @@ class _Reader:
             (length,) = _u64(raw, pos + 1)
             body, end = pos + 9, pos + 9 + length
             if length > MAX_CHUNK_BYTES:
-                raise _Broken(f"a record claims {length} bytes (over the {MAX_CHUNK_BYTES} limit)")
+                raise _Broken(
+                    f"a record claims an impossible length: {length} bytes, over the "
+                    f"{MAX_CHUNK_BYTES} byte limit (corrupt data)"
+                )
             if end > n:
                 raise _Broken("trace is cut short (truncated record)", cut=True)
             self._count()
@@ -329,13 +345,13 @@ class _Reader:
             pos = end
 
     def _stream(self, body: int, end: int) -> ReadDataStream:
-        return ReadDataStream(io.BytesIO(self.raw[body:end]))
+        return _Exact(io.BytesIO(self.raw[body:end]))
 
     def _parse(self, what: str, body: int, end: int, read: Any) -> Any:
         stream = self._stream(body, end)
         try:
             record = read(stream)
-        except MemoryError:
+        except (MemoryError, _Broken):
             raise
         except Exception:  # struct.error, UnicodeDecodeError, mcap's EndOfFile...
             raise _Broken(f"a {what} record is shorter than its fields (corrupt data)") from None
@@ -390,11 +406,11 @@ class _Reader:
             pos = end
 
     def _definition(self, op: int, data: bytes, body: int, end: int) -> None:
-        stream = ReadDataStream(io.BytesIO(data[body:end]))
+        stream = _Exact(io.BytesIO(data[body:end]))
         what = "schema" if op == _SCHEMA else "channel"
         try:
             record = Schema.read(stream) if op == _SCHEMA else Channel.read(stream)
-        except MemoryError:
+        except (MemoryError, _Broken):
             raise
         except Exception:  # struct.error, UnicodeDecodeError, mcap's EndOfFile...
             raise _Broken(f"a {what} record is shorter than its fields (corrupt data)") from None

@@ -144,7 +144,8 @@ def test_physical_jitter_moves_tags_and_replays_without_a_model() -> None:
         Button(),
         timeout=300 * MSEC,
         clock=SimulatedClock(),
-        boundary=JournalBoundary(ReplaySource(rec.journal())),
+        # Format 2 chains the inputs into the digests: the replay re-records them too.
+        boundary=JournalBoundary(ReplaySource(rec.journal()), sink=again.entry),
         observer=again,
     ).run()
     assert again.final_digest == rec.final_digest

@@ -109,18 +109,22 @@ def test_two_gib_claim_allocates_nothing(oracle: Source, tmp_path: Path, command
     code, peak, err = _traced(argv)
     assert code == 2
     line = _one_error_line(err)
-    assert "cut short" in line or "impossible length" in line or "nothing to recover" in line
+    assert any(s in line for s in ("cut short", "impossible length", "claims more", "nothing to"))
     assert peak < 32 * MiB, f"peak {peak / MiB:.0f} MiB"
 
 
 def test_zstd_bomb_is_refused_with_bounded_memory(oracle: Source, tmp_path: Path) -> None:
+    # The format stores chunks uncompressed: a compressed one is refused unopened.
     for claim in (2**33, 1000, 16 * MiB):
         dst = tmp_path / f"bomb{claim}.mcap"
         dst.write_bytes(zstd_bomb(oracle, claim))
         code, peak, err = _traced(["verify", str(dst)])
         assert code == 2
-        assert "impossible length" in _one_error_line(err)
-        assert peak < 64 * MiB, f"peak {peak / MiB:.0f} MiB"
+        assert _one_error_line(err) == (
+            f"replay: error: {dst}: a 'zstd'-compressed chunk: the replaykit format stores "
+            "chunks uncompressed"
+        )
+        assert peak < 1 * MiB, f"peak {peak / MiB:.0f} MiB"
 
 
 def test_deep_nesting_is_exit_2(oracle: Source, tmp_path: Path) -> None:

@@ -169,6 +169,7 @@ def rebuild(
                     else metadata(r.name, dict(r.metadata))
                 )
                 for name, md in items_md:
+                    w.flush()  # as the recorder: a metadata record follows whole chunks
                     w.add_metadata(name, md)
         w.finish()
 
