@@ -208,40 +208,19 @@ class _Rerecorder(MemoryRecorder):
         w = want[k] if k < len(want) else None
         exp_ports = [_plain(m[2]) for m in want if m[0].startswith("/port/")]
         act_ports = [_plain(m[2]) for m in got[: k + 1] if m[0].startswith("/port/")]
-        if g is not None and g[0].startswith("/port/") and (w is None or w[0].startswith("/port/")):
-            rec = _plain(g[2])
-            port, reaction = rec["port"], rec["reaction"]
-            exp = _plain(w[2]) if w is not None else None
-            if exp is None:
-                message = f"replay wrote an extra value to {port} (from {reaction})"
-            elif exp["port"] != port:
-                message = f"replay wrote {port} where the trace has {exp['port']}"
-            elif w is not None and w[0] != g[0]:
-                message = f"the trace's record of {port} is on channel {w[0]}"
-            elif exp["value"] != rec["value"]:
-                message = f"{port} differs"
-            else:
-                message = f"output record of {port} differs in {_fields(exp, rec)}"
-            return Divergence(
-                kind="output",
-                tag=key,
-                message=message,
-                reaction=reaction,
-                port=port,
-                expected=None if exp is None else exp["value"],
-                actual=rec["value"],
-                expected_records=exp_ports,
-                actual_records=act_ports,
-            )
-        if g is None:
-            assert w is not None
+        if w is not None and (g is None or (k + 1 < len(want) and want[k + 1] == g)):
+            # The trace has a record here that the replay does not produce.
             rec = _plain(w[2])
             if w[0].startswith("/port/") and isinstance(rec, dict) and "port" in rec:
                 return Divergence(
                     kind="output",
                     tag=key,
-                    message=f"replay did not write {rec['port']} (recorded by {rec['reaction']})",
-                    reaction=rec["reaction"],
+                    message=(
+                        f"replay did not write {rec['port']} (recorded by {rec['reaction']})"
+                        if g is None
+                        else f"the trace has an extra record of {rec['port']}"
+                    ),
+                    reaction=rec.get("reaction", ""),
                     port=rec["port"],
                     expected=rec.get("value"),
                     actual="<not written>",
@@ -251,34 +230,77 @@ class _Rerecorder(MemoryRecorder):
             return Divergence(
                 kind=_kind(w[0]),
                 tag=key,
-                message=f"the trace has a {_what(w[0])} the replay does not produce",
+                message=f"the trace has {_a(_what(w[0]))} the replay does not produce",
                 reaction=rec.get("reaction", "") if isinstance(rec, dict) else "",
                 expected=rec,
                 actual="<nothing>",
             )
+        assert g is not None
         exp = _plain(w[2]) if w is not None else None
         act = _plain(g[2])
+        reaction = act.get("reaction", "") if isinstance(act, dict) else ""
+        if w is not None and w[0] == g[0] and w[1] != g[1]:
+            message = f"{_what(g[0])} logged at {w[1]} ns, not at its tag's time {g[1]} ns"
+            return Divergence(
+                kind=_kind(g[0]),
+                tag=key,
+                message=message,
+                reaction=reaction,
+                expected=w[1],
+                actual=g[1],
+            )
+        if g[0].startswith("/port/") and (w is None or w[0].startswith("/port/")):
+            port = act["port"]
+            if exp is None:
+                message = f"replay wrote an extra value to {port} (from {reaction})"
+            elif exp["port"] != port:
+                message = f"replay wrote {port} where the trace has {exp['port']}"
+            elif w is not None and w[0] != g[0]:
+                message = f"the trace's record of {port} is on channel {w[0]}"
+            elif exp["value"] != act["value"]:
+                message = f"{port} differs"
+            else:
+                message = f"output record of {port} differs in {_fields(exp, act)}"
+            return Divergence(
+                kind="output",
+                tag=key,
+                message=message,
+                reaction=reaction,
+                port=port,
+                expected=None if exp is None else exp["value"],
+                actual=act["value"],
+                expected_records=exp_ports,
+                actual_records=act_ports,
+            )
         if w is None:
-            message = f"replay produces a {_what(g[0])} the trace lacks"
+            message = f"replay produces {_a(_what(g[0]))} the trace lacks"
         elif w[0] != g[0]:
-            message = f"replay produces a {_what(g[0])} where the trace has a {_what(w[0])}"
-        elif g[0] == "/digest":
+            message = f"replay produces {_a(_what(g[0]))} where the trace has {_a(_what(w[0]))}"
+        elif (
+            g[0] == "/digest"
+            and isinstance(exp, dict)
+            and exp.get("digest") != act.get("digest")
+            and {k: v for k, v in exp.items() if k != "digest"}
+            == {k: v for k, v in act.items() if k != "digest"}
+        ):
             message = (
                 f"digest differs at tag {tag} though every record matched "
                 "(the trace's digest chain was altered)"
             )
-        elif w[1] != g[1]:
-            message = f"{_what(g[0])} logged at {w[1]} ns, not at its tag's time {g[1]} ns"
         else:
             message = f"{_what(g[0])} differs from the replay's in {_fields(exp, act)}"
         return Divergence(
             kind=_kind(g[0]),
             tag=key,
             message=message,
-            reaction=act.get("reaction", "") if isinstance(act, dict) else "",
+            reaction=reaction,
             expected=exp,
             actual=act,
         )
+
+
+def _a(what: str) -> str:
+    return ("an " if what[0] in "aeiou" else "a ") + what
 
 
 def _partial(rec: _Rerecorder, env: Environment | None) -> None:
@@ -373,7 +395,7 @@ def _after(trace: Trace, rec: _Rerecorder, env: Environment | None) -> Divergenc
         return Divergence(
             kind=_kind(topic),
             tag=tag,
-            message=f"the trace has a {_what(topic)} after its last tag's digest",
+            message=f"the trace has {_a(_what(topic))} after its last tag's digest",
             expected=body,
             actual="<nothing>",
         )

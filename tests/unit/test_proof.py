@@ -1,0 +1,346 @@
+"""What ``replay verify`` proves: every record is re-recorded, the journal held to its rules.
+
+Each test forges one statement of a good trace (CRCs valid, the layout otherwise the
+original's: see ``tools/campaigns/retrace.py``) and checks the exact divergence verify
+names; the campaign ``tools/campaigns/tamper.py`` does the same at scale.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import pytest
+from mcap.records import Message, Metadata
+
+from replaykit.cli.main import main
+from replaykit.programs import Built, ProgramSpec, register
+from replaykit.reactor import Reactor, msec
+from replaykit.replay.session import RunResult, record
+from replaykit.replay.verify import verify
+from replaykit.trace.reader import read_trace
+from tools.campaigns import retrace
+from tools.campaigns.tamper import canon, rechain
+
+Edit = Callable[[retrace.Layout], None]
+
+
+def forge(src: str, dst: Path, edit: Edit, *, rechained: bool = False) -> str:
+    layout = retrace.load(src)
+    edit(layout)
+    if rechained:
+        assert rechain(layout)
+    retrace.write(layout, str(dst))
+    assert dst.read_bytes() != Path(src).read_bytes()
+    return str(dst)
+
+
+def messages(layout: retrace.Layout, topic: str) -> list[tuple[retrace.Item, int, Message]]:
+    topics = layout.topics()
+    return [(it, k, m) for it, k, m in layout.messages() if topics[m.channel_id] == topic]
+
+
+def replace(layout: retrace.Layout, topic: str, n: int, change: Callable[[dict], Any]) -> dict:
+    it, k, m = messages(layout, topic)[n]
+    body = json.loads(m.data)
+    new = change(dict(body))
+    it.records[k] = dataclasses.replace(m, data=canon(new) if isinstance(new, dict) else new)
+    return body
+
+
+# ---------------------------------------------------------------- the journal's rules
+
+
+@pytest.mark.parametrize("order", ["forged first", "forged last", "identical"])
+def test_duplicate_journal_key(oracle_trace: RunResult, tmp_path: Path, order: str) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/journal/call")[3]
+        body = json.loads(m.data)
+        if order != "identical":
+            body["duration_ns"] += 1
+        copy = dataclasses.replace(m, data=canon(body))
+        it.records.insert(k + (order == "forged last"), copy)
+
+    for rechained in (False, True):
+        d = verify(forge(oracle_trace.path, tmp_path / "dup.mcap", edit, rechained=rechained))
+        assert d.divergence is not None
+        assert d.divergence.kind == "journal"
+        assert d.divergence.message == (
+            "the journal has two entries for (300 ms, 0) main.controller.decide #1 at tag "
+            "(300 ms, 0) in main.controller.decide: expected call oracle, got call oracle"
+        )
+
+
+def test_request_edited_under_its_old_digest(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/call", 5, lambda b: {**b, "request": {"reading": 60}})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "req.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "journal" and d.tag == (500_000_000, 0)
+    assert d.message.startswith(
+        "call oracle: the recorded request is not the one its request_digest names at tag "
+        "(500 ms, 0) in main.controller.decide"
+    )
+
+
+def test_program_asking_another_request_is_named(oracle_trace: RunResult, tmp_path: Path) -> None:
+    # Request and digest changed together: the replayed program asks something else.
+    import hashlib
+
+    def edit(layout: retrace.Layout) -> None:
+        def change(b: dict) -> dict:
+            req = {"reading": 60}
+            return {**b, "request": req, "request_digest": hashlib.sha256(canon(req)).hexdigest()}
+
+        replace(layout, "/journal/call", 5, change)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "req2.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "journal" and d.tag == (500_000_000, 0)
+    assert d.message.startswith("call oracle with a different request at tag (500 ms, 0)")
+
+
+def test_duration_changed_is_not_the_simulated_clock(
+    oracle_trace: RunResult, tmp_path: Path
+) -> None:
+    for delta in (1, 40_000_000):
+
+        def edit(layout: retrace.Layout, delta: int = delta) -> None:
+            replace(
+                layout, "/journal/call", 2, lambda b: {**b, "duration_ns": b["duration_ns"] + delta}
+            )
+
+        path = forge(oracle_trace.path, tmp_path / f"dur{delta}.mcap", edit, rechained=True)
+        d = verify(path).divergence
+        assert d is not None and d.kind == "journal" and d.tag == (200_000_000, 0)
+        assert d.message.startswith(
+            "clock read (check_deadline) is not the simulated clock's reading at tag (200 ms, 0)"
+        )
+
+
+@pytest.mark.parametrize(
+    "where,tag",
+    [("after", (2_900_000_001, 0)), ("next microstep", (2_900_000_000, 1))],
+)
+def test_entry_after_the_last_tag(
+    oracle_trace: RunResult, tmp_path: Path, where: str, tag: tuple[int, int]
+) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/journal/call")[-1]
+        body = {**json.loads(m.data), "time": tag[0], "microstep": tag[1]}
+        last_it, last_k, _ = messages(layout, "/digest")[-1]
+        last_it.records.insert(
+            last_k + 1,
+            dataclasses.replace(m, data=canon(body), log_time=tag[0], publish_time=tag[0]),
+        )
+
+    for rechained in (False, True):
+        path = forge(oracle_trace.path, tmp_path / "late.mcap", edit, rechained=rechained)
+        d = verify(path).divergence
+        assert d is not None and d.kind == "journal" and d.tag == tag
+        assert d.message.startswith("1 journal entries left unconsumed; first")
+
+
+def test_lag_must_be_reading_minus_tag(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/clock", 4, lambda b: {**b, "lag_ns": b["lag_ns"] + 1})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "lag.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "journal" and d.tag == (200_000_000, 0)
+    assert d.message == "clock reading differs from the replay's in lag_ns"
+
+
+@pytest.mark.parametrize(
+    "text,problem",
+    [
+        ('"index":"1e0"', "index: Input should be a valid integer"),
+        ('"index":true', "index: Input should be a valid integer"),
+        ('"index":1.0', "index: Input should be a valid integer"),
+    ],
+)
+def test_lax_json_is_refused(
+    oracle_trace: RunResult, tmp_path: Path, text: str, problem: str
+) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/call", 0, lambda b: canon(b).replace(b'"index":1', text.encode()))
+
+    path = forge(oracle_trace.path, tmp_path / "lax.mcap", edit)
+    assert main(["verify", path]) == 2
+    with pytest.raises(Exception, match=f"message on /journal/call violates its schema: {problem}"):
+        read_trace(path)
+
+
+def test_duplicate_json_key_is_not_canonical(oracle_trace: RunResult, tmp_path: Path) -> None:
+    # A reader keeping the last copy sees the true value: the bytes still are not canonical.
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/call", 1, lambda b: b'{"duration_ns":1,' + canon(b)[1:])
+
+    d = verify(forge(oracle_trace.path, tmp_path / "dupkey.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "journal" and d.tag == (100_000_000, 0)
+    assert d.message == (
+        "call differs from the replay's in encoding (same content, other bytes: not canonical JSON)"
+    )
+
+
+# ------------------------------------------------------------ outputs, events, layout
+
+
+def test_extra_port_record_between_tags(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/port/main.sensor.reading")[4]
+        it.records.insert(k, m)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "extra.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "output" and d.tag == (400_000_000, 0)
+    assert d.port == "main.sensor.reading"
+    assert d.message == "the trace has an extra record of main.sensor.reading"
+
+
+def test_port_record_on_another_ports_channel(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        other = next(c for c, t in layout.topics().items() if t == "/port/main.controller.command")
+        it, k, m = messages(layout, "/port/main.sensor.reading")[4]
+        it.records[k] = dataclasses.replace(m, channel_id=other)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "chan.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "output" and d.tag == (400_000_000, 0)
+    assert d.message == (
+        "the trace's record of main.sensor.reading is on channel /port/main.controller.command"
+    )
+
+
+def test_log_time_and_publish_time(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit_log(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/port/main.sensor.reading")[4]
+        it.records[k] = dataclasses.replace(m, log_time=m.log_time + 1)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "log.mcap", edit_log)).divergence
+    assert d is not None and d.tag == (400_000_000, 0)
+    assert (
+        d.message
+        == "output main.sensor.reading logged at 400000001 ns, not at its tag's time 400000000 ns"
+    )
+
+    def edit_publish(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/port/main.sensor.reading")[4]
+        it.records[k] = dataclasses.replace(m, publish_time=m.publish_time + 1)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "pub.mcap", edit_publish)).divergence
+    assert d is not None and d.kind == "file"
+    assert d.message.startswith(
+        "the file differs from what the recorder writes for this run, in its chunk record"
+    )
+
+
+@pytest.mark.parametrize("topic", ["/events/deadline", "/digest"])
+def test_events_and_digests_are_re_recorded(
+    oracle_trace: RunResult, tmp_path: Path, topic: str
+) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        if topic == "/digest":
+            replace(layout, topic, 7, lambda b: {**b, "records": b["records"] + 1})
+        else:
+            replace(layout, topic, 0, lambda b: {**b, "lag_ns": b["lag_ns"] - 1})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "ev.mcap", edit)).divergence
+    assert d is not None
+    if topic == "/digest":
+        assert d.kind == "digest" and d.tag == (700_000_000, 0)
+        assert d.message == "tag digest differs from the replay's in records"
+    else:
+        assert d.kind == "event"
+        assert d.message == "deadline event differs from the replay's in lag_ns"
+
+
+def test_digest_chain_altered_alone(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/digest", 3, lambda b: {**b, "digest": "0" * 64})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "chain.mcap", edit)).divergence
+    assert d is not None and d.kind == "digest" and d.tag == (300_000_000, 0)
+    assert d.message == (
+        "digest differs at tag (300 ms, 0) though every record matched (the trace's digest "
+        "chain was altered)"
+    )
+    assert d.expected == {"digest": "0" * 64, "microstep": 0, "records": 5, "time": 300_000_000}
+
+
+def test_summary_is_what_the_replay_counts(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        item = next(
+            it for it in layout.items if it.metadata and it.metadata.name.endswith("summary")
+        )
+        s = json.loads(item.metadata.metadata["summary"])  # type: ignore[union-attr]
+        s["deadline_misses"] = 0
+        item.metadata = Metadata(name=item.metadata.name, metadata={"summary": canon(s).decode()})  # type: ignore[union-attr]
+
+    d = verify(forge(oracle_trace.path, tmp_path / "sum.mcap", edit)).divergence
+    assert d is not None and d.kind == "summary"
+    assert d.message == "summary.deadline_misses says 0, the replay has 2"
+
+
+def test_a_second_manifest_is_refused(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        layout.items.insert(0, dataclasses.replace(layout.items[0]))
+
+    path = forge(oracle_trace.path, tmp_path / "two.mcap", edit)
+    with pytest.raises(Exception, match="a second manifest"):
+        read_trace(path)
+
+
+def test_schema_replaced(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it = next(it for it in layout.items if it.records)
+        it.records[0] = dataclasses.replace(it.records[0], data=b"{}")
+
+    d = verify(forge(oracle_trace.path, tmp_path / "schema.mcap", edit)).divergence
+    assert d is not None and d.kind == "file"
+    assert "in its chunk record at byte" in d.message
+
+
+def test_manifest_config_is_in_the_chain(oracle_trace: RunResult, tmp_path: Path) -> None:
+    # An edit to the configuration that changes no record still changes the run's name.
+    def edit(layout: retrace.Layout) -> None:
+        item = layout.items[0]
+        m = json.loads(item.metadata.metadata["manifest"])  # type: ignore[union-attr]
+        m["config"]["median_ms"] = 91
+        item.metadata = Metadata(name=item.metadata.name, metadata={"manifest": canon(m).decode()})  # type: ignore[union-attr]
+
+    d = verify(forge(oracle_trace.path, tmp_path / "cfg.mcap", edit)).divergence
+    assert d is not None and d.kind == "digest" and d.tag == (0, 0)
+
+
+# ------------------------------------------------------------ recorded values
+
+
+class _Appender(Reactor):
+    """Sets a list on its output, then keeps appending to the same list object."""
+
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.items: list[int] = []
+        self.out = self.output("out")
+        self.tick = self.timer("tick", 0, msec(100))
+        self.reaction(self.on_tick, triggers=[self.tick], effects=[self.out])
+
+    def on_tick(self) -> None:
+        self.out.set(self.items)  # the same (mutable) list every time
+        self.items.append(len(self.items))
+        if len(self.items) >= 5:
+            self.request_stop()
+
+
+def _build_appender(config: Mapping[str, Any], live: Any) -> Built:
+    return Built(_Appender(), timeout=None)
+
+
+register(ProgramSpec("tests.unit.appender", _build_appender, modules=(__name__,)))
+
+
+def test_a_mutable_value_is_recorded_as_it_was_set(tmp_path: Path) -> None:
+    run = record("tests.unit.appender", {}, str(tmp_path / "append.mcap"))
+    values = [p.record.value for p in read_trace(run.path).ports]
+    assert values == [[], [0], [0, 1], [0, 1, 2], [0, 1, 2, 3]]
+    assert verify(run.path).identical
