@@ -466,9 +466,10 @@ def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
             message=f"a signature at tag {tag}, which is not a flush checkpoint",
         )
     want = out.getvalue()
-    if want == trace.raw:
+    got = trace.raw[:]
+    if want == got:
         return None
-    return _file_difference(want, trace.raw)
+    return _file_difference(want, got)
 
 
 def _file_difference(want: bytes, got: bytes) -> Divergence:

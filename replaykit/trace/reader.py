@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import io
 import json
+import mmap
 import os
 import stat
 import struct
@@ -58,8 +59,9 @@ MAGIC = b"\x89MCAP0\r\n"
 MAX_TRACE_BYTES = 1024**3
 #: Largest record (a chunk, in practice) replaykit reads (bytes).
 MAX_CHUNK_BYTES = 4 * MAX_RECORD_BYTES
-#: Most records (of any kind, inside chunks included) a trace may have.
-MAX_RECORDS = 1_000_000
+#: Most records (of any kind, inside chunks included) a trace may have: about 50 minutes of
+#: the driving coach, and a bound any file reaches within seconds and a few hundred MB.
+MAX_RECORDS = 300_000
 
 # MCAP opcodes.
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -119,8 +121,8 @@ class Trace:
     truncated: str | None = None
     #: Every message, in file order.
     messages: list[RawMessage] = field(default_factory=list)
-    #: The file's bytes (verify compares them with a re-recording).
-    raw: bytes = b""
+    #: The file's bytes, mapped (verify compares them with a re-recording).
+    raw: bytes | mmap.mmap = b""
 
     @property
     def end_tag(self) -> Tag:
@@ -158,15 +160,13 @@ def read_trace(
     _check_file(path)
     try:
         with open(path, "rb") as f:
-            size = os.fstat(f.fileno()).st_size
-            # Never more than the limit, and no buffer sized by the limit: by the file.
-            raw = f.read(min(size, MAX_TRACE_BYTES) + 1)
-    except OSError as e:
-        raise TraceError(path, f"cannot read: {e.strerror or e}") from None
-    except MemoryError:
-        raise TraceError(path, "not enough memory to read it") from None
+            # Mapped, not read: pages are touched only as records are walked, so a sparse
+            # or zero-filled file costs nothing before its first bad record is refused.
+            raw = mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ)
+    except (OSError, ValueError) as e:
+        raise TraceError(path, f"cannot read: {getattr(e, 'strerror', None) or e}") from None
     if len(raw) > MAX_TRACE_BYTES:
-        raise TraceError(path, f"over the {MAX_TRACE_BYTES} byte limit")
+        raise TraceError(path, f"{len(raw)} bytes is over the {MAX_TRACE_BYTES} byte limit")
     if raw[: len(MAGIC)] != MAGIC:
         raise TraceError(path, "not an MCAP file (wrong magic bytes)")
     try:
@@ -234,7 +234,7 @@ class _Exact(ReadDataStream):
 class _Reader:
     """One pass over the framing of a trace held in memory."""
 
-    def __init__(self, path: str, raw: bytes, tolerate: bool, version: int) -> None:
+    def __init__(self, path: str, raw: bytes | mmap.mmap, tolerate: bool, version: int) -> None:
         self.version = version
         self.path = path
         self.raw = raw
@@ -405,7 +405,7 @@ class _Reader:
                 raise _Refused(f"a {name} record inside a chunk")
             pos = end
 
-    def _definition(self, op: int, data: bytes, body: int, end: int) -> None:
+    def _definition(self, op: int, data: bytes | mmap.mmap, body: int, end: int) -> None:
         stream = _Exact(io.BytesIO(data[body:end]))
         what = "schema" if op == _SCHEMA else "channel"
         try:
@@ -426,7 +426,7 @@ class _Reader:
             raise _Refused(f"channel {record.topic[:80]!r} is not JSON-encoded")
         self.channels[record.id] = (record.topic, model)
 
-    def _message(self, data: bytes, body: int, end: int) -> None:
+    def _message(self, data: bytes | mmap.mmap, body: int, end: int) -> None:
         if end - body < _MESSAGE_HEADER:
             raise _Broken(f"a message record of {end - body} bytes (corrupt data)")
         if self.manifest is None:
