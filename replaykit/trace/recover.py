@@ -49,5 +49,5 @@ def recover(src: str, dst: str) -> Trace:
             ),
         )
     except RecordingError as e:
-        raise TraceError(dst, str(e).split(": ", 1)[-1]) from None
+        raise TraceError(dst, "cannot write: " + str(e).rsplit(": ", 1)[-1]) from None
     return read_trace(dst)
