@@ -5,13 +5,19 @@ under the paths it collects as one test item, which verifies the trace bit-ident
 if the trace records a property (a saved fuzzing failure or a shrunk trace), re-checks it:
 a saved failure stays a permanent regression test with no code. Disable with
 ``-p no:replaykit``; choose the files with the ``replaykit_traces`` ini option (a glob, by
-default ``*.mcap``).
+default ``*.mcap``) and the time one trace may take with ``replaykit_timeout`` (seconds,
+default 120: a trace is untrusted input).
 """
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
+import signal
+import threading
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import pytest
@@ -19,6 +25,9 @@ import pytest
 
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addini("replaykit_traces", "glob of trace files to collect as tests", default="*.mcap")
+    parser.addini(
+        "replaykit_timeout", "seconds one trace may take to verify (0: no limit)", default="120"
+    )
 
 
 def pytest_collect_file(file_path: Path, parent: pytest.Collector) -> pytest.Collector | None:
@@ -39,10 +48,34 @@ class TraceFailure(Exception):
     """A trace no longer replays identically, or its property check changed."""
 
 
+@contextlib.contextmanager
+def _time_limit(seconds: float, path: Path) -> Iterator[None]:
+    """Fail the item if verifying ``path`` takes longer than ``seconds`` (main thread)."""
+    if seconds <= 0 or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expired(signum: int, frame: FrameType | None) -> None:
+        raise TraceFailure(f"verifying took longer than {seconds:g} s (replaykit_timeout)")
+
+    old = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 class TraceItem(pytest.Item):
     """Verify one trace and re-check its recorded property."""
 
     def runtest(self) -> None:
+        limit = float(self.config.getini("replaykit_timeout") or 0)
+        with _time_limit(limit, self.path):
+            self._check()
+
+    def _check(self) -> None:
         from .replay.verify import verify
         from .trace.reader import read_trace
 

@@ -47,3 +47,15 @@ def test_traces_collected_and_verified(oracle_trace: RunResult, tmp_path: Path) 
     assert r.returncode == 1, r.stdout + r.stderr
     assert "1 failed, 1 passed" in r.stdout
     assert "bad.mcap: diverges at tag (200000000, 0)" in r.stdout
+
+
+def test_each_trace_has_a_time_limit(oracle_trace: RunResult, tmp_path: Path) -> None:
+    corpus = tmp_path / "slow"
+    corpus.mkdir()
+    shutil.copy(oracle_trace.path, corpus / "good.mcap")
+    (corpus / "pytest.ini").write_text("[pytest]\nreplaykit_timeout = 0.001\n")
+    r = _pytest(corpus)
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "good.mcap: verifying took longer than 0.001 s (replaykit_timeout)" in r.stdout
+    (corpus / "pytest.ini").write_text("[pytest]\nreplaykit_timeout = 60\n")
+    assert _pytest(corpus).returncode == 0

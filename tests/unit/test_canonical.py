@@ -2,9 +2,8 @@
 
 from __future__ import annotations
 
-import hashlib
-
 import enum
+import hashlib
 import math
 
 import pytest
@@ -66,4 +65,4 @@ def test_chain_depends_on_tag_order_records_and_channels() -> None:
     assert a != chain(GENESIS, 0, 0, [("/port/a", b"x"), ("/port/", b"ay")])
     assert a != chain(a, 0, 0, [x, y])
     assert len(a) == 64
-    assert GENESIS == hashlib.sha256(b"replaykit trace v2").hexdigest()
+    assert hashlib.sha256(b"replaykit trace v2").hexdigest() == GENESIS

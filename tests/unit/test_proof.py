@@ -128,7 +128,7 @@ def test_entry_after_the_last_tag(
     oracle_trace: RunResult, tmp_path: Path, where: str, tag: tuple[int, int]
 ) -> None:
     def edit(layout: retrace.Layout) -> None:
-        it, k, m = messages(layout, "/journal/call")[-1]
+        _, _, m = messages(layout, "/journal/call")[-1]
         body = {**json.loads(m.data), "time": tag[0], "microstep": tag[1]}
         last_it, last_k, _ = messages(layout, "/digest")[-1]
         last_it.records.insert(
@@ -344,3 +344,86 @@ def test_a_mutable_value_is_recorded_as_it_was_set(tmp_path: Path) -> None:
     values = [p.record.value for p in read_trace(run.path).ports]
     assert values == [[], [0], [0, 1], [0, 1, 2], [0, 1, 2, 3]]
     assert verify(run.path).identical
+
+
+# ------------------------------------------------------------ clocks and signatures
+
+
+def test_real_clock_readings_never_go_back(tmp_path: Path) -> None:
+    run = record(
+        "replaykit.examples.oracle",
+        {"ticks": 3, "deadline_ms": 150, "seed": 3, "median_ms": 20},
+        str(tmp_path / "real.mcap"),
+        simulated=False,
+    )
+    assert verify(run.path).identical  # a real-clock trace verifies (readings are inputs)
+
+    def edit(layout: retrace.Layout) -> None:  # the second reading before the first
+        first = json.loads(messages(layout, "/journal/clock")[0][2].data)
+        replace(
+            layout,
+            "/journal/clock",
+            1,
+            lambda b: {**b, "value": first["value"] - 1, "lag_ns": first["value"] - 1 - b["time"]},
+        )
+
+    d = verify(forge(run.path, tmp_path / "back.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "journal"
+    assert d.message.startswith("clock read (check_deadline) goes back in physical time")
+
+
+def _signed(run: RunResult, path: Path, at: Callable[[Any], bool], bad: bool = False) -> str:
+    from replaykit.journal.entries import Signature
+    from replaykit.trace.recorder import split_tags, write_trace
+
+    t = read_trace(run.path)
+    tags, _, _ = split_tags(t.messages)
+
+    def sign(tag: Any, digest: str, manifest_digest: str) -> bytes | None:
+        if not at(tag):
+            return None
+        s = Signature(
+            time=tag.time,
+            microstep=tag.microstep,
+            digest="f" * 64 if bad else digest,
+            manifest_digest=manifest_digest,
+            algorithm="ed25519",
+            public_key="00" * 32,
+            signature="11" * 64,
+        )
+        return canon(s.model_dump())
+
+    assert t.summary is not None
+    with open(path, "wb") as f:
+        write_trace(f, t.manifest, tags, t.summary, sign)
+    return str(path)
+
+
+def test_signature_records_have_a_place(oracle_trace: RunResult, tmp_path: Path) -> None:
+    # Format 2 keeps a place for signatures at flush checkpoints (issue 17 checks them
+    # against a key): there they are not part of any digest and the trace still verifies.
+    path = _signed(oracle_trace, tmp_path / "signed.mcap", lambda tag: True)
+    t = read_trace(path)
+    assert [(s.time, s.microstep) for s in t.signatures] == [
+        (0, 0),
+        (1_000_000_000, 0),
+        (2_000_000_000, 0),
+        (2_900_000_000, 1),
+    ]
+    assert verify(path).identical
+    assert t.final_digest == oracle_trace.summary.final_digest
+
+    d = verify(_signed(oracle_trace, tmp_path / "bad.mcap", lambda t: True, bad=True)).divergence
+    assert d is not None and d.kind == "signature" and d.tag == (0, 0)
+    assert d.message.startswith("the signature at tag (0 s, 0) names digest ffffffffffffffff")
+
+    def misplace(layout: retrace.Layout) -> None:  # the first signature moved one tag on
+        it, k, m = messages(layout, "/signature")[0]
+        del it.records[k]
+        body = {**json.loads(m.data), "time": 100_000_000}
+        jt, jk, _ = messages(layout, "/digest")[1]
+        jt.records.insert(jk + 1, dataclasses.replace(m, data=canon(body), log_time=100_000_000))
+
+    d = verify(forge(path, tmp_path / "moved.mcap", misplace)).divergence
+    assert d is not None and d.kind == "signature"
+    assert d.message == "a signature at tag (100 ms, 0), which is not a flush checkpoint"

@@ -59,7 +59,7 @@ def test_a_tampered_format_1_trace_is_not_converted(tmp_path: Path) -> None:
     bad = tmp_path / "bad.trace"
     retrace.write(layout, str(bad))
     with pytest.raises(
-        UpgradeError, match="output main.sensor.reading at tag .* is not the recorded one"
+        UpgradeError, match=r"output main\.sensor\.reading at tag .* is not the recorded one"
     ):
         upgrade(str(bad), str(tmp_path / "never.mcap"))
     assert not (tmp_path / "never.mcap").exists()
