@@ -118,7 +118,9 @@ def add_info(sub: Sub) -> None:
         description="Describe TRACE: its program, configuration, clock, channels and status. "
         "It is verified first (as `replay verify` does): the duration, deadline misses and "
         "final digest are shown only for a trace that verifies, since anything else is a "
-        "claim nothing has checked. Exit 0 whether or not it verifies, 2 if it is unusable.",
+        "claim nothing has checked. Exit 0 whether or not it verifies, 2 if it is unusable. "
+        "An MCAP file that is not a replaykit trace (a ROS bag, say) gets what `mcap info` "
+        "prints: library, profile, messages, times, compression, channels.",
     )
     _traces(p)
     p.add_argument(
@@ -134,9 +136,16 @@ def add_info(sub: Sub) -> None:
 def cmd_info(args: argparse.Namespace) -> int:
     from ..errors import ReplayKitError
     from ..replay.verify import check
-    from ..trace.reader import read_trace
+    from ..trace.reader import TraceError, read_trace
 
-    t = read_trace(args.trace)
+    try:
+        t = read_trace(args.trace)
+    except TraceError:
+        from .doctor import foreign_info
+
+        if foreign_info(args.trace, args.json):  # another profile's MCAP file: mcap info
+            return 0
+        raise
     m = t.manifest
     verified: bool | None = None
     why = "not replayed (--no-verify)"
@@ -409,6 +418,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     add_verify,
     add_diff,
     add_info,
+    _lazy(".doctor", "add_doctor"),
     add_recover,
     add_upgrade,
     _lazy(".forensics", "add_explain"),
