@@ -11,10 +11,11 @@ DataEnd and a Footer), it checks what replaykit's format promises (``docs/trace-
   logical time;
 - the manifest is there and valid, and so is the summary (a recording that did not finish
   has none: ``replay recover`` salvages it);
-- tags ascend; the port records of each tag are numbered 0, 1, ... and chain, with the
-  previous digest, into the tag's recorded digest (so an edited output is found without
-  re-executing anything); journal keys are unique and each reaction's indices at a tag
-  count from 0 without gaps;
+- tags ascend; every record of a tag (journal entries, outputs, events, logs) belongs to it,
+  its port records are numbered 0, 1, ..., and all of them chain, with the previous digest
+  (the first tag's from the manifest's identity), into the tag's recorded digest (so an
+  edited input or output is found without re-executing anything); journal keys are unique
+  and each reaction's indices at a tag count from 0 without gaps;
 - the summary's counts, end tag and final digest are what the records add up to.
 
 It never replays, builds a program or trusts a length: a damaged trace gets findings, not
@@ -32,12 +33,31 @@ from typing import Any
 from mcap.records import Message
 from pydantic import ValidationError
 
-from ..journal.canonical import GENESIS, chain
-from ..journal.entries import MAX_RECORD_BYTES, Summary
+from ..journal.canonical import chain
+from ..journal.entries import MAX_RECORD_BYTES, Manifest, Summary
 from ..reactor import Tag
-from .format import MANIFEST, PORT_PREFIX, PROFILE, SUMMARY, model_for, schema_name, schema_text
+from .format import (
+    DIGEST,
+    FORMAT_VERSION,
+    MANIFEST,
+    PORT_PREFIX,
+    PROFILE,
+    SIGNATURE,
+    SUMMARY,
+    genesis,
+    model_for,
+    schema_name,
+    schema_text,
+)
 from .mcapscan import ChannelInfo, Issue, Scan, read_profile, scan
-from .reader import TraceError, _check_fields, _check_summary, _parse_json_model, _parse_manifest
+from .reader import (
+    TraceError,
+    _check_fields,
+    _check_summary,
+    _parse_json_model,
+    _parse_manifest,
+    _Refused,
+)
 
 TagKey = tuple[int, int]
 
@@ -99,8 +119,11 @@ class _Checker:
     issues: list[Issue] = field(default_factory=list)
     repeats: Counter[str] = field(default_factory=Counter)
     channels_checked: set[int] = field(default_factory=set)
-    pending: list[tuple[TagKey, int, bytes]] = field(default_factory=list)
-    digest: str = GENESIS
+    #: The current tag's records: (its tag if it names one, port seq or -1, topic, data).
+    pending: list[tuple[TagKey | None, int, str, bytes]] = field(default_factory=list)
+    #: Every ended tag: (tag, recorded digest, its (topic, data) records).
+    ended: list[tuple[TagKey, str, list[tuple[str, bytes]]]] = field(default_factory=list)
+    digest: str = ""
     last_tag: TagKey | None = None
     tags: int = 0
     outputs: int = 0
@@ -155,8 +178,8 @@ class _Checker:
             self.error("size", f"a message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
             return
         try:
-            parsed = model.model_validate_json(m.data)
-            _check_fields(self.path, topic, parsed)
+            parsed = model.model_validate_json(m.data, strict=True)
+            _check_fields(topic, parsed)
         except ValidationError as e:
             err = e.errors()[0]
             loc = ".".join(str(x) for x in err["loc"]) or "message"
@@ -164,15 +187,20 @@ class _Checker:
                 f"invalid {topic}", f"a message on {topic} violates its schema: {loc}: {err['msg']}"
             )
             return
-        except TraceError as e:
-            self.error(f"invalid {topic}", e.problem)
+        except _Refused as e:
+            self.error(f"invalid {topic}", str(e))
             return
         time = getattr(parsed, "time", None)
         if time is not None and m.log_time != time:
             self.error("log_time", f"a message on {topic} has log_time {m.log_time}, tag {time}")
+        if topic == SIGNATURE:
+            return  # no digest covers a signature
+        if topic != DIGEST:
+            tag = (parsed.time, parsed.microstep) if hasattr(parsed, "microstep") else None
+            seq = parsed.seq if topic.startswith(PORT_PREFIX) else -1
+            self.pending.append((tag, seq, topic, bytes(m.data)))
         if topic.startswith(PORT_PREFIX):
             self.outputs += 1
-            self.pending.append(((parsed.time, parsed.microstep), parsed.seq, bytes(m.data)))
         elif topic.startswith("/journal/"):
             self.entries += 1
             if parsed.kind != "physical":
@@ -185,31 +213,35 @@ class _Checker:
     def tag_digest(self, tag: TagKey, recorded: str, count: int) -> None:
         if self.last_tag is not None and tag <= self.last_tag:
             self.error("order", f"tag {_tag(tag)} comes after tag {_tag(self.last_tag)}")
-        records = [p for p in self.pending if p[0] == tag]
-        if len(records) != len(self.pending):
-            other = next(p[0] for p in self.pending if p[0] != tag)
-            self.error(
-                "stray", f"an output of tag {_tag(other)} is recorded inside tag {_tag(tag)}"
-            )
-        seqs = [p[1] for p in records]
+        other = next((p[0] for p in self.pending if p[0] is not None and p[0] != tag), None)
+        if other is not None:
+            self.error("stray", f"a record of tag {_tag(other)} is recorded inside tag {_tag(tag)}")
+        seqs = [p[1] for p in self.pending if p[1] >= 0]
         if seqs != list(range(len(seqs))):
             self.error("seq", f"the outputs of tag {_tag(tag)} are numbered {seqs}, not from 0 up")
-        if count != len(records):
+        if count != len(self.pending):
             self.error(
                 "count",
-                f"the digest of tag {_tag(tag)} counts {count} outputs, found {len(records)}",
+                f"the digest of tag {_tag(tag)} counts {count} records, found {len(self.pending)}",
             )
-        self.digest = chain(self.digest, tag[0], tag[1], [p[2] for p in records])
-        if self.digest != recorded:
-            self.error(
-                "digest",
-                f"tag {_tag(tag)}: its outputs do not chain to the recorded digest "
-                f"{recorded[:16]} (an output, or an earlier tag, was altered)",
-            )
-            self.digest = recorded  # judge the next tags on their own
+        self.ended.append((tag, recorded, [(p[2], p[3]) for p in self.pending]))
         self.pending = []
         self.last_tag = tag
         self.tags += 1
+
+    def chain_check(self, start: str) -> None:
+        """Chain every ended tag from ``start`` (the manifest's identity digest)."""
+        digest = start
+        for tag, recorded, records in self.ended:
+            digest = chain(digest, tag[0], tag[1], records)
+            if digest != recorded:
+                self.error(
+                    "digest",
+                    f"tag {_tag(tag)}: its records do not chain to the recorded digest "
+                    f"{recorded[:16]} (a record, an earlier tag or the manifest was altered)",
+                )
+                digest = recorded  # judge the next tags on their own
+        self.digest = digest
 
     def keys_check(self) -> None:
         for (time, microstep, reaction), indexes in sorted(self.keys.items()):
@@ -251,15 +283,18 @@ def doctor(path: str) -> Diagnosis:
         issues.append(Issue("error", f"the header's profile is {s.header.profile!r}"))
     checker.keys_check()
     if checker.pending:
-        tags = sorted({p[0] for p in checker.pending})
+        tags = sorted({p[0] for p in checker.pending if p[0] is not None})
         checker.issues.append(
             Issue(
                 "warning",
-                f"{len(checker.pending)} outputs of tag {tags[0]} have no digest "
-                "(the last tag never ended)",
+                f"{len(checker.pending)} records"
+                + (f" of tag {_tag(tags[0])}" if tags else "")
+                + " have no digest (the last tag never ended)",
             )
         )
-    summary = _metadata(path, s, checker)
+    manifest, summary = _metadata(path, s, checker)
+    if manifest is not None:
+        checker.chain_check(genesis(manifest))
     if summary is not None:
         _summary_agrees(summary, checker)
     checker.summarize_repeats()
@@ -276,15 +311,16 @@ def doctor(path: str) -> Diagnosis:
     )
 
 
-def _metadata(path: str, s: Scan, checker: _Checker) -> Summary | None:
-    """Check the manifest and the summary records; the summary if it is usable."""
+def _metadata(path: str, s: Scan, checker: _Checker) -> tuple[Manifest | None, Summary | None]:
+    """Check the manifest and the summary records; each if it is usable."""
     manifests = [m for m in s.metadata if m.name == MANIFEST]
     summaries = [m for m in s.metadata if m.name == SUMMARY]
     if not manifests:
         checker.error("manifest", "no replaykit manifest (the file was cut before it?)")
+    manifest: Manifest | None = None
     for m in manifests[:1]:
         try:
-            _parse_manifest(path, m.metadata)
+            manifest = _parse_manifest(path, m.metadata, FORMAT_VERSION)
         except TraceError as e:
             checker.error("manifest", e.problem)
     if len(manifests) > 1 or len(summaries) > 1:
@@ -294,14 +330,14 @@ def _metadata(path: str, s: Scan, checker: _Checker) -> Summary | None:
             "summary",
             "no summary: the recording did not finish (`replay recover` salvages what it holds)",
         )
-        return None
+        return manifest, None
     try:
         summary: Summary = _parse_json_model(path, summaries[0].metadata, "summary", Summary)
         _check_summary(path, summary)
     except TraceError as e:
         checker.error("summary", e.problem)
-        return None
-    return summary
+        return manifest, None
+    return manifest, summary
 
 
 def _summary_agrees(summary: Summary, c: _Checker) -> None:

@@ -16,14 +16,18 @@ is a replaykit trace at all.
 
 from __future__ import annotations
 
+import io
 import os
 import stat
 import struct
+import zlib
 from collections import Counter
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any, Literal, cast
 
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
     Channel,
@@ -31,21 +35,150 @@ from mcap.records import (
     DataEnd,
     Footer,
     Header,
+    McapRecord,
     Message,
     Metadata,
     Schema,
     Statistics,
 )
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader
 
-from .reader import (
-    MAGIC,
-    MAX_CHUNK_BYTES,
-    _BoundedFile,
-    _check_file,
-    _chunk_records,
-    _describe_break,
-)
+from .reader import MAGIC, MAX_CHUNK_BYTES, _check_file
+
+# Reading any MCAP file (compressed chunks included) under the trace reader's limits: the
+# replaykit reader itself never inflates a chunk, since its format has none compressed.
+
+
+class _ImpossibleLength(ValueError):
+    """A length field claims more bytes than any record of a trace can have."""
+
+
+class _Unsupported(ValueError):
+    """A chunk compression replaykit cannot (or will not) read."""
+
+
+class _BoundedFile:
+    """A trace file whose reads never ask for more than a record can hold or the file has.
+
+    The mcap reader trusts the length fields inside records and hands them to ``read``; a
+    corrupt one claiming gigabytes would make the buffered reader allocate that much before
+    finding out the file is short. Here a claim no record can hold (over the record size
+    limit, or negative: a record shorter than its own header) is corrupt data and one past
+    the end of the file a cut-short file, each raised before anything is allocated.
+    """
+
+    def __init__(self, f: IO[bytes], size: int) -> None:
+        self._f = f
+        self._size = size
+        self._pos = f.tell()
+
+    def read(self, n: int = -1) -> bytes:
+        if n < 0 or n > MAX_CHUNK_BYTES:
+            raise _ImpossibleLength(f"a length field claims {n} bytes")
+        if n > self._size - self._pos:
+            raise EOFError("record runs past the end of the file")
+        data = self._f.read(n)
+        self._pos += len(data)
+        return data
+
+
+def _records(reader: StreamReader) -> Iterator[McapRecord]:
+    """The reader's records with every chunk opened here, under replaykit's limits."""
+    for record in reader.records:
+        if isinstance(record, Chunk):
+            yield from _chunk_records(record)
+        else:
+            yield record
+
+
+def _chunk_records(chunk: Chunk) -> list[McapRecord]:
+    """The records of a chunk: bounded decompression, CRC check, then the framing.
+
+    Replaces mcap's ``breakup_chunk``, which inflates a compressed chunk to whatever size
+    it expands to (a few kilobytes of zstd can claim gigabytes) and reads a message whose
+    length is shorter than its header as the whole rest of the chunk.
+    """
+    data = _inflate(chunk)
+    if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
+    stream = ReadDataStream(io.BytesIO(data))
+    out: list[McapRecord] = []
+    while stream.count < len(data):
+        opcode = stream.read1()
+        length = stream.read8()
+        if length > len(data) - stream.count:
+            raise _ImpossibleLength(f"a record in a chunk claims {length} bytes")
+        start = stream.count
+        if opcode == Opcode.CHANNEL:
+            out.append(Channel.read(stream))
+        elif opcode == Opcode.SCHEMA:
+            out.append(Schema.read(stream))
+        elif opcode == Opcode.MESSAGE:
+            if length < _MESSAGE_HEADER:
+                raise _ImpossibleLength(f"a message record of {length} bytes")
+            out.append(Message.read(stream, length))
+        if stream.count - start > length:
+            raise _ImpossibleLength("a record in a chunk is longer than its length says")
+        skip = length - (stream.count - start)
+        if skip:
+            stream.read(skip)
+    return out
+
+
+#: channel id (2), sequence (4), log time (8), publish time (8).
+_MESSAGE_HEADER = 22
+
+
+def _inflate(chunk: Chunk) -> bytes:
+    """A chunk's records, decompressed to at most :data:`MAX_CHUNK_BYTES`."""
+    if chunk.compression == "":
+        return chunk.data
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise _ImpossibleLength(f"a chunk claims {chunk.uncompressed_size} uncompressed bytes")
+    limit = chunk.uncompressed_size
+    if chunk.compression == "zstd":
+        try:
+            import zstandard
+        except ImportError:
+            raise _Unsupported("zstd-compressed chunks need the zstandard package") from None
+        try:
+            with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as r:
+                data = r.read(limit + 1)
+        except zstandard.ZstdError as e:
+            raise _Unsupported(f"zstd chunk does not decompress: {e}") from None
+    elif chunk.compression == "lz4":
+        try:
+            import lz4.frame  # type: ignore[import-untyped]
+        except ImportError:
+            raise _Unsupported("lz4-compressed chunks need the lz4 package") from None
+        try:
+            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+        except RuntimeError as e:
+            raise _Unsupported(f"lz4 chunk does not decompress: {e}") from None
+    else:
+        raise _Unsupported(f"unknown chunk compression {chunk.compression[:40]!r}")
+    if len(data) != limit:
+        raise _ImpossibleLength(f"a chunk inflates to other than its {limit} bytes")
+    return bytes(data)
+
+
+def _describe_break(e: BaseException) -> str:
+    name = type(e).__name__
+    text = str(e).splitlines()[0] if str(e) else ""
+    if isinstance(e, EOFError) or "EndOfFile" in name:
+        return "trace is cut short (truncated record)"
+    if isinstance(e, struct.error):  # a record inside a chunk ends before its fields do
+        return "a record is shorter than its fields (corrupt data)"
+    if isinstance(e, _ImpossibleLength):
+        return "a record claims an impossible length (corrupt data)"
+    if isinstance(e, _Unsupported):
+        return str(e)
+    if "CRC" in name:
+        return "a chunk fails its CRC check (corrupt data)"
+    if "RecordLength" in name:
+        return "a record claims an impossible length (corrupt data)"
+    return f"corrupt record ({name}{': ' + text[:80] if text else ''})"
+
 
 #: Longest profile string :func:`read_profile` accepts (a header is a few dozen bytes).
 _MAX_PROFILE = 4096

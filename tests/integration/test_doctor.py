@@ -81,8 +81,8 @@ def test_an_edited_output_breaks_the_chain_at_its_tag(
     d = doctor(str(edited))
     # that tag only: the later tags are judged from the recorded digest on
     assert [i.message for i in d.issues] == [
-        f"tag (200 ms, 0): its outputs do not chain to the recorded digest "
-        f"{recorded.digest[:16]} (an output, or an earlier tag, was altered)"
+        f"tag (200 ms, 0): its records do not chain to the recorded digest "
+        f"{recorded.digest[:16]} (a record, an earlier tag or the manifest was altered)"
     ]
     assert not d.ok
 
@@ -117,10 +117,14 @@ def test_journal_keys_with_a_gap(oracle_trace: RunResult, tmp_path: Path) -> Non
 
     rewrite(oracle_trace.path, str(gap), reindex)
     errors = [i.message for i in doctor(str(gap)).issues if i.severity == "error"]
-    # the first entry of the first reaction now shares index 1 with the second
+    # the first entry of the first reaction now shares index 1 with the second; and as the
+    # digest chain covers the inputs (format 2), the edited entry breaks its tag's digest
+    recorded = read_trace(oracle_trace.path).digests[0].digest
     assert errors == [
         "journal entries of main.controller.decide at tag (0 s, 0) have indexes [1, 1, 2], "
-        "not from 0 up"
+        "not from 0 up",
+        f"tag (0 s, 0): its records do not chain to the recorded digest {recorded[:16]} "
+        "(a record, an earlier tag or the manifest was altered)",
     ]
 
 
