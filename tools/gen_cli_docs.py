@@ -28,7 +28,7 @@ that this page matches `replay --help` and every `replay COMMAND --help`.
 
 - Every command accepts `--help`, and `--json` for machines (one JSON document on stdout).
 - **What a command writes is named by `-o` / `--output`**: a file for `run`, `calibrate`,
-  `recover`, `whatif`, `plot` and `shrink`; a folder for `sweep` and `fuzz`, which write
+  `recover`, `upgrade`, `whatif`, `plot` and `shrink`; a folder for `sweep` and `fuzz`, which write
   several files. Without it a command that must write picks a default beside its input or
   under `traces/` (its help says where), creating missing folders. The older
   spellings `--record` (`run`, `calibrate`) and `--save` (`sweep`, `fuzz`) still work but

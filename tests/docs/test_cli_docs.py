@@ -99,6 +99,7 @@ def test_one_spelling_for_what_a_command_writes() -> None:
             "run",
             "calibrate",
             "recover",
+            "upgrade",
             "whatif",
             "plot",
             "shrink",
