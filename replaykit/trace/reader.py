@@ -499,7 +499,7 @@ def _check_fields(topic: str, parsed: BaseModel) -> None:
     without ``value`` would validate (it defaults to None) while its bytes lack the field
     every consumer of the raw record reads.
     """
-    for name, value in parsed:
+    for name, value in parsed.__dict__.items():  # the fields (pydantic's iterator is slow)
         if type(value) is int and value not in _INT_RANGE:
             raise _Refused(
                 f"message on {topic} violates its schema: {name}: outside the 64-bit range"
