@@ -123,15 +123,34 @@ class CounterfactualSource(LiveSource):
         #: True while the run is still in step with the recording.
         self.in_step = True
         self.first_change: Key | None = None
+        # The recorded questions in the order they were asked: a run that skips one (a
+        # handler ran instead of a body that called) is out of step from the next question.
+        self._order = sorted(
+            [*self.clock_reads, *self.randoms]
+            + [
+                (d["time"], d["microstep"], d["reaction"], d["index"])
+                for c in self.calls.values()
+                for d in c.recorded
+            ]
+        )
+        self._next = 0
 
     def _leave_step(self, key: Key) -> None:
         if self.in_step:
             self.in_step = False
             self.first_change = key
 
+    def _in_order(self, key: Key) -> bool:
+        """Whether ``key`` is the next recorded question (if so, it is taken)."""
+        if self.in_step and self._next < len(self._order) and self._order[self._next] == key:
+            self._next += 1
+            return True
+        self._leave_step(key)
+        return False
+
     def clock(self, key: Key, reason: str) -> int:
         clock = self.boundary.env.clock
-        if self.in_step:
+        if self._in_order(key):
             rec = self.clock_reads.get(key)
             if rec is not None and rec["reason"] == reason:
                 if isinstance(clock, SimulatedClock):
@@ -144,7 +163,7 @@ class CounterfactualSource(LiveSource):
 
     def random(self, key: Key, name: str) -> float:
         rec = self.randoms.get(key)
-        if self.in_step and rec is not None and rec["name"] == name:
+        if self._in_order(key) and rec is not None and rec["name"] == name:
             value: float = rec["value"]
             return value
         self._leave_step(key)
@@ -158,6 +177,7 @@ class CounterfactualSource(LiveSource):
         request_digest: str,
         perform: Callable[[], tuple[Any, int]],
     ) -> tuple[Any, int, str]:
+        self._in_order(key)
         calls = self.calls.setdefault(name, _Calls())
         k = calls.asked
         calls.asked += 1

@@ -81,6 +81,12 @@ def test_doctor_finds_no_error(oracle_trace: RunResult, tmp_path: Path) -> None:
     recovered = tmp_path / "recovered.mcap"
     recover(str(cut), str(recovered))
     for path in (oracle_trace.path, str(recovered)):
-        r = subprocess.run([doctor, "doctor", path], capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            [doctor, "doctor", path],
+            capture_output=True,
+            text=True,
+            timeout=120,
+            env={**os.environ, "COLUMNS": "1000"},
+        )
         assert r.returncode == 0, r.stdout + r.stderr
         assert "passed MCAP doctor checks" in r.stdout
