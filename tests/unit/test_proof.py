@@ -427,3 +427,130 @@ def test_signature_records_have_a_place(oracle_trace: RunResult, tmp_path: Path)
     d = verify(forge(path, tmp_path / "moved.mcap", misplace)).divergence
     assert d is not None and d.kind == "signature"
     assert d.message == "a signature at tag (100 ms, 0), which is not a flush checkpoint"
+
+
+# ------------------------------------------------- physical actions and random draws
+
+
+class _Sampler(Reactor):
+    """A timer reaction draws a random number, spends 5 ms and schedules a physical action;
+    the action's reaction reads physical time and says what it got."""
+
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.n = 0
+        self.t = self.timer("t", 0, msec(100))
+        self.pa = self.physical_action("pa", min_delay=msec(2))
+        self.out = self.output("out")
+        self.reaction(self.sample, triggers=[self.t], effects=[self.pa])
+        self.reaction(self.react, triggers=[self.pa], effects=[self.out])
+
+    def sample(self) -> None:
+        self.n += 1
+        draw = self.random("jitter")
+        self.elapse(msec(5))
+        self.pa.schedule(0, {"n": self.n, "draw": round(draw, 6)})
+        if self.n >= 4:
+            self.request_stop()
+
+    def react(self) -> None:
+        self.out.set([self.pa.value, self.physical_time() - self.tag.time])
+
+
+register(ProgramSpec("tests.unit.sampler", lambda c, live: Built(_Sampler()), modules=(__name__,)))
+
+
+def test_physical_actions_and_random_draws_are_proven(tmp_path: Path) -> None:
+    run = record("tests.unit.sampler", {}, str(tmp_path / "sampler.mcap"), seed=7)
+    t = read_trace(run.path)
+    physical = [e for e in t.entries if e.kind == "physical"]
+    assert [(e.time, e.microstep) for e in physical] == [
+        (7_000_000, 0),
+        (107_000_000, 0),
+        (207_000_000, 0),
+    ]
+    # Each physical entry opens the records of the tag that consumed it.
+    topics = [m.topic for m in t.messages]
+    for e in physical:
+        at = next(
+            i
+            for i, m in enumerate(t.messages)
+            if m.topic == "/journal/physical" and json.loads(m.data)["time"] == e.time
+        )
+        assert at == 0 or topics[at - 1] == "/digest"
+    assert {e.kind for e in t.entries} == {"physical", "random", "clock"}
+    assert verify(run.path).identical
+
+    def change_value(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/physical", 1, lambda b: {**b, "value": {**b["value"], "n": 9}})
+
+    d = verify(forge(run.path, tmp_path / "pv.mcap", change_value, rechained=True)).divergence
+    assert d is not None and d.kind == "output" and d.tag == (107_000_000, 0)
+    assert d.message == "main.out differs"
+    assert (d.expected[0]["n"], d.actual[0]["n"]) == (2, 9)  # recorded, replayed
+        {"draw": d.expected[0]["draw"], "n": 9},
+        0,
+    ]
+
+    def change_draw(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/random", 0, lambda b: {**b, "value": 0.5})
+
+    d = verify(forge(run.path, tmp_path / "rv.mcap", change_draw, rechained=True)).divergence
+    assert d is not None and d.kind == "output" and d.tag == (7_000_000, 0)
+
+    def drop_physical(layout: retrace.Layout) -> None:
+        it, k, _ = messages(layout, "/journal/physical")[2]
+        del it.records[k]
+
+    d = verify(forge(run.path, tmp_path / "pd.mcap", drop_physical, rechained=True)).divergence
+    assert d is not None and d.kind == "length" and d.tag == (300_000_000, 0)
+    assert d.message == "replay processed tag (300 ms, 0) where the trace has (207 ms, 0)"
+
+
+def test_divergence_messages_describe_the_entries(oracle_trace: RunResult, tmp_path: Path) -> None:
+    from replaykit.journal.boundary import JournalDivergence, ReplaySource, describe_key
+
+    assert describe_key((1_500_000_000, 2, "main.r", 3)) == "(1.5 s, 2) main.r #3"
+    assert describe_key((0, 0, "", 0)) == "(0 s, 0) <outside reactions> #0"
+    entries = [
+        {
+            "kind": "clock",
+            "time": 0,
+            "microstep": 0,
+            "reaction": "r",
+            "index": 0,
+            "reason": "read",
+            "value": 5,
+            "lag_ns": 5,
+        },
+        {
+            "kind": "random",
+            "time": 0,
+            "microstep": 0,
+            "reaction": "r",
+            "index": 1,
+            "name": "n",
+            "value": 0.5,
+        },
+        {"kind": "physical", "time": 9, "microstep": 1, "action": "main.pa", "value": None},
+    ]
+    src = ReplaySource(entries)
+    with pytest.raises(JournalDivergence) as e:
+        src._take((0, 0, "r", 0), "random", "name", "n", "random draw n")
+    assert e.value.expected == "clock read (read) = 5" and e.value.actual == "random draw n"
+    with pytest.raises(JournalDivergence) as e:
+        src._take((0, 0, "r", 1), "clock", "reason", "read", "clock read (read)")
+    assert e.value.expected == "random draw n"
+    with pytest.raises(JournalDivergence) as e:
+        ReplaySource([*entries, entries[0]])
+    assert str(e.value) == (
+        "the journal has two entries for (0 s, 0) r #0 at tag (0 s, 0) in r: expected clock "
+        "read (read) = 5, got clock read (read) = 5"
+    )
+    with pytest.raises(JournalDivergence) as e:
+        ReplaySource([*entries, {**entries[1], "index": 0, "kind": "random"}])
+    assert e.value.actual == "random draw n"
+    assert src.unconsumed() == entries[:2]
+    assert src.unconsumed((0, 0)) == entries[:2]
+    assert src.unconsumed((-1, 0)) == []
+    assert [p["action"] for p in src.physical_entries()] == ["main.pa"]
