@@ -488,9 +488,6 @@ def test_physical_actions_and_random_draws_are_proven(tmp_path: Path) -> None:
     assert d is not None and d.kind == "output" and d.tag == (107_000_000, 0)
     assert d.message == "main.out differs"
     assert (d.expected[0]["n"], d.actual[0]["n"]) == (2, 9)  # recorded, replayed
-        {"draw": d.expected[0]["draw"], "n": 9},
-        0,
-    ]
 
     def change_draw(layout: retrace.Layout) -> None:
         replace(layout, "/journal/random", 0, lambda b: {**b, "value": 0.5})
