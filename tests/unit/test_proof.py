@@ -492,8 +492,12 @@ def test_physical_actions_and_random_draws_are_proven(tmp_path: Path) -> None:
     def change_draw(layout: retrace.Layout) -> None:
         replace(layout, "/journal/random", 0, lambda b: {**b, "value": 0.5})
 
-    d = verify(forge(run.path, tmp_path / "rv.mcap", change_draw, rechained=True)).divergence
-    assert d is not None and d.kind == "output" and d.tag == (7_000_000, 0)
+    # The draw reaches the outputs only through the physical action's journaled value, so
+    # a forger who re-chains the digests has a consistent trace (only a signature tells);
+    # as is, the chain names the tag.
+    d = verify(forge(run.path, tmp_path / "rv.mcap", change_draw)).divergence
+    assert d is not None and d.kind == "digest" and d.tag == (0, 0)
+    assert verify(forge(run.path, tmp_path / "rv2.mcap", change_draw, rechained=True)).identical
 
     def drop_physical(layout: retrace.Layout) -> None:
         it, k, _ = messages(layout, "/journal/physical")[2]
