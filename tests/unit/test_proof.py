@@ -555,3 +555,132 @@ def test_divergence_messages_describe_the_entries(oracle_trace: RunResult, tmp_p
     assert src.unconsumed((0, 0)) == entries[:2]
     assert src.unconsumed((-1, 0)) == []
     assert [p["action"] for p in src.physical_entries()] == ["main.pa"]
+
+
+# ------------------------------------------------------- what a divergence report says
+
+
+@pytest.mark.parametrize(
+    "topic,n,field,what,kind",
+    [
+        ("/journal/clock", 2, "lag_ns", "clock reading", "journal"),
+        ("/journal/physical", 1, "action", "physical action", "journal"),
+        ("/digest", 2, "records", "tag digest", "digest"),
+    ],
+)
+def test_each_record_kind_is_named(
+    tmp_path: Path, topic: str, n: int, field: str, what: str, kind: str
+) -> None:
+    run = record("tests.unit.sampler", {}, str(tmp_path / "s.mcap"), seed=7)
+    bodies: list[dict] = []
+
+    def edit(layout: retrace.Layout) -> None:
+        def change(b: dict) -> dict:
+            bodies.append(b)
+            v = b[field]
+            return {**b, field: v + 1 if isinstance(v, int) else v + "x"}
+
+        replace(layout, topic, n, change)
+
+    report = verify(forge(run.path, tmp_path / "e.mcap", edit))
+    d = report.divergence
+    assert d is not None and not report.identical
+    body = bodies[0]
+    if topic == "/journal/physical":  # an action the program does not have
+        assert d.kind == "journal" and d.message.startswith("physical action not in program")
+        return
+    assert d.kind == kind
+    assert d.tag == (body["time"], body["microstep"])
+    assert d.message == f"{what} differs from the replay's in {field}"
+    assert d.actual == body and d.expected[field] != body[field]
+    assert d.reaction == body.get("reaction", "")
+    assert d.inputs == [
+        e.model_dump() for e in read_trace(run.path).entries if (e.time, e.microstep) == d.tag
+    ] or topic.startswith("/journal/")
+
+
+def test_output_divergence_report_in_full(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/port/main.controller.command", 2, lambda b: {**b, "value": "brake!"})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "o.mcap", edit)).divergence
+    assert d is not None
+    got = d.to_json()
+    recorded = [
+        p
+        for p in read_trace(oracle_trace.path).ports
+        if (p.record.time, p.record.microstep) == (200_000_000, 0)
+    ]
+    assert [json.loads(p.data) for p in recorded] == [
+        {
+            "microstep": 0,
+            "port": "main.sensor.reading",
+            "reaction": "main.sensor.on_tick",
+            "seq": 0,
+            "time": 200_000_000,
+            "value": 3,
+        },
+        {
+            "microstep": 0,
+            "port": "main.controller.command",
+            "reaction": "main.controller.decide",
+            "seq": 1,
+            "time": 200_000_000,
+            "value": got["actual"],
+        },
+    ]
+    assert got == {
+        "kind": "output",
+        "tag": [200_000_000, 0],
+        "message": "main.controller.command differs",
+        "reaction": "main.controller.decide",
+        "port": "main.controller.command",
+        "expected": "brake!",
+        "actual": got["actual"],
+        "expected_records": [
+            json.loads(recorded[0].data),
+            {**json.loads(recorded[1].data), "value": "brake!"},
+        ],
+        "actual_records": [json.loads(p.data) for p in recorded],
+        "inputs": [
+            e.model_dump()
+            for e in read_trace(oracle_trace.path).entries
+            if (e.time, e.microstep) == (200_000_000, 0)
+        ],
+    }
+    assert len(got["inputs"]) == 3 and got["actual"] in ("hold", "brake")
+
+
+def test_missing_and_extra_records_in_full(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def drop(layout: retrace.Layout) -> None:
+        it, k, _ = messages(layout, "/events/deadline")[0]
+        del it.records[k]
+
+    first = read_trace(oracle_trace.path).deadlines[0]
+    d = verify(forge(oracle_trace.path, tmp_path / "drop.mcap", drop)).divergence
+    assert d is not None and d.kind == "event" and d.tag == (first.time, first.microstep)
+    assert (
+        d.message
+        == "replay produces a deadline event where the trace has an output main.controller.late"
+    )
+    assert d.expected["port"] == "main.controller.late" and d.actual == first.model_dump()
+
+    def extra(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/events/deadline")[0]
+        it.records.insert(k, m)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "extra.mcap", extra)).divergence
+    assert d is not None and d.kind == "event" and d.tag == (first.time, first.microstep)
+    assert d.message == "the trace has a deadline event the replay does not produce"
+    assert d.expected == first.model_dump() and d.actual == "<nothing>"
+    assert d.reaction == "main.controller.decide"
+
+    def tail(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/events/deadline")[0]
+        last_it, last_k, _ = messages(layout, "/digest")[-1]
+        last_it.records.insert(last_k + 1, m)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "tail.mcap", tail)).divergence
+    assert d is not None and d.kind == "event" and d.tag == (first.time, first.microstep)
+    assert d.message == "the trace has a deadline event after its last tag's digest"
+    assert d.expected == first.model_dump() and d.actual == "<nothing>"
