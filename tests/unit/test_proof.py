@@ -676,7 +676,7 @@ def test_missing_and_extra_records_in_full(oracle_trace: RunResult, tmp_path: Pa
     assert d.reaction == "main.controller.decide"
 
     def tail(layout: retrace.Layout) -> None:
-        it, k, m = messages(layout, "/events/deadline")[0]
+        _, _, m = messages(layout, "/events/deadline")[0]
         last_it, last_k, _ = messages(layout, "/digest")[-1]
         last_it.records.insert(last_k + 1, m)
 
