@@ -9,9 +9,10 @@ it calls identical (exit 0) is *accepted*, and the campaign fails; so does an in
 Every class runs twice: as is (the digest chain left as recorded, which alone betrays most
 edits) and *re-chained*, where the forger also recomputes every tag digest and the summary
 from the edited records, so only the replay can tell. A re-chained edit of a pure input the
-program never observes (a token's arrival time, a real-clock duration) is a consistent
-trace of another run, which only a signature can tell apart (issue 17): those classes run
-as is only.
+program never observes (a token's arrival time, a real-clock duration, a zero-length call
+made a nanosecond long before a tag the clock jumps to anyway, a configuration value the
+replayed program never reads) is a consistent trace of another run, which only a signature
+can tell apart (issue 17): those classes run as is only.
 
 Sizes: the default (``--per-class 10``) makes about 2,300 mutants of four traces; the test
 suite runs 1 per class on two.
@@ -217,11 +218,18 @@ def _perturb(value: Any, rng: random.Random) -> Any:
     return 0
 
 
-def m_field(topic: str, name: str, real_ok: bool = True) -> Mutation:
-    """An integer field of a message on ``topic`` changed by 1 ns to 40 ms."""
+def m_field(topic: str, name: str, timed: bool = False) -> Mutation:
+    """An integer field of a message on ``topic`` changed by 1 ns to 40 ms (with ``timed``,
+    only of a call that took time: one a later clock reading observes)."""
 
     def mutate(layout: Layout, rng: random.Random, src: Src) -> str | None:
-        hit = _pick(layout, rng, lambda t, b: t.startswith(topic) and isinstance(b.get(name), int))
+        hit = _pick(
+            layout,
+            rng,
+            lambda t, b: (
+                t.startswith(topic) and isinstance(b.get(name), int) and (not timed or b[name] > 0)
+            ),
+        )
         if hit is None:
             return None
         it, k, m, t, body = hit
@@ -447,22 +455,26 @@ def m_second_meta(name: str) -> Mutation:
     return mutate
 
 
-def m_manifest(relabel: bool) -> Mutation:
-    """A manifest field the run depends on changed (config, timeout, keepalive, a real clock
-    said to be simulated); with ``relabel``, a simulated clock said to be real (the weaker
-    claim: re-chained, that is a consistent trace, so it runs as is only)."""
+def m_manifest(which: str) -> Mutation:
+    """A manifest field of the run's identity changed. ``run``: timeout, keepalive, or a real
+    clock said to be simulated, which the replay checks; ``config``: a configuration value
+    (re-chained, one the replayed program never reads, such as the oracle's seed, makes a
+    consistent trace); ``relabel``: a simulated clock said to be real (the weaker claim:
+    re-chained, consistent too). The last two run as is only."""
 
     def mutate(layout: Layout, rng: random.Random, src: Src) -> str | None:
         it = _meta(layout, "replaykit.manifest")
         assert it.metadata is not None
         body = json.loads(it.metadata.metadata["manifest"])
-        if relabel:
+        if which == "relabel":
             if body["clock"] != "simulated":
                 return None
             body["clock"] = "real"
             _set_meta(layout, "replaykit.manifest", "manifest", body)
             return "manifest.clock simulated -> real"
-        names = ["config", "timeout_ns", "keepalive"] + (["clock"] * (body["clock"] == "real"))
+        if which == "config":
+            return _edit_manifest(layout, rng, body, "config")
+        names = ["timeout_ns", "keepalive"] + (["clock"] * (body["clock"] == "real"))
         return _edit_manifest(layout, rng, body, rng.choice(names))
 
     return mutate
@@ -527,7 +539,8 @@ CLASSES: dict[str, tuple[Mutation, bool, bool]] = {
     "entry after the last tag": (m_entry_after_end("after"), True, True),
     "entry at the last tag's next microstep": (m_entry_after_end("next-microstep"), True, True),
     "request edited under its digest": (m_request, True, True),
-    "duration_ns ±1 ns..40 ms": (m_field("/journal/call", "duration_ns"), True, False),
+    "duration_ns ±1 ns..40 ms": (m_field("/journal/call", "duration_ns"), False, False),
+    "duration_ns of a timed call": (m_field("/journal/call", "duration_ns", True), True, False),
     "reply tokens": (m_tokens, False, False),
     "lag_ns ±1 ns..40 ms": (m_field("/journal/clock", "lag_ns"), True, True),
     "clock value ±1 ns..40 ms": (m_field("/journal/clock", "value"), True, False),
@@ -549,8 +562,9 @@ CLASSES: dict[str, tuple[Mutation, bool, bool]] = {
     "summary field": (m_summary, False, False),
     "second manifest before the real one": (m_second_meta("replaykit.manifest"), True, True),
     "second summary before the real one": (m_second_meta("replaykit.summary"), False, False),
-    "manifest field the run depends on": (m_manifest(False), True, True),
-    "manifest clock relabelled real": (m_manifest(True), False, False),
+    "manifest timeout, keepalive or clock": (m_manifest("run"), True, True),
+    "manifest config value": (m_manifest("config"), False, False),
+    "manifest clock relabelled real": (m_manifest("relabel"), False, False),
     "schema replaced": (m_schema, True, True),
     "channel record": (m_channel, True, True),
     "header library": (m_header, True, True),
