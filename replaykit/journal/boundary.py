@@ -245,8 +245,10 @@ class ReplaySource(Source):
                 f"digest {entry['request_digest'][:12]}",
                 f"digest {request_digest[:12]}",
             )
-        recorded = hashlib.sha256(encode(entry["request"])).hexdigest()
-        if recorded != request_digest:
+        # The program's request has this digest; the recorded one must be that request (a
+        # request edited under its old digest is not), compared as data, not re-hashed.
+        if entry["request"] != request or type(entry["request"]) is not type(request):
+            recorded = hashlib.sha256(encode(entry["request"])).hexdigest()
             raise JournalDivergence(
                 f"call {name}: the recorded request is not the one its request_digest names",
                 Tag(key[0], key[1]),
