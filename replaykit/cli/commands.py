@@ -11,10 +11,15 @@ from typing import Any
 from rich.table import Table
 from rich.text import Text
 
+from ..errors import ReplayKitError
 from ..reactor.tag import format_time
 from . import render
 
 Sub = Any  # argparse's private _SubParsersAction
+
+
+class OptionError(ReplayKitError):
+    """An option's value does not parse (exit 2, one line)."""
 
 
 def _traces(p: argparse.ArgumentParser, many: bool = False) -> None:
@@ -56,7 +61,6 @@ def add_verify(sub: Sub) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from ..errors import ReplayKitError
     from ..replay.verify import verify
 
     con = render.console()
@@ -429,4 +433,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     _lazy(".plot", "add_calibrate"),
     _lazy(".fuzz", "add_fuzz"),
     _lazy(".fuzz", "add_shrink"),
+    _lazy(".programs", "add_programs"),
+    _lazy(".importer", "add_import"),
+    _lazy(".tamper", "add_tamper"),
 ]

@@ -322,10 +322,9 @@ class JournalBoundary(Boundary):
     def bind(self, env: Any) -> None:
         super().bind(env)
         for p in self.source.physical_entries():
-            tag = Tag(p["time"], p["microstep"])
-            env.inject(env_trigger(env, p["action"]), tag, p["value"])
-            if self.sink is not None:  # re-recorded as the live run recorded it
-                self._sink_physical(p["action"], tag, encode(p["value"]))
+            action, tag = env_trigger(env, p["action"]), Tag(p["time"], p["microstep"])
+            # Journaled like a live one, so a run recorded from a source's actions keeps them.
+            env.inject(action, tag, self.physical_action(action, tag, p["value"]))
 
     def _sink_physical(self, action: str, tag: Tag, value: bytes) -> None:
         assert self.sink is not None

@@ -2,22 +2,19 @@
 
 This is the "second path" into a trace: it never uses replaykit's reader, so tests built
 on it check what an independent MCAP consumer sees, and tamper with traces the way an
-attacker or a disk fault would.
+attacker or a disk fault would. :func:`rewrite` is the product's own raw rewrite (the one
+``replay tamper`` uses), re-exported for the tests.
 """
 
 from __future__ import annotations
-
-import json
-from collections.abc import Callable
-from typing import Any
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from tools.campaigns import retrace
+from replaykit.trace.rewrite import Transform, rewrite
 
-Transform = Callable[[str, dict[str, Any]], dict[str, Any] | None]
+__all__ = ["Transform", "cdr_string", "metadata", "raw_messages", "rewrite", "ros2_bag"]
 
 
 def raw_messages(path: str) -> list[tuple[str, Message, bytes]]:
@@ -43,52 +40,6 @@ def metadata(path: str) -> dict[str, dict[str, str]]:
         return {
             r.name: dict(r.metadata) for r in StreamReader(f).records if isinstance(r, Metadata)
         }
-
-
-def rewrite(
-    src: str,
-    dst: str,
-    transform: Transform | None = None,
-    meta: Callable[[str, dict[str, str]], dict[str, str]] | None = None,
-) -> int:
-    """Copy ``src`` to ``dst`` applying ``transform(topic, message_json)`` to each message.
-
-    Returning None drops the message. The copy keeps the original's layout record for
-    record (see :mod:`tools.campaigns.retrace`), so it differs only where an edit changed
-    something. Returns how many messages the transform changed.
-    """
-    layout = retrace.load(src)
-    topics = layout.topics()
-    changed = 0
-    for item in layout.items:
-        if item.metadata is not None:
-            if meta is not None:
-                md = meta(item.metadata.name, dict(item.metadata.metadata))
-                item.metadata = Metadata(name=item.metadata.name, metadata=md)
-            continue
-        kept: list[retrace.Record] = []
-        for r in item.records:
-            if isinstance(r, Message) and transform is not None:
-                new = transform(topics[r.channel_id], json.loads(r.data))
-                if new is None:
-                    changed += 1
-                    continue
-                encoded = json.dumps(
-                    new, sort_keys=True, separators=(",", ":"), ensure_ascii=False
-                ).encode()
-                if encoded != r.data:
-                    changed += 1
-                    r = Message(
-                        channel_id=r.channel_id,
-                        log_time=r.log_time,
-                        data=encoded,
-                        publish_time=r.publish_time,
-                        sequence=r.sequence,
-                    )
-            kept.append(r)
-        item.records = kept
-    retrace.write(layout, dst)
-    return changed
 
 
 def cdr_string(text: str) -> bytes:
