@@ -3,6 +3,9 @@
 For each scenario: one live run with the embedded LLM (SmolLM2-135M on llama.cpp) and one
 run with the policy backend for each driver profile, all on the simulated clock (the
 measured latency of the real LLM advances virtual time). CI verifies every one of them.
+They are written in the current trace format; after a format change, rerun this. Traces
+that cannot be re-recorded (``traces/regressions``, found by fuzzing) are converted with
+``replay upgrade OLD -o NEW``, which proves them by their own format's rules first.
 
     python tools/make_golden.py [--only policy|embedded]
 """
