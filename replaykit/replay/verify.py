@@ -119,20 +119,25 @@ def _plain(data: bytes) -> Any:
         return data.decode(errors="replace")
 
 
+#: What a record on each fixed channel is, in a divergence message (the reader refuses any
+#: other channel).
+_WHAT = {
+    "/journal/clock": "clock reading",
+    "/journal/call": "call",
+    "/journal/random": "random draw",
+    "/journal/physical": "physical action",
+    "/digest": "tag digest",
+    "/events/deadline": "deadline event",
+    "/events/mode": "mode event",
+    "/foxglove/log": "log message",
+    "/signature": "signature",
+}
+
+
 def _what(topic: str) -> str:
     if topic.startswith("/port/"):
         return f"output {topic[6:]}"
-    return {
-        "/journal/clock": "clock reading",
-        "/journal/call": "call",
-        "/journal/random": "random draw",
-        "/journal/physical": "physical action",
-        "/digest": "tag digest",
-        "/events/deadline": "deadline event",
-        "/events/mode": "mode event",
-        "/foxglove/log": "log message",
-        "/signature": "signature",
-    }.get(topic, f"record on {topic}")
+    return _WHAT[topic]
 
 
 def _kind(topic: str) -> str:
@@ -475,13 +480,12 @@ def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
 def _file_difference(want: bytes, got: bytes) -> Divergence:
     """Name the first record at which the file differs from the re-recorded one."""
     at = next((i for i, (a, b) in enumerate(zip(want, got)) if a != b), min(len(want), len(got)))
+    # The reader accepts no byte past the closing magic, so ``got`` never extends ``want``.
     name, start = _record_at(want, at)
     message = (
         f"the file differs from what the recorder writes for this run, in its {name} "
         f"record at byte {start}"
     )
-    if at >= len(want):
-        message = f"the file has {len(got) - len(want)} bytes after the end the recorder writes"
     return Divergence(kind="file", tag=None, message=message)
 
 

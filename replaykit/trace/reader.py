@@ -196,12 +196,11 @@ def _check_file(path: str) -> None:
 
 
 class _Broken(Exception):
-    """The framing is damaged here; ``cut`` if the file merely ends too soon."""
+    """The framing is damaged (or cut short) here."""
 
-    def __init__(self, problem: str, cut: bool = False) -> None:
+    def __init__(self, problem: str) -> None:
         super().__init__(problem)
         self.problem = problem
-        self.cut = cut
 
 
 class _Refused(Exception):
@@ -303,9 +302,9 @@ class _Reader:
         pos = len(MAGIC)
         while True:
             if pos == n:
-                raise _Broken("trace is cut short (no footer)", cut=True)
+                raise _Broken("trace is cut short (no footer)")
             if n - pos < 9:
-                raise _Broken("trace is cut short (truncated record)", cut=True)
+                raise _Broken("trace is cut short (truncated record)")
             op = raw[pos]
             (length,) = _u64(raw, pos + 1)
             body, end = pos + 9, pos + 9 + length
@@ -315,7 +314,7 @@ class _Reader:
                     f"{MAX_CHUNK_BYTES} byte limit (corrupt data)"
                 )
             if end > n:
-                raise _Broken("trace is cut short (truncated record)", cut=True)
+                raise _Broken("trace is cut short (truncated record)")
             self._count()
             if op == _CHUNK:
                 self._chunk(body, end, pos)

@@ -684,3 +684,123 @@ def test_missing_and_extra_records_in_full(oracle_trace: RunResult, tmp_path: Pa
     assert d is not None and d.kind == "event" and d.tag == (first.time, first.microstep)
     assert d.message == "the trace has a deadline event after its last tag's digest"
     assert d.expected == first.model_dump() and d.actual == "<nothing>"
+
+
+def _dup_key(data: bytes) -> bytes:
+    """The same record, its first key written twice (same value): not canonical JSON."""
+    body = json.loads(data)
+    first = sorted(body)[0]
+    pair = json.dumps(first) + ":" + json.dumps(body[first], separators=(",", ":"))
+    return ("{" + pair + "," + canon(body).decode()[1:]).encode()
+
+
+@pytest.mark.parametrize(
+    "program,topic,what",
+    [
+        ("sampler", "/journal/clock", "clock reading"),
+        ("sampler", "/journal/random", "random draw"),
+        ("sampler", "/journal/physical", "physical action"),
+        ("sampler", "/digest", "tag digest"),
+        ("oracle", "/journal/call", "call"),
+        ("oracle", "/events/deadline", "deadline event"),
+        ("coach", "/events/mode", "mode event"),
+        ("coach", "/foxglove/log", "log message"),
+        ("sampler", "/port/main.out", "output record of main.out"),
+    ],
+)
+def test_a_record_that_is_not_canonical_is_named(
+    tmp_path: Path, oracle_trace: RunResult, program: str, topic: str, what: str
+) -> None:
+    if program == "sampler":
+        src = record("tests.unit.sampler", {}, str(tmp_path / "s.mcap"), seed=7).path
+    elif program == "oracle":
+        src = oracle_trace.path
+    else:
+        from tests.forensics.conftest import record_coach
+
+        src = record_coach(tmp_path / "coach.mcap").path
+
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, topic)[1]
+        it.records[k] = dataclasses.replace(m, data=_dup_key(m.data))
+
+    # Re-chained (but for the digest record itself, which re-chaining writes anew).
+    d = verify(forge(src, tmp_path / "dup.mcap", edit, rechained=topic != "/digest")).divergence
+    assert d is not None
+    tail = "(same content, other bytes: not canonical JSON)"
+    if topic.startswith("/port/"):
+        assert d.message == f"{what} differs in encoding {tail}" and d.kind == "output"
+    else:
+        assert d.message == f"{what} differs from the replay's in encoding {tail}"
+        kind = (
+            "journal"
+            if topic.startswith("/journal/")
+            else "digest"
+            if topic == "/digest"
+            else "event"
+        )
+        assert d.kind == kind and d.expected == d.actual
+
+
+def test_a_physical_action_the_program_lacks(tmp_path: Path) -> None:
+    from replaykit.journal.boundary import JournalDivergence, ModelSource
+
+    run = record("tests.unit.sampler", {}, str(tmp_path / "s.mcap"), seed=7)
+
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/physical", 0, lambda b: {**b, "action": "main.nope"})
+
+    d = verify(forge(run.path, tmp_path / "nope.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "journal" and d.tag is None
+    assert (d.reaction, d.expected, d.actual) == ("", "main.nope", "no such action")
+    assert d.message == "physical action not in program: expected main.nope, got no such action"
+    with pytest.raises(JournalDivergence, match="physical action not in program"):
+        from replaykit.journal.boundary import env_trigger
+
+        env_trigger(type("E", (), {"_assembly": type("A", (), {"triggers": []})()})(), "x")
+    assert ModelSource(lambda k, n, r: (None, 0), name="m").name == "m"
+
+
+def test_a_model_source_names_itself_in_every_answer(tmp_path: Path) -> None:
+    from replaykit.journal.boundary import ModelSource
+
+    asked: list[Any] = []
+
+    def answer(key: Any, name: str, request: Any) -> tuple[Any, int]:
+        asked.append((key, name, request))
+        return {"advice": "hold", "confidence": 0.5}, msec(20) + len(asked)
+
+    run = record(
+        "replaykit.examples.oracle",
+        {"ticks": 3, "deadline_ms": 150, "seed": 3, "median_ms": 90},
+        str(tmp_path / "m.mcap"),
+        source=ModelSource(answer, name="fixed"),
+    )
+    calls = [e for e in read_trace(run.path).entries if e.kind == "call"]
+    assert [(c.source, c.duration_ns, c.reply) for c in calls] == [
+        ("model:fixed", msec(20) + i, {"advice": "hold", "confidence": 0.5}) for i in (1, 2, 3)
+    ]
+    assert [(k[:2], n, r) for k, n, r in asked] == [
+        ((t, 0), "oracle", {"reading": i}) for i, t in ((1, 0), (2, 100_000_000), (3, 200_000_000))
+    ]
+    assert verify(run.path).identical
+
+
+def test_a_file_difference_names_the_record(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/port/main.sensor.reading")[4]
+        it.records[k] = dataclasses.replace(m, publish_time=m.publish_time + 1)
+
+    path = forge(oracle_trace.path, tmp_path / "pub.mcap", edit)
+    a, b = Path(oracle_trace.path).read_bytes(), Path(path).read_bytes()
+    first = next(i for i, (x, y) in enumerate(zip(a, b, strict=False)) if x != y)
+    pos = 8  # the top-level record holding that byte, by the MCAP framing
+    while pos + 9 + int.from_bytes(a[pos + 1 : pos + 9], "little") <= first:
+        pos += 9 + int.from_bytes(a[pos + 1 : pos + 9], "little")
+    assert a[pos] == 0x06  # a chunk
+    d = verify(path).divergence
+    assert d is not None and (d.kind, d.tag) == ("file", None)
+    assert d.message == (
+        f"the file differs from what the recorder writes for this run, in its chunk record "
+        f"at byte {pos}"
+    )
