@@ -112,13 +112,6 @@ class _Stop(BaseException):
     """Raised inside the replay to stop at the first divergence."""
 
 
-def _plain(data: bytes) -> Any:
-    try:
-        return json.loads(data)
-    except ValueError:
-        return data.decode(errors="replace")
-
-
 #: What a record on each fixed channel is, in a divergence message (the reader refuses any
 #: other channel).
 _WHAT = {
@@ -211,39 +204,26 @@ class _Rerecorder(MemoryRecorder):
         key = (tag.time, tag.microstep)
         g = got[k] if k < len(got) else None
         w = want[k] if k < len(want) else None
-        exp_ports = [_plain(m[2]) for m in want if m[0].startswith("/port/")]
-        act_ports = [_plain(m[2]) for m in got[: k + 1] if m[0].startswith("/port/")]
-        if w is not None and (g is None or (k + 1 < len(want) and want[k + 1] == g)):
+        exp_ports = [json.loads(m[2]) for m in want if m[0].startswith("/port/")]
+        act_ports = [json.loads(m[2]) for m in got[: k + 1] if m[0].startswith("/port/")]
+        if w is not None and (g is None or want[k + 1 : k + 2] == [g]):
             # The trace has a record here that the replay does not produce.
-            rec = _plain(w[2])
-            if w[0].startswith("/port/") and isinstance(rec, dict) and "port" in rec:
-                return Divergence(
-                    kind="output",
-                    tag=key,
-                    message=(
-                        f"replay did not write {rec['port']} (recorded by {rec['reaction']})"
-                        if g is None
-                        else f"the trace has an extra record of {rec['port']}"
-                    ),
-                    reaction=rec.get("reaction", ""),
-                    port=rec["port"],
-                    expected=rec.get("value"),
-                    actual="<not written>",
-                    expected_records=exp_ports,
-                    actual_records=act_ports,
-                )
+            rec = json.loads(w[2])
             return Divergence(
                 kind=_kind(w[0]),
                 tag=key,
                 message=f"the trace has {_a(_what(w[0]))} the replay does not produce",
-                reaction=rec.get("reaction", "") if isinstance(rec, dict) else "",
+                reaction=rec.get("reaction", ""),
+                port=rec.get("port", "") if w[0].startswith("/port/") else "",
                 expected=rec,
                 actual="<nothing>",
+                expected_records=exp_ports,
+                actual_records=act_ports,
             )
         assert g is not None
-        exp = _plain(w[2]) if w is not None else None
-        act = _plain(g[2])
-        reaction = act.get("reaction", "") if isinstance(act, dict) else ""
+        exp = json.loads(w[2]) if w is not None else None
+        act = json.loads(g[2])
+        reaction = act.get("reaction", "")
         if w is not None and w[0] == g[0] and w[1] != g[1]:
             message = f"{_what(g[0])} logged at {w[1]} ns, not at its tag's time {g[1]} ns"
             return Divergence(
@@ -281,13 +261,7 @@ class _Rerecorder(MemoryRecorder):
             message = f"replay produces {_a(_what(g[0]))} the trace lacks"
         elif w[0] != g[0]:
             message = f"replay produces {_a(_what(g[0]))} where the trace has {_a(_what(w[0]))}"
-        elif (
-            g[0] == "/digest"
-            and isinstance(exp, dict)
-            and exp.get("digest") != act.get("digest")
-            and {k: v for k, v in exp.items() if k != "digest"}
-            == {k: v for k, v in act.items() if k != "digest"}
-        ):
+        elif g[0] == "/digest" and _fields(exp, act) == "digest":
             message = (
                 f"digest differs at tag {tag} though every record matched "
                 "(the trace's digest chain was altered)"
@@ -395,8 +369,8 @@ def _after(trace: Trace, rec: _Rerecorder, env: Environment | None) -> Divergenc
         )
     if rec.after:
         topic, time, data = rec.after[0]
-        body = _plain(data)
-        tag = (time, body.get("microstep", 0)) if isinstance(body, dict) else None
+        body = json.loads(data)
+        tag = (time, body.get("microstep", 0))
         return Divergence(
             kind=_kind(topic),
             tag=tag,
@@ -444,7 +418,7 @@ def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
     def sign(tag: Tag, digest: str, manifest_digest: str) -> bytes | None:
         data = left.pop(tag, None)
         if data is not None and not bad:
-            body = _plain(data)
+            body = json.loads(data)
             for name, want in (("digest", digest), ("manifest_digest", manifest_digest)):
                 if body.get(name) != want:
                     bad.append(

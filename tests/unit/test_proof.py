@@ -194,8 +194,19 @@ def test_extra_port_record_between_tags(oracle_trace: RunResult, tmp_path: Path)
 
     d = verify(forge(oracle_trace.path, tmp_path / "extra.mcap", edit, rechained=True)).divergence
     assert d is not None and d.kind == "output" and d.tag == (400_000_000, 0)
-    assert d.port == "main.sensor.reading"
-    assert d.message == "the trace has an extra record of main.sensor.reading"
+    assert d.port == "main.sensor.reading" and d.reaction == "main.sensor.on_tick"
+    assert d.message == "the trace has an output main.sensor.reading the replay does not produce"
+    assert d.expected == {
+        "microstep": 0,
+        "port": "main.sensor.reading",
+        "reaction": "main.sensor.on_tick",
+        "seq": 0,
+        "time": 400_000_000,
+        "value": 5,
+    }
+    assert d.actual == "<nothing>"
+    assert [r["seq"] for r in d.expected_records] == [0, 0, 1]  # the copy, then the tag's own
+    assert d.actual_records == [d.expected]  # what the replay wrote up to there
 
 
 def test_port_record_on_another_ports_channel(oracle_trace: RunResult, tmp_path: Path) -> None:
