@@ -815,3 +815,111 @@ def test_a_file_difference_names_the_record(oracle_trace: RunResult, tmp_path: P
         f"the file differs from what the recorder writes for this run, in its chunk record "
         f"at byte {pos}"
     )
+
+
+def test_the_verify_report_in_full(
+    oracle_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rep = verify(oracle_trace.path)
+    assert rep.to_json() == {
+        "path": oracle_trace.path,
+        "identical": True,
+        "tags": 31,
+        "outputs": oracle_trace.summary.outputs,
+        "final_digest": oracle_trace.summary.final_digest,
+        "expected_digest": oracle_trace.summary.final_digest,
+        "source_changed": False,
+        "recovered_prefix": False,
+        "divergence": None,
+    }
+    assert main(["verify", "--json", oracle_trace.path]) == 0
+    assert json.loads(capsys.readouterr().out) == rep.to_json()
+
+    def edit(layout: retrace.Layout) -> None:
+        item = next(
+            it for it in layout.items if it.metadata and it.metadata.name.endswith("summary")
+        )
+        s = json.loads(item.metadata.metadata["summary"])  # type: ignore[union-attr]
+        s["stopped_by"] = "crashed"
+        item.metadata = Metadata(name=item.metadata.name, metadata={"summary": canon(s).decode()})  # type: ignore[union-attr]
+
+    rep = verify(forge(oracle_trace.path, tmp_path / "s.mcap", edit))
+    assert not rep.identical and rep.divergence is not None
+    assert rep.to_json()["divergence"] == {
+        "kind": "summary",
+        "tag": None,
+        "message": "summary.stopped_by 'crashed' is not how a recording stops",
+        "reaction": "",
+        "port": "",
+        "expected": None,
+        "actual": None,
+        "expected_records": [],
+        "actual_records": [],
+        "inputs": [],
+    }
+    assert rep.final_digest == oracle_trace.summary.final_digest and rep.tags == 31
+
+
+def test_manifest_fields_the_program_determines(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        item = layout.items[0]
+        m = json.loads(item.metadata.metadata["manifest"])  # type: ignore[union-attr]
+        m["timeout_ns"] = 5_000_000_000
+        item.metadata = Metadata(name=item.metadata.name, metadata={"manifest": canon(m).decode()})  # type: ignore[union-attr]
+
+    d = verify(forge(oracle_trace.path, tmp_path / "t.mcap", edit, rechained=True)).divergence
+    assert d is not None and d.kind == "manifest" and d.tag is None
+    assert d.message == (
+        "manifest.timeout_ns says 5000000000, the program built from its config has None"
+    )
+    assert (d.expected, d.actual) == (5_000_000_000, None)
+
+
+def test_a_summary_divergence_names_both_values(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        item = next(
+            it for it in layout.items if it.metadata and it.metadata.name.endswith("summary")
+        )
+        s = json.loads(item.metadata.metadata["summary"])  # type: ignore[union-attr]
+        s["entries"] += 7
+        item.metadata = Metadata(name=item.metadata.name, metadata={"summary": canon(s).decode()})  # type: ignore[union-attr]
+
+    d = verify(forge(oracle_trace.path, tmp_path / "e.mcap", edit)).divergence
+    n = oracle_trace.summary.entries
+    assert d is not None and (d.kind, d.tag, d.expected, d.actual) == ("summary", None, n + 7, n)
+    assert d.message == f"summary.entries says {n + 7}, the replay has {n}"
+
+
+def test_proven_names_the_divergence(oracle_trace: RunResult, tmp_path: Path) -> None:
+    from replaykit.replay.verify import Unverified, proven
+
+    proven(read_trace(oracle_trace.path))  # a verified trace: nothing raised
+
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/port/main.sensor.reading", 4, lambda b: {**b, "value": 99})
+
+    path = forge(oracle_trace.path, tmp_path / "p.mcap", edit)
+    with pytest.raises(Unverified) as e:
+        proven(read_trace(path), what="the test")
+    assert str(e.value) == (
+        f"{path}: does not verify (diverges at tag (400 ms, 0): main.sensor.reading differs); "
+        "the test reports only on traces that verify (`replay verify` shows the divergence)"
+    )
+    assert e.value.exit_code == 1
+
+
+def test_journal_divergence_text() -> None:
+    from replaykit.journal.boundary import JournalDivergence
+    from replaykit.reactor import Tag
+
+    e = JournalDivergence("what", Tag(5, 1), "main.r", "a", "b")
+    assert (str(e), e.what, e.tag, e.reaction, e.expected, e.actual) == (
+        "what at tag (5 ns, 1) in main.r: expected a, got b",
+        "what",
+        (5, 1),
+        "main.r",
+        "a",
+        "b",
+    )
+    assert str(JournalDivergence("w", None, "", 1, 2)) == "w: expected 1, got 2"
+    assert JournalDivergence("w", None, "", 1, 2).exit_code == 1
