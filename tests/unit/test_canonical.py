@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from replaykit.journal.canonical import GENESIS, CanonicalError, chain, encode, roundtrip
+from replaykit.journal.canonical import GENESIS, CanonicalError, chain, digest, encode, roundtrip
 
 
 class Color(enum.Enum):
@@ -66,3 +66,50 @@ def test_chain_depends_on_tag_order_records_and_channels() -> None:
     assert a != chain(a, 0, 0, [x, y])
     assert len(a) == 64
     assert hashlib.sha256(b"replaykit trace v2").hexdigest() == GENESIS
+
+
+def test_subclasses_of_the_scalars_encode_as_their_base() -> None:
+    import collections
+    import enum
+
+    class Count(int):
+        pass
+
+    class Name(str):
+        pass
+
+    class Ratio(float):
+        pass
+
+    class Flag(int, enum.Enum):
+        ON = 1
+
+    Point = collections.namedtuple("Point", "x y")
+    assert encode([Count(3), Name("a"), Ratio(0.5), Ratio(float("inf"))]) == (
+        b'[3,"a",0.5,{"$float":"inf"}]'
+    )
+    assert encode(Flag.ON) == b'"ON"'  # an enum by name, before its int base
+    assert encode(Point(1, (2, 3))) == b"[1,[2,3]]"
+    assert encode([float("-inf"), float("nan"), 0.5, -0.0]) == (
+        b'[{"$float":"-inf"},{"$float":"nan"},0.5,-0.0]'
+    )
+    assert encode(True) == b"true" and encode(type("B", (int,), {})(0)) == b"0"
+    assert digest({"b": 1, "a": [2]}) == hashlib.sha256(b'{"a":[2],"b":1}').hexdigest()
+
+
+def test_chain_by_hand() -> None:
+    # The format doc's formula, computed independently of replaykit's code.
+    h = hashlib.sha256(b"prev")
+    h.update(b"|7|1|1|")
+    h.update((6).to_bytes(8, "little") + b"/port/")
+    h.update((2).to_bytes(8, "little") + b"{}")
+    assert chain("prev", 7, 1, [("/port/", b"{}")]) == h.hexdigest()
+
+
+def test_a_digester_starts_from_its_genesis() -> None:
+    from replaykit.journal.records import Digester
+
+    d = Digester("g" * 64)
+    assert (d.genesis, d.digest, d.tags) == ("g" * 64, "g" * 64, 0)
+    assert d.end(0, 0, []) == chain("g" * 64, 0, 0, []) == d.digest and d.tags == 1
+    assert Digester().genesis == GENESIS
