@@ -316,6 +316,8 @@ class _Reader:
             if end > n:
                 raise _Broken("trace is cut short (truncated record)")
             self._count()
+            if not self.header and op != _HEADER:
+                raise _Refused("the file does not start with an MCAP header")
             if op == _CHUNK:
                 self._chunk(body, end, pos)
             elif op == _FOOTER:
@@ -339,8 +341,6 @@ class _Reader:
                 raise _Refused("an attachment: the replaykit format has none")
             else:
                 raise _Refused(f"a record of unknown type {op:#04x} at byte {pos}")
-            if not self.header:
-                raise _Refused("the file does not start with an MCAP header")
             pos = end
 
     def _stream(self, body: int, end: int) -> ReadDataStream:
