@@ -13,13 +13,20 @@ Options (``pytest.ini``, ``pyproject.toml`` or ``setup.cfg``):
 
 - ``replaykit_collect = false`` turns collection off (as ``-p no:replaykit`` does for one
   run, which also drops the plugin's options);
-- ``replaykit_traces`` is a glob of the file names to consider (default ``*.mcap``).
+- ``replaykit_traces`` is a glob of the file names to consider (default ``*.mcap``);
+- ``replaykit_timeout`` is the time one trace may take to verify (seconds, default 120, 0
+  for none): a trace is untrusted input.
 """
 
 from __future__ import annotations
 
+import contextlib
 import fnmatch
+import signal
+import threading
+from collections.abc import Iterator
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import pytest
@@ -32,6 +39,9 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "collect replaykit traces (MCAP files of the replaykit profile) as tests",
         type="bool",
         default=True,
+    )
+    parser.addini(
+        "replaykit_timeout", "seconds one trace may take to verify (0: no limit)", default="120"
     )
 
 
@@ -61,10 +71,34 @@ class TraceFailure(Exception):
     """A trace no longer replays identically, or its property check changed."""
 
 
+@contextlib.contextmanager
+def _time_limit(seconds: float, path: Path) -> Iterator[None]:
+    """Fail the item if verifying ``path`` takes longer than ``seconds`` (main thread)."""
+    if seconds <= 0 or threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def expired(signum: int, frame: FrameType | None) -> None:
+        raise TraceFailure(f"verifying took longer than {seconds:g} s (replaykit_timeout)")
+
+    old = signal.signal(signal.SIGALRM, expired)
+    signal.setitimer(signal.ITIMER_REAL, seconds)
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, old)
+
+
 class TraceItem(pytest.Item):
     """Verify one trace and re-check its recorded property."""
 
     def runtest(self) -> None:
+        limit = float(self.config.getini("replaykit_timeout") or 0)
+        with _time_limit(limit, self.path):
+            self._check()
+
+    def _check(self) -> None:
         from .replay.verify import verify
         from .trace.reader import read_trace
 
