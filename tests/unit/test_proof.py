@@ -768,7 +768,7 @@ def test_a_physical_action_the_program_lacks(tmp_path: Path) -> None:
     with pytest.raises(JournalDivergence, match="physical action not in program"):
         from replaykit.journal.boundary import env_trigger
 
-        env_trigger(type("E", (), {"_assembly": type("A", (), {"triggers": []})()})(), "x")
+        env_trigger(type("E", (), {"triggers": []})(), "x")
     assert ModelSource(lambda k, n, r: (None, 0), name="m").name == "m"
 
 
