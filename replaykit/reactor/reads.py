@@ -17,7 +17,6 @@ less than the first did. Those reads are not refused; they are still not declare
 
 from __future__ import annotations
 
-import dis
 from types import CodeType, FunctionType, MethodType
 from typing import TYPE_CHECKING, Any
 
@@ -145,6 +144,8 @@ def _candidates(code: CodeType) -> tuple[Candidate, ...]:
 def _chains(code: CodeType) -> list[tuple[str, ...]]:
     """Every ``root.a.b...`` chain of attribute loads in ``code`` and in the code nested in
     it (comprehensions, inner lambdas), whose free variables are the outer ones."""
+    import dis  # here, not at the top: only a body not read before needs it
+
     out: list[tuple[str, ...]] = []
     chain: list[str] = []
     for ins in dis.get_instructions(code):
