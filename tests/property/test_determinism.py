@@ -7,9 +7,12 @@ declared in a permuted order. Three properties follow from LF semantics:
 (a) one program run twice produces the same sequence of port writes;
 (b) the order in which siblings are instantiated and connections declared does not change
     which values are written at which tag (LF leaves reactions in one level unordered, so
-    records are compared per tag, as sorted lists);
+    records are compared per tag, as sorted lists), when reactions take no time: with costs,
+    which of two tied reactions runs first (declaration order) decides which one is late;
 (c) on a :class:`SimulatedClock`, reactions that model their duration with ``elapse`` get the
-    same deadline decisions run after run.
+    same deadline decisions run after run. (Which of two tied reactions is charged time first
+    follows the declaration order, so a permuted build may decide differently; names never
+    decide: see test_renaming.)
 
 Generated wiring is acyclic by construction: every port and every reaction gets a distinct
 rank, a reaction reads only ports ranked below it and writes only ports ranked above it, the
@@ -24,7 +27,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from hypothesis import HealthCheck, given, settings
@@ -463,6 +466,15 @@ def build(spec: ReactorSpec, orders: Orders | None = None, salt: int = 1) -> Gen
     return Generated(spec, None, orders if orders is not None else identity_orders(spec), salt)
 
 
+def free(spec: ReactorSpec) -> ReactorSpec:
+    """``spec`` with reactions that take no time (no lag, so no deadline is ever missed)."""
+    return replace(
+        spec,
+        children=tuple(free(c) for c in spec.children),
+        reactions=tuple(replace(r, elapse=0) for r in spec.reactions),
+    )
+
+
 # ------------------------------------------------------------------------ observing
 
 Record = tuple[Tag, str, Any]
@@ -541,7 +553,7 @@ def test_same_program_twice_writes_the_same_sequence(spec: ReactorSpec) -> None:
 @SETTINGS
 @given(st.data())
 def test_instantiation_and_connection_order_do_not_matter(data: st.DataObject) -> None:
-    spec = data.draw(programs(), label="program")
+    spec = free(data.draw(programs(), label="program"))
     orders = data.draw(permuted_orders(spec), label="orders")
     reference, _ = run(spec)
     permuted, _ = run(spec, orders)
@@ -549,20 +561,14 @@ def test_instantiation_and_connection_order_do_not_matter(data: st.DataObject) -
 
 
 @SETTINGS
-@given(st.data())
-def test_modelled_durations_give_the_same_deadline_decisions(data: st.DataObject) -> None:
-    spec = data.draw(programs(), label="program")
-    orders = data.draw(permuted_orders(spec), label="orders")
+@given(programs())
+def test_modelled_durations_give_the_same_deadline_decisions(spec: ReactorSpec) -> None:
     # Real-time semantics on virtual time: waiting jumps, elapse() makes later tags late.
     first, _ = run(spec, fast=False)
     second, _ = run(spec, fast=False)
     assert first.misses == second.misses
     assert first.starts == second.starts
     assert first.writes == second.writes
-    # Execution order is (level, reactor name, position), so the permuted build takes the
-    # same decisions too.
-    permuted, _ = run(spec, orders, fast=False)
-    assert permuted.misses == first.misses
 
 
 def test_generator_reaches_the_interesting_cases() -> None:
