@@ -7,9 +7,10 @@ local worker processes (spawn-safe: a worker receives the spec as JSON and rebui
 everything; nothing is shared), or as Ray tasks on a cluster. Results are merged by run
 index, never by arrival order.
 
-Afterwards the parent shrinks, for each failing property, its first failing runs (lowest
-index; ``shrink_limit`` per property) with Hypothesis's shrinker and, with a save
-directory, writes each minimal run as an MCAP trace whose manifest's ``fuzz`` field holds the
+Afterwards the parent reports every failing property (any failing run is a failure, shrunk
+or not), shrinks its first failing runs (lowest index; ``shrink_limit`` per property) with
+the domain shrinker (:func:`.engine.shrink`) and, with a save directory, writes each minimal
+run as an MCAP trace whose manifest's ``fuzz`` field holds the
 seed, run index, property, failure message and the minimal case. ``replay verify``,
 ``info`` and ``explain`` read it like any trace; ``replay fuzz --reproduce`` reruns it.
 
@@ -29,13 +30,11 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
 
-from hypothesis import strategies as st
-
 from ..errors import ReplayKitError
 from . import engine
 from . import properties as props
 from .case import FuzzCase
-from .strategies import fuzz_cases
+from .strategies import Gen, floor_latency, fuzz_case
 from .target import FuzzRun, FuzzTarget, prepare, run_case, save_run
 
 
@@ -88,10 +87,10 @@ class CampaignSpec:
 
 
 @lru_cache(maxsize=32)
-def strategy(spec: CampaignSpec) -> st.SearchStrategy[FuzzCase]:
-    """The case strategy of a campaign (built once per process)."""
+def generator(spec: CampaignSpec) -> Gen[FuzzCase]:
+    """The case generator of a campaign (built once per process)."""
     prep = prepare(spec.target)
-    return fuzz_cases(
+    return fuzz_case(
         prep.latency,
         prep.deadline_ns,
         prep.script,
@@ -143,14 +142,14 @@ def check(
     return run, failures
 
 
-def case_of(spec: CampaignSpec, index: int) -> tuple[FuzzCase, engine.Choices]:
-    """The case of run ``index`` and its choices."""
-    return engine.draw(strategy(spec), spec.seed, index)
+def case_of(spec: CampaignSpec, index: int) -> FuzzCase:
+    """The case of run ``index``."""
+    return engine.draw(generator(spec), spec.seed, index)
 
 
 def execute(spec: CampaignSpec, index: int) -> RunVerdict:
     """Draw, run and judge run ``index``."""
-    case, _ = case_of(spec, index)
+    case = case_of(spec, index)
     run, failures = check(spec.target, case, spec.properties)
     return RunVerdict(index, tuple(failures), run.recorder.final_digest, run.model.llm_calls)
 
@@ -163,7 +162,11 @@ def execute_batch(spec_json: str, indices: Sequence[int]) -> list[list[Any]]:
 
 @dataclass
 class Failure:
-    """A failing property: where it first failed, and its shrunk, saved form."""
+    """A failing property: where it first failed, and its shrunk, saved form.
+
+    ``shrunk`` is False for a failure reported as found (``shrink_limit`` reached or 0);
+    ``case`` is then the case as drawn.
+    """
 
     property: str
     run: int
@@ -173,6 +176,7 @@ class Failure:
     shrunk_message: str = ""
     shrink_runs: int = 0
     trace: str | None = None
+    shrunk: bool = False
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json`` and tests."""
@@ -183,6 +187,7 @@ class Failure:
             "runs_failing": self.runs_failing,
             "shrunk_message": self.shrunk_message,
             "shrink_runs": self.shrink_runs,
+            "shrunk": self.shrunk,
             "trace": self.trace,
             "case": self.case.to_json() if self.case else None,
         }
@@ -203,6 +208,11 @@ class CampaignReport:
         """Runs executed."""
         return len(self.verdicts)
 
+    @property
+    def failing_runs(self) -> int:
+        """Runs in which at least one property failed (the exit status looks at this)."""
+        return sum(bool(v.failures) for v in self.verdicts)
+
     def counts(self) -> dict[str, int]:
         """Failing runs per property (every property of the campaign, 0 if none failed)."""
         out = dict.fromkeys(self.spec.properties, 0)
@@ -217,6 +227,7 @@ class CampaignReport:
             "seed": self.spec.seed,
             "runs": self.runs,
             "counts": self.counts(),
+            "failing_runs": self.failing_runs,
             "failures": [f.to_json() for f in self.failures],
             "digests": [v.digest for v in self.verdicts],
             "wall_seconds": round(self.wall_seconds, 3),
@@ -327,12 +338,18 @@ def shrink_failure(
     spec: CampaignSpec, name: str, index: int, max_runs: int = 200
 ) -> tuple[FuzzCase, str, int]:
     """Shrink run ``index``'s failure of property ``name``: (case, message, runs spent)."""
-    _, choices = case_of(spec, index)
+    prep = prepare(spec.target)
 
     def fails(case: FuzzCase) -> bool:
         return any(n == name for n, _ in check(spec.target, case, (name,))[1])
 
-    case, _, spent = engine.shrink(strategy(spec), choices, fails, max_runs=max_runs)
+    case, spent = engine.shrink(
+        case_of(spec, index),
+        fails,
+        script=prep.script,
+        floor_ns=floor_latency(prep.latency),
+        max_runs=max_runs,
+    )
     _, failures = check(spec.target, case, (name,))
     message = next((m for n, m in failures if n == name), "")
     return case, message, spent
@@ -391,9 +408,14 @@ def fuzz(
         os.makedirs(save, exist_ok=True)
     for name in spec.properties:
         found = by_prop.get(name, [])
-        for index, message in found[:shrink_limit]:
+        failing = [i for i, _ in found]
+        for k, (index, message) in enumerate(found[: max(1, shrink_limit)]):
+            if k >= shrink_limit:  # reported as found, not shrunk (--shrink-limit 0)
+                f = Failure(name, index, message, failing, case_of(spec, index))
+                report.failures.append(f)
+                continue
             case, shrunk_message, spent = shrink_failure(spec, name, index, shrink_runs)
-            f = Failure(name, index, message, [i for i, _ in found], case, shrunk_message, spent)
+            f = Failure(name, index, message, failing, case, shrunk_message, spent, shrunk=True)
             if save and shrunk_message:
                 run, _ = check(spec.target, case, (name,))
                 path = os.path.join(save, trace_name(spec, name, index))

@@ -1,17 +1,29 @@
-"""Drawing cases by (seed, run index) and shrinking failures: the Hypothesis engine.
+"""Drawing cases by (seed, run index), and shrinking a failing case in the fuzzing domain.
 
 A campaign must give run ``i`` of seed ``s`` the same case whether it runs in one process,
-in a pool of workers or on a Ray cluster, so a case cannot depend on a search's state.
-:func:`draw` therefore generates each case independently from a random generator seeded by
-``(seed, index)``, through Hypothesis's own data generation (the strategies are ordinary
-Hypothesis strategies), and returns the choice sequence it made. :func:`shrink` hands that
-choice sequence to Hypothesis's shrinker, which minimises it while the property still fails.
+in a pool of workers or on a Ray cluster, and whatever release of Hypothesis is installed.
+:func:`draw` therefore calls a generator (:mod:`.strategies`) with a ``random.Random``
+seeded by ``(seed, index)`` alone: nothing depends on a search's state, on the modules a
+process has loaded, or on any library's internals.
 
-This is the only module that touches Hypothesis internals
-(``hypothesis.internal.conjecture``); the public ``@given`` API runs a search, and a search
-cannot be split by run index. No example database is used (nothing is written to the
-repository), and shrinking is bounded by a number of runs, not by time, so its result is
-deterministic.
+:func:`shrink` minimises a failing :class:`~.case.FuzzCase` with moves that mean something
+for a reactor run with an LLM in the loop, each kept only while the property still fails:
+
+1. *fewer LLM calls* (delta debugging): chunks of scripted answers, halving in size, become
+   the unremarkable answer (the policy's reply at the tail latency); trailing unremarkable
+   answers are dropped, since calls past the script get exactly that answer;
+2. *fewer driver changes*: the profile's own script, else chunks of ticks reverted to it;
+3. *less jitter*: none, else chunks of physical actions undelayed;
+4. *plainer replies*: each remaining answer becomes the policy's, else the text ``NONE|``,
+   else a shorter text (characters deleted in chunks);
+5. *plainer latencies*: each remaining answer takes the tail latency, else moves towards
+   the latency floor (the fastest measured call) by bisection to 0.1 ms, which leaves a
+   deadline miss just over the deadline.
+
+The passes repeat while they change something. Shrinking is bounded by a number of
+executed runs (identical candidates are run once), so its result is deterministic. This
+module uses no Hypothesis at all: Hypothesis's public API serves the ``@given`` tests over
+the same generators (:func:`.strategies.strategy`).
 """
 
 from __future__ import annotations
@@ -19,19 +31,17 @@ from __future__ import annotations
 import hashlib
 import random
 from collections.abc import Callable, Sequence
-from typing import Any, TypeVar
+from dataclasses import replace
+from typing import TypeVar
 
-from hypothesis import HealthCheck, Phase, settings
-from hypothesis import strategies as st
-from hypothesis.control import BuildContext
-from hypothesis.errors import StopTest
-from hypothesis.internal.conjecture.data import ConjectureData, Status
-from hypothesis.internal.conjecture.engine import ConjectureRunner, RunIsComplete
-from hypothesis.internal.conjecture.providers import HypothesisProvider
-from hypothesis.internal.escalation import InterestingOrigin
+from .case import NO_ACTION, Answer, FuzzCase
 
 T = TypeVar("T")
-Choices = tuple[Any, ...]
+
+#: Latency bisection stops at this width, ns.
+LATENCY_PRECISION_NS = 100_000
+#: Most passes over the moves.
+MAX_PASSES = 4
 
 
 def run_seed(seed: int, index: int) -> int:
@@ -40,99 +50,202 @@ def run_seed(seed: int, index: int) -> int:
     return int.from_bytes(digest[:8], "big")
 
 
-class _Provider(HypothesisProvider):
-    """Hypothesis's provider without its constant pool.
-
-    Hypothesis sometimes injects "interesting" constants, including ones mined from the
-    modules loaded in the process; a parent and a worker load different modules, so the
-    same (seed, index) would draw different cases. Edge values come from the strategies
-    themselves instead.
-    """
-
-    def _maybe_draw_constant(self, choice_type: Any, constraints: Any, *, p: float = 0.05) -> None:
-        return None
+def draw(gen: Callable[[random.Random], T], seed: int, index: int) -> T:
+    """The value ``gen`` makes for run ``index`` of campaign ``seed``."""
+    return gen(random.Random(run_seed(seed, index)))
 
 
-def draw(strategy: st.SearchStrategy[T], seed: int, index: int) -> tuple[T, Choices]:
-    """The case of run ``index`` of campaign ``seed``, and the choices that made it.
+class _Budget:
+    """Runs ``fails`` on new candidates until ``max_runs`` are spent; remembers verdicts."""
 
-    A draw Hypothesis rejects (an overrun of its choice budget) is retried with the next
-    derived generator, so the result still depends on (seed, index) alone.
-    """
-    base = run_seed(seed, index)
-    for attempt in range(100):
-        data = ConjectureData(random=random.Random(base + attempt), provider=_Provider)
-        try:
-            value = _draw(data, strategy)
-        except StopTest:
-            continue
-        data.freeze()
-        return value, tuple(data.choices)
-    raise RuntimeError(f"the strategy rejected 100 draws for run {index} of seed {seed}")
+    def __init__(self, fails: Callable[[FuzzCase], bool], max_runs: int) -> None:
+        self.fails = fails
+        self.max_runs = max_runs
+        self.runs = 0
+        self.seen: dict[FuzzCase, bool] = {}
 
-
-def _draw(data: ConjectureData, strategy: st.SearchStrategy[T]) -> T:
-    # Strategies built with .map()/@composite need a build context, as inside @given.
-    with BuildContext(data, is_final=False, wrapped_test=_draw):
-        return data.draw(strategy)
+    def __call__(self, case: FuzzCase) -> bool:
+        known = self.seen.get(case)
+        if known is not None:
+            return known
+        if self.runs >= self.max_runs:
+            return False
+        self.runs += 1
+        verdict = self.seen[case] = bool(self.fails(case))
+        return verdict
 
 
-def replay_choices(strategy: st.SearchStrategy[T], choices: Sequence[Any]) -> T:
-    """The value ``strategy`` draws from a recorded choice sequence."""
-    return _draw(ConjectureData.for_choices(list(choices)), strategy)
+def _normal(case: FuzzCase) -> Answer:
+    return Answer(case.tail_latency_ns)
 
 
-class _Budget(Exception):
-    """The shrink budget is spent."""
+def _trim(case: FuzzCase) -> FuzzCase:
+    """Drop trailing unremarkable answers and jitter (the same run, a shorter case)."""
+    llm = list(case.llm)
+    while llm and llm[-1] == _normal(case):
+        llm.pop()
+    jitter = list(case.jitter_ns)
+    while jitter and jitter[-1] == 0:
+        jitter.pop()
+    return replace(case, llm=tuple(llm), jitter_ns=tuple(jitter))
 
 
-_ORIGIN = InterestingOrigin.from_exception(AssertionError("property failed"))
+def _ddmin(
+    items: list[T],
+    changed: Callable[[int], bool],
+    plain: Callable[[int], T],
+    keep: Callable[[list[T]], bool],
+) -> list[T]:
+    """Replace chunks of the ``changed`` positions by their ``plain`` value while ``keep``."""
+    n = len(items)
+    chunk = max(1, n)
+    while True:
+        for start in range(0, n, chunk):
+            idx = [i for i in range(start, min(n, start + chunk)) if changed(i)]
+            if not idx:
+                continue
+            trial = list(items)
+            for i in idx:
+                trial[i] = plain(i)
+            if keep(trial):
+                items = trial
+        if chunk == 1:
+            return items
+        chunk = (chunk + 1) // 2
+
+
+class _Shrinker:
+    def __init__(self, fails: _Budget, script: Sequence[Sequence[int]], floor_ns: int) -> None:
+        self.fails = fails
+        self.script = [tuple(a) for a in script]
+        self.floor_ns = floor_ns
+
+    def ok(self, case: FuzzCase) -> bool:
+        return self.fails(_trim(case))
+
+    def calls(self, case: FuzzCase) -> FuzzCase:
+        normal = _normal(case)
+        llm = _ddmin(
+            list(case.llm),
+            lambda i: case.llm[i] != normal,
+            lambda i: normal,
+            lambda trial: self.ok(replace(case, llm=tuple(trial))),
+        )
+        return _trim(replace(case, llm=tuple(llm)))
+
+    def driver(self, case: FuzzCase) -> FuzzCase:
+        if case.driver is None:
+            return case
+        if self.ok(replace(case, driver=None)):
+            return replace(case, driver=None)
+        profile = [
+            self.script[i] if i < len(self.script) else NO_ACTION for i in range(len(case.driver))
+        ]
+        actions = _ddmin(
+            list(case.driver),
+            lambda i: case.driver is not None and case.driver[i] != profile[i],
+            lambda i: profile[i],
+            lambda trial: self.ok(replace(case, driver=tuple(trial))),
+        )
+        return replace(case, driver=tuple(actions))
+
+    def jitter(self, case: FuzzCase) -> FuzzCase:
+        if not case.jitter_ns:
+            return case
+        delays = _ddmin(
+            list(case.jitter_ns),
+            lambda i: case.jitter_ns[i] != 0,
+            lambda i: 0,
+            lambda trial: self.ok(replace(case, jitter_ns=tuple(trial))),
+        )
+        return _trim(replace(case, jitter_ns=tuple(delays)))
+
+    def _set(self, case: FuzzCase, i: int, a: Answer) -> FuzzCase:
+        llm = list(case.llm)
+        llm[i] = a
+        return replace(case, llm=tuple(llm))
+
+    def replies(self, case: FuzzCase) -> FuzzCase:
+        for i in range(len(case.llm)):
+            if i >= len(case.llm):
+                break
+            a = case.llm[i]
+            if a.kind == "policy":
+                continue
+            for simpler in (Answer(a.latency_ns), Answer(a.latency_ns, "text", "NONE|")):
+                if simpler != a and self.ok(self._set(case, i, simpler)):
+                    case = self._set(case, i, simpler)
+                    break
+            a = case.llm[i]
+            if a.kind == "text" and a.text != "NONE|":
+                case = self._set(case, i, self._shorter(case, i, a))
+        return _trim(case)
+
+    def _shorter(self, case: FuzzCase, i: int, a: Answer) -> Answer:
+        """Answer ``i``'s text with characters deleted while the property still fails."""
+
+        def text(chars: list[str]) -> Answer:
+            return Answer(a.latency_ns, "text", "".join(chars))
+
+        chars = _ddmin(
+            list(a.text),
+            lambda j: True,
+            lambda j: "",
+            lambda trial: self.ok(self._set(case, i, text(trial))),
+        )
+        return text(chars)
+
+    def latencies(self, case: FuzzCase) -> FuzzCase:
+        for i in range(len(case.llm)):
+            if i >= len(case.llm):
+                break
+            a = case.llm[i]
+            if a.latency_ns == case.tail_latency_ns:
+                continue
+            if self.ok(self._set(case, i, replace(a, latency_ns=case.tail_latency_ns))):
+                case = self._set(case, i, replace(a, latency_ns=case.tail_latency_ns))
+                continue
+            # Bisect between the floor (assumed to pass) and the failing latency.
+            good, bad = self.floor_ns, a.latency_ns
+            if good == bad:
+                continue
+            if self.ok(self._set(case, i, replace(a, latency_ns=good))):
+                case = self._set(case, i, replace(a, latency_ns=good))
+                continue
+            while abs(bad - good) > LATENCY_PRECISION_NS:
+                mid = (good + bad) // 2
+                if self.ok(self._set(case, i, replace(a, latency_ns=mid))):
+                    bad = mid
+                else:
+                    good = mid
+            case = self._set(case, i, replace(a, latency_ns=bad))
+        return _trim(case)
 
 
 def shrink(
-    strategy: st.SearchStrategy[T],
-    choices: Sequence[Any],
-    fails: Callable[[T], bool],
+    case: FuzzCase,
+    fails: Callable[[FuzzCase], bool],
+    *,
+    script: Sequence[Sequence[int]] = (),
+    floor_ns: int = 0,
     max_runs: int = 300,
-) -> tuple[T, Choices, int]:
-    """Minimise a failing case: (smallest failing value, its choices, runs spent).
+) -> tuple[FuzzCase, int]:
+    """Minimise a failing case: (the smallest failing case found, runs spent).
 
-    ``fails(value)`` re-runs the program and says whether the property still fails.
-    Hypothesis's shrinker proposes simpler choice sequences (shorter lists, smaller
-    integers, earlier ``one_of`` branches: the policy's reply, the median latency, the
-    driver's own action); at most ``max_runs`` of them are executed.
+    ``fails(case)`` runs the program and says whether the property still fails; at most
+    ``max_runs`` distinct candidates are run. ``script`` is the driver profile's own
+    actions and ``floor_ns`` the latency floor (see the module docstring). A case that does
+    not fail is returned unchanged.
     """
-    runs = 0
-    best_value: Any = replay_choices(strategy, choices)
-    best_choices: Choices = tuple(choices)
-
-    def test(data: ConjectureData) -> None:
-        nonlocal runs
-        value = _draw(data, strategy)
-        if runs >= max_runs:
-            raise _Budget
-        runs += 1
-        if fails(value):
-            data.mark_interesting(_ORIGIN)
-
-    conf = settings(
-        database=None,
-        max_examples=1,
-        deadline=None,
-        phases=[Phase.shrink],
-        suppress_health_check=list(HealthCheck),
-        report_multiple_bugs=False,
-    )
-    runner = ConjectureRunner(test, settings=conf, random=random.Random(0))
-    try:
-        result = runner.cached_test_function(list(choices))
-        if getattr(result, "status", None) != Status.INTERESTING:
-            return best_value, best_choices, runs
-        runner.shrink_interesting_examples()
-    except (_Budget, RunIsComplete, StopTest):
-        pass
-    if runner.interesting_examples:
-        found = min(runner.interesting_examples.values(), key=lambda d: len(d.choices))
-        best_choices = tuple(found.choices)
-        best_value = replay_choices(strategy, best_choices)
-    return best_value, best_choices, runs
+    budget = _Budget(fails, max_runs)
+    if not budget(case):
+        return case, budget.runs
+    s = _Shrinker(budget, script, floor_ns)
+    current = _trim(case) if budget(_trim(case)) else case
+    for _ in range(MAX_PASSES):
+        before = current
+        for move in (s.calls, s.driver, s.jitter, s.replies, s.latencies):
+            current = move(current)
+        if current == before or budget.runs >= max_runs:
+            break
+    return current, budget.runs

@@ -49,7 +49,7 @@ def test_deadline_below_the_latency_floor_is_found_shrunk_and_saved(tmp_path: Pa
 
 def test_a_planner_without_the_throttle_is_found(tmp_path: Path) -> None:
     buggy = coach_target("stop_sign", "beginner", program_id=variants.NO_THROTTLE, modules=MODULES)
-    spec = CampaignSpec(buggy, ("throttle",), seed=0, runs=10, max_calls=24, min_calls=24)
+    spec = CampaignSpec(buggy, ("throttle",), seed=0, runs=20, max_calls=24, min_calls=24)
     report = fuzz(spec, save=str(tmp_path), shrink_runs=20)
     (f,) = report.failures
     assert f.shrunk_message.startswith("two warnings ")

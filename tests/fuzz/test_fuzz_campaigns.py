@@ -49,7 +49,7 @@ def test_one_and_two_workers_give_identical_results(tmp_path: Path) -> None:
         assert (tmp_path / "a" / Path(f.trace).name).read_bytes() != b""
 
 
-CAMPAIGN_COUNTS = {"robustness": 0, "liveness": 7, "safety": 0, "tokens": 0}
+CAMPAIGN_COUNTS = {"robustness": 0, "liveness": 9, "safety": 0, "tokens": 0}
 
 
 @pytest.mark.slow
