@@ -143,9 +143,10 @@ class Sweep(Reactor):
             reply = backend.complete(request)
             return reply.to_json(), reply.latency_ns
 
-        reply = Reply.from_json(self.call(LLM_CALL, request.to_json(), perform))
+        answer, duration = self.timed_call(LLM_CALL, request.to_json(), perform)
+        reply = Reply.from_json(answer)
         self.index.set(i)
-        self.latency.set(reply.latency_ns)
+        self.latency.set(duration)
         if reply.error is not None:
             self.error.set(reply.error)
         else:

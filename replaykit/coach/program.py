@@ -173,7 +173,8 @@ class LLMInference(Reactor):
     A reply with ``error`` set (refused connection, timeout, server error) is no usable
     reply: the body treats it as a missed reply and runs the deadline handler's fallback
     (which stays silent if it would repeat itself). ``latency`` (ns) reports each call's
-    measured latency, as the original programs print it.
+    latency, as the original programs print it: the duration the journal boundary accounted
+    for (measured live, recorded in the journal, edited by a what-if).
     """
 
     def __init__(
@@ -226,8 +227,11 @@ class LLMInference(Reactor):
             self.instruction.set("")
             return
         request = build_request(self.scenario, self.model, rd, v, head, steer)
-        reply = Reply.from_json(self.call(LLM_CALL, request.to_json(), self._perform(request)))
-        self.latency.set(reply.latency_ns)
+        answer, duration = self.timed_call(LLM_CALL, request.to_json(), self._perform(request))
+        reply = Reply.from_json(answer)
+        # The duration the boundary accounted for (and a what-if may have edited), not the
+        # reply's own field: one latency per call, everywhere.
+        self.latency.set(duration)
         missed = self.check_deadline()
         if reply.error is not None:
             if not missed:

@@ -303,7 +303,9 @@ class JournalBoundary(Boundary):
             )
         return value
 
-    def call(self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]) -> Any:
+    def call(
+        self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]
+    ) -> tuple[Any, int]:
         key = self._key()
         request, request_bytes = roundtrip(request)
         request_digest = hashlib.sha256(request_bytes).hexdigest()
@@ -327,7 +329,7 @@ class JournalBoundary(Boundary):
                 ),
             )
         self.env.clock.advance(duration)
-        return reply
+        return reply, duration
 
     def random(self, name: str) -> float:
         key = self._key()

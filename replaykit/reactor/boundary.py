@@ -46,15 +46,19 @@ class Boundary:
         """Physical time now, ns since start. ``reason`` says who asks (e.g. ``deadline``)."""
         return self.env.clock.now()
 
-    def call(self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]) -> Any:
+    def call(
+        self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]
+    ) -> tuple[Any, int]:
         """Perform an external call; ``perform`` returns ``(reply, duration_ns)``.
 
-        On a simulated clock the call's duration advances virtual time, so a slow call makes
-        later tags late exactly as it would in real time.
+        Returns the reply and the duration the boundary accounted for (what a journal
+        records, a replay serves and an edit may change). On a simulated clock that duration
+        advances virtual time, so a slow call makes later tags late exactly as it would in
+        real time.
         """
         reply, duration = perform()
         self.env.clock.advance(duration)
-        return reply
+        return reply, duration
 
     def random(self, name: str) -> float:
         """A random float in [0, 1)."""

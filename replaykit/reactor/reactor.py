@@ -311,6 +311,13 @@ class Reactor:
         ``perform`` returns ``(reply, duration_ns)``. The boundary decides whether to
         perform it (live), answer from a journal (replay) or ask a model (fuzzing).
         """
+        return self.env.boundary.call(name, request, perform)[0]
+
+    def timed_call(
+        self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]
+    ) -> tuple[Any, int]:
+        """:meth:`call`, also returning the call's duration (ns) as the boundary accounted
+        for it: the one latency a program should report (journaled, replayed, edited)."""
         return self.env.boundary.call(name, request, perform)
 
     def random(self, name: str = "random") -> float:

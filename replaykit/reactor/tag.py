@@ -8,6 +8,8 @@ the wall clock, which is what makes two runs of one journal comparable bit for b
 
 from __future__ import annotations
 
+import re
+from decimal import Decimal
 from typing import NamedTuple
 
 NSEC = 1
@@ -16,6 +18,8 @@ MSEC = 1_000_000
 SEC = 1_000_000_000
 MINUTE = 60 * SEC
 HOUR = 60 * MINUTE
+DAY = 24 * HOUR
+WEEK = 7 * DAY
 
 #: A time later than any a program reaches; used for "never stop".
 FOREVER = 2**63 - 1
@@ -77,31 +81,48 @@ def format_duration(ns: int, digits: int = 4) -> str:
     return f"{ns} ns"
 
 
+#: LF's time units (``org.lflang.TimeUnit``): every name LF accepts, in nanoseconds.
+TIME_UNITS = {
+    **dict.fromkeys(("nsec", "ns", "nsecs"), NSEC),
+    **dict.fromkeys(("usec", "us", "usecs"), USEC),
+    **dict.fromkeys(("msec", "ms", "msecs"), MSEC),
+    **dict.fromkeys(("sec", "s", "secs", "second", "seconds"), SEC),
+    **dict.fromkeys(("minute", "min", "mins", "minutes"), MINUTE),
+    **dict.fromkeys(("hour", "h", "hours"), HOUR),
+    **dict.fromkeys(("day", "d", "days"), DAY),
+    **dict.fromkeys(("week", "wk", "weeks"), WEEK),
+}
+
+_TIME = re.compile(r"\s*([+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z]*)\s*")
+
+
 def parse_time(text: str) -> int:
-    """Parse ``"250ms"``, ``"0.5 s"``, ``"100 msec"`` or a bare nanosecond count."""
-    units = {
-        "ns": NSEC,
-        "nsec": NSEC,
-        "us": USEC,
-        "usec": USEC,
-        "ms": MSEC,
-        "msec": MSEC,
-        "s": SEC,
-        "sec": SEC,
-        "secs": SEC,
-        "min": MINUTE,
-        "minute": MINUTE,
-        "h": HOUR,
-    }
-    s = text.strip().lower()
-    for name in sorted(units, key=len, reverse=True):
-        if s.endswith(name):
-            number = s[: -len(name)].strip()
-            try:
-                return round(float(number) * units[name])
-            except ValueError:
-                break
-    try:
-        return int(s)
-    except ValueError:
-        raise ValueError(f"not a time: {text!r} (expected e.g. 250ms, 0.5s)") from None
+    """Parse an LF time value, ``"250 ms"``, ``"0.5 sec"``, ``"2 minutes"``: nanoseconds.
+
+    As in LF, a unit is required (any of :data:`TIME_UNITS`, in any letter case), except for
+    a plain ``0``. The number is decimal (``1.5``, ``2e3``) and exact; the result is rounded
+    to the nanosecond. Non-finite numbers are not times, and neither is anything beyond
+    :data:`FOREVER`. Raises ValueError with a one-line message.
+    """
+    m = _TIME.fullmatch(text)
+    if m is None:
+        raise ValueError(f"not a time: {text!r} (expected a number and a unit, e.g. 250 ms)")
+    number, unit = m.group(1), m.group(2).lower()
+    if not unit:
+        if Decimal(number) == 0:
+            return 0
+        raise ValueError(f"{text!r} has no unit (e.g. {number} ms; units: {UNIT_NAMES})")
+    scale = TIME_UNITS.get(unit)
+    if scale is None:
+        raise ValueError(f"{text!r}: unknown time unit {m.group(2)!r} (units: {UNIT_NAMES})")
+    value = Decimal(number)
+    # Compare magnitudes before multiplying: 1e999999 must not build a huge integer.
+    if value.adjusted() > 20 or abs(ns := round(value * scale)) > FOREVER:
+        raise ValueError(f"{text!r} is beyond the largest time (about 292 years)")
+    return ns
+
+
+#: The unit names, for messages.
+UNIT_NAMES = (
+    "nsec, usec, msec, sec, minute, hour, day, week (ns, us, ms, s, min, h, d, wk; plurals)"
+)

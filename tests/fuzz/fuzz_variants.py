@@ -49,8 +49,9 @@ def _lenient_infer(self: LLMInference) -> None:
         self.instruction.set("")
         return
     request = build_request(self.scenario, self.model, rd, v, head, steer)
-    reply = Reply.from_json(self.call(LLM_CALL, request.to_json(), self._perform(request)))
-    self.latency.set(reply.latency_ns)
+    answer, duration = self.timed_call(LLM_CALL, request.to_json(), self._perform(request))
+    reply = Reply.from_json(answer)
+    self.latency.set(duration)
     missed = self.check_deadline()
     if reply.error is not None:
         if not missed:

@@ -23,6 +23,7 @@ from replaykit.reactor import (
     sec,
     usec,
 )
+from replaykit.reactor.tag import TIME_UNITS
 
 
 def test_units_are_nanoseconds():
@@ -53,17 +54,48 @@ def test_tags_order_lexicographically():
         ("3 usec", 3 * USEC),
         ("2 min", 2 * MINUTE),
         ("1h", HOUR),
-        ("42", 42),
+        ("0", 0),
         ("7 nsec", 7),
+        ("2 msecs", 2 * MSEC),
+        ("1 second", SEC),
+        ("3 seconds", 3 * SEC),
+        ("1 minute", MINUTE),
+        ("2 hours", 2 * HOUR),
+        ("1 day", 24 * HOUR),
+        ("2 weeks", 14 * 24 * HOUR),
+        ("1 wk", 7 * 24 * HOUR),
+        ("1.5e3 us", 1500 * USEC),
+        ("0.1234567891 s", 123456789),
     ],
 )
 def test_parse_time(text, ns):
     assert parse_time(text) == ns
 
 
-def test_parse_time_rejects_garbage():
-    with pytest.raises(ValueError, match="not a time: 'soon'"):
-        parse_time("soon")
+def test_every_lf_unit_name_is_accepted():
+    # The names of org.lflang.TimeUnit (lingua-franca core, v0.14).
+    lf = "nsec ns nsecs usec us usecs msec ms msecs sec s secs second seconds minute min mins "
+    lf += "minutes hour h hours day d days week wk weeks"
+    assert sorted(TIME_UNITS) == sorted(lf.split())
+    assert all(parse_time(f"2 {u}") == 2 * TIME_UNITS[u] for u in TIME_UNITS)
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("soon", "not a time: 'soon'"),
+        ("42", "'42' has no unit"),
+        ("2.4x", "unknown time unit 'x'"),
+        ("inf s", "not a time: 'inf s'"),
+        ("nan ms", "not a time"),
+        ("1e400ms", "beyond the largest time"),
+        ("1e999999999 s", "beyond the largest time"),
+        ("", "not a time"),
+    ],
+)
+def test_parse_time_rejects_what_is_not_an_lf_time(text, message):
+    with pytest.raises(ValueError, match=message):
+        parse_time(text)
 
 
 def test_format_time():
