@@ -26,10 +26,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from .. import stats
 from ..coach.parsing import parse_reply
 from ..coach.plant import HEAD, STEER
 from ..coach.prompt import build_request
-from ..coach.scenario import Scenario, load_scenario, parse_scenario
+from ..coach.scenario import Scenario, scenario_from_config
 from ..errors import ReplayKitError, ValidationError
 from ..journal.entries import CallEntry
 from ..llm.protocol import Backend, Reply
@@ -186,12 +187,7 @@ def config(scenario: Scenario, model: str, model_tag: str, runs: int) -> dict[st
 
 def build(cfg: Mapping[str, Any], live: Any) -> Built:
     """Build from :func:`config` output; ``live`` is the backend (None in replay)."""
-    raw = cfg.get("scenario")
-    scenario = (
-        parse_scenario(dict(raw), "manifest config")
-        if isinstance(raw, Mapping)
-        else load_scenario(str(raw))
-    )
+    scenario = scenario_from_config(cfg.get("scenario"))
     runs = int(cfg.get("runs", 0))
     if not 1 <= runs <= MAX_RUNS:
         raise ValidationError(f"runs must be in 1..{MAX_RUNS}, got {runs}")
@@ -225,9 +221,9 @@ SPEC = register(
 class LatencyStats:
     """Latency figures of the successful calls, ns (floats where they interpolate).
 
-    ``p99`` and ``deciles`` use linear interpolation between order statistics (the
-    ``inclusive`` method of :func:`statistics.quantiles`); ``median`` is
-    :func:`statistics.median`. ``suggested_deadline_ns`` is the worst case rounded up to
+    ``median``, ``p99`` and ``deciles`` follow :mod:`replaykit.stats`, the one percentile
+    definition of every report (linear interpolation between order statistics).
+    ``suggested_deadline_ns`` is the worst case rounded up to
     the millisecond.
     """
 
@@ -253,16 +249,6 @@ class LatencyStats:
         return data
 
 
-def _quantile(xs: list[int], i: int, n: int) -> float:
-    """The i-th of n quantiles of sorted ``xs``, exactly as ``statistics.quantiles(...,
-    method="inclusive")`` computes it (integer arithmetic, one rounding)."""
-    m = len(xs) - 1
-    j, delta = divmod(i * m, n)
-    if delta == 0:
-        return float(xs[j])
-    return (xs[j] * (n - delta) + xs[j + 1] * delta) / n
-
-
 def latency_stats(latencies_ns: list[int], errors: int = 0) -> LatencyStats:
     """Summarise ``latencies_ns`` (successful calls only); ``errors`` failed calls."""
     if not latencies_ns:
@@ -273,12 +259,12 @@ def latency_stats(latencies_ns: list[int], errors: int = 0) -> LatencyStats:
         calls=len(xs),
         errors=errors,
         min=xs[0],
-        median=float(statistics.median(xs)),
-        p99=_quantile(xs, 99, 100),
+        median=stats.median(xs),
+        p99=stats.quantile(xs, 99, 100),
         max=worst,
         mean=statistics.fmean(xs),
         sd=statistics.stdev(xs) if len(xs) > 1 else 0.0,
-        deciles=(float(xs[0]), *(_quantile(xs, i, 10) for i in range(1, 10)), float(worst)),
+        deciles=tuple(stats.quantile(xs, i, 10) for i in range(11)),
         suggested_deadline_ns=math.ceil(worst / 1_000_000) * 1_000_000,
     )
 

@@ -7,11 +7,11 @@ from collections.abc import Callable
 from typing import Any
 
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ..errors import ReplayKitError
 from ..reactor import Observer
-from ..reactor.tag import parse_time
 
 
 class RunOptionError(ReplayKitError):
@@ -31,12 +31,7 @@ def prepare(
 
     scenario = load_scenario(args.scenario)
     scenario.driver(args.driver)
-    deadline = None
-    if args.deadline:
-        try:
-            deadline = parse_time(args.deadline)
-        except ValueError as e:
-            raise RunOptionError(f"--deadline: {e}") from None
+    deadline = args.deadline
     model = args.model if args.model in scenario.models else None
     if args.llm == "policy":
         latency = args.model or model or scenario.default_model
@@ -89,13 +84,21 @@ def render_summary(con: Console, s: dict[str, Any]) -> None:
     table.add_row("actuation commands", str(s["actuations"]))
     table.add_row(
         "deadline misses",
-        f"{s['deadline_misses']} ({s['misses_at_start']} at start, "
-        f"{s['misses_at_check']} mid-reaction) of {s['llm_calls']} LLM calls",
+        f"{s['deadline_misses']} executions of the LLM reaction "
+        f"({s['misses_at_start']} late at start: the handler ran, no call; "
+        f"{s['misses_at_check']} caught mid-reaction after a slow call)",
     )
+    errors = s.get("llm_errors", 0)
+    calls = f"{s['llm_calls']}"
+    if errors:
+        calls += f", [red]{errors} failed[/] (first: {escape(str(s.get('llm_error')))})"
+    table.add_row("LLM calls", calls)
     if s["latency_median_ms"] is not None:
         table.add_row(
-            "LLM latency",
+            "LLM latency" + (" (calls that answered)" if errors else ""),
             f"min {s['latency_min_ms']:.1f} ms · median "
             f"{s['latency_median_ms']:.1f} ms · max {s['latency_max_ms']:.1f} ms",
         )
+    elif errors:
+        table.add_row("LLM latency", "no call answered")
     con.print(table)

@@ -8,8 +8,10 @@ from typing import Any
 
 from rich.table import Table
 
-from ..reactor.tag import Tag, format_duration, parse_time
+from ..outputs import atomic_output, check_output, ensure_dir
+from ..reactor.tag import Tag, format_duration
 from . import render
+from .options import OptionError, count, scale, scale_range, time_range, time_value
 
 Sub = Any
 
@@ -28,7 +30,12 @@ def add_explain(sub: Sub) -> None:
         "would have emitted on time. A summary first, then the details.",
     )
     p.add_argument("trace", metavar="TRACE")
-    p.add_argument("--tag", help="only the miss at this logical time, e.g. 2.4s or 2400ms")
+    p.add_argument(
+        "--tag",
+        type=time_value(),
+        metavar="T",
+        help="only the miss at this logical time, e.g. 2.4s or 2400 msec",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_explain)
 
@@ -39,12 +46,11 @@ def cmd_explain(args: argparse.Namespace) -> int:
 
     ex = explain(read_trace(args.trace))
     misses = ex.misses
-    if args.tag:
-        t = parse_time(args.tag)
-        misses = [m for m in misses if m.tag[0] == t]
+    if args.tag is not None:
+        misses = [m for m in misses if m.tag[0] == args.tag]
     if args.json:
         data = ex.to_json()
-        if args.tag:
+        if args.tag is not None:
             data["misses"] = [m.to_json() for m in misses]
         render.print_json(data)
         return 0
@@ -84,7 +90,7 @@ def cmd_explain(args: argparse.Namespace) -> int:
         )
     con.print(head)
     if not misses:
-        con.print("no deadline misses" + (" at that tag" if args.tag else ""))
+        con.print("no deadline misses" + (" at that tag" if args.tag is not None else ""))
         return 0
     for m in misses:
         con.print()
@@ -117,7 +123,7 @@ def cmd_explain(args: argparse.Namespace) -> int:
                 ", ".join(f"{r.rsplit('.', 1)[-1]}={v}" for r, v in sorted(m.modes.items())),
             )
         con.print(rows)
-    if args.tag:
+    if args.tag is not None:
         for m in misses:
             detail = Table(title=f"state at {Tag(*m.tag)}", show_header=False)
             for reactor, mode in sorted(m.modes.items()):
@@ -140,10 +146,11 @@ def add_whatif(sub: Sub) -> None:
     p = sub.add_parser(
         "whatif",
         help="counterfactual replay: change a latency, reply, driver action or deadline",
-        description="Re-execute TRACE with edits. Recorded inputs are reused wherever the "
-        "program asks the same question; where it asks something new, the program's declared "
-        "model answers (named in the output). Writes a new trace whose manifest records every "
-        "edit and filled-in answer, and compares it with the original.",
+        description="Re-execute TRACE with edits. Recorded answers are reused as --reuse says "
+        "(printed in the output); where the trace has no answer, the program's declared model "
+        "answers (named in the output). Every edit is checked before anything runs. Writes a "
+        "new trace (never over TRACE) whose manifest records every edit and filled-in answer, "
+        "and compares it with the original.",
         epilog="Edits (repeat --set): deadline=300ms | latency-scale=1.5 | "
         "latency-model=llama3-70b[:seed] | [CALL.]latency@T=DUR | [CALL.]reply@T=TEXT | "
         "driver@T=CODES. T is the logical time of a recorded call (e.g. 2.4s); CALL defaults "
@@ -162,45 +169,74 @@ def add_whatif(sub: Sub) -> None:
         "-o",
         "--output",
         metavar="OUT.mcap",
-        help="trace to write (default: TRACE-whatif.mcap beside TRACE)",
+        help="trace to write (default: traces/runs/<TRACE name>-whatif.mcap; never TRACE)",
     )
-    p.add_argument(
-        "--reuse",
-        choices=["request", "position"],
-        default="request",
-        help="reuse a recorded answer for the same question only (default), or the "
-        "k-th answer for the k-th call whatever it asks",
-    )
+    _reuse(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_whatif)
 
 
+def _reuse(p: Any) -> None:
+    from ..replay.whatif import DEFAULT_REUSE, REUSE_MEANING
+
+    p.add_argument(
+        "--reuse",
+        choices=sorted(REUSE_MEANING),
+        default=DEFAULT_REUSE,
+        help=f"how recorded answers are reused (default {DEFAULT_REUSE}, as in whatif and "
+        "sweep): " + "; ".join(f"{k}: {v}" for k, v in sorted(REUSE_MEANING.items())),
+    )
+
+
+def _reuse_line(match: str) -> str:
+    from ..replay.whatif import DEFAULT_REUSE, REUSE_MEANING
+
+    default = " (the default)" if match == DEFAULT_REUSE else ""
+    return f"  answers reused by {match}{default}: {REUSE_MEANING[match]}"
+
+
+def _default_output(trace: str, suffix: str) -> str:
+    """Under traces/runs/ of the current folder (ignored by git and pytest), never beside
+    the input: a corpus such as traces/ must not gain files by running a command on it."""
+    stem = os.path.splitext(os.path.basename(trace))[0]
+    return os.path.join("traces", "runs", f"{stem}-{suffix}")
+
+
 def cmd_whatif(args: argparse.Namespace) -> int:
-    from ..replay.whatif import whatif
+    from ..replay.whatif import parse_edits, whatif
     from ..trace.reader import read_trace
 
     trace = read_trace(args.trace)
-    out = args.output or args.trace.removesuffix(".mcap") + "-whatif.mcap"
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    w = whatif(
-        trace,
-        args.edits,
-        out,
-        command="replay whatif " + " ".join(f"--set {e}" for e in args.edits),
-        match=args.reuse,
-    )
+    out = args.output or _default_output(args.trace, "whatif.mcap")
+    check_output(out, inputs=(args.trace,))
+    parse_edits(trace, args.edits)  # every edit is checked before anything runs
+    with atomic_output(out) as tmp:
+        w = whatif(
+            trace,
+            args.edits,
+            tmp,
+            command="replay whatif " + " ".join(f"--set {e}" for e in args.edits),
+            match=args.reuse,
+        )
+    w.path = out
     if args.json:
         render.print_json(w.to_json())
         return 0
     con = render.console()
     con.print(f"what-if of {args.trace}: " + (", ".join(args.edits) or "no edits"))
-    if w.filled:
+    con.print(_reuse_line(args.reuse))
+    by_model = [f for f in w.filled if f.by_model]
+    if by_model:
+        lat = sum("latency" in f.edited for f in by_model)
         con.print(
-            f"  {len(w.filled)} answers filled in by the declared model "
-            f"[bold]{w.fill_model}[/] (first at {render.tag_text(w.filled[0].key[:2])}: "
-            f"{w.filled[0].reason})"
+            f"  {len(by_model)} answers filled in by the declared model "
+            f"[bold]{w.fill_model}[/] (first at {render.tag_text(by_model[0].key[:2])}: "
+            f"{by_model[0].reason})" + (f"; {lat} of them with an edited latency" if lat else "")
         )
-    else:
+    replaced = len(w.filled) - len(by_model)
+    if replaced:
+        con.print(f"  {replaced} answers the trace did not have were given by the edits")
+    if not w.filled:
         con.print("  every answer came from the trace" + (" or an edit" if args.edits else ""))
     d = w.diff
     if d.same_outputs:
@@ -230,62 +266,68 @@ def _fmt(v: Any) -> str:
     return str(v)
 
 
-def _range(text: str, time: bool) -> tuple[float, float]:
-    lo, sep, hi = text.partition("..")
-    if not sep:
-        raise ValueError(f"{text!r} is not a range A..B")
-    if time:
-        return float(parse_time(lo)), float(parse_time(hi))
-    return float(lo), float(hi)
-
-
 def add_sweep(sub: Sub) -> None:
     p = sub.add_parser(
         "sweep",
         help="bisect the latency scale or deadline at which the outcome changes",
         description="Re-execute TRACE over a range of latency scales (every LLM latency times "
-        "the factor) or deadlines, bisecting for the value at which the outcome class changes "
-        "(e.g. the car no longer stops before the sign); saves the runs on either side, which "
-        "verify, and reports the tag where they first diverge.",
+        "the factor) or deadlines: at both ends and at the recorded value, then bisecting "
+        "every interval whose ends differ for the value at which the outcome class changes "
+        "(e.g. the car no longer stops before the sign). Intervals whose ends agree are "
+        "reported as unexplored. Saves the runs on either side of each change, which verify, "
+        "and reports the tag where they first diverge.",
     )
     p.add_argument("trace", metavar="TRACE")
     group = p.add_mutually_exclusive_group(required=True)
-    group.add_argument("--latency-scale", metavar="A..B", help="e.g. 0.1..5")
-    group.add_argument("--deadline", metavar="A..B", help="e.g. 50ms..2s")
-    p.add_argument("--tolerance", help="stop bisecting at this width (default 0.01, or 1ms)")
-    p.add_argument(
-        "--reuse",
-        choices=["request", "position"],
-        default="position",
-        help="answers reused by position (default: the same replies arriving at "
-        "other times) or only for the same question",
+    group.add_argument(
+        "--latency-scale", type=scale_range, metavar="A..B", help="factors, e.g. 0.5..2"
     )
+    group.add_argument("--deadline", type=time_range, metavar="A..B", help="e.g. 50ms..2s")
     p.add_argument(
-        "--save", metavar="DIR", help="where the two boundary traces go (default: beside TRACE)"
+        "--tolerance",
+        metavar="W",
+        help="stop bisecting at this width (default 0.01 for a scale, 1 ms for a deadline)",
+    )
+    _reuse(p)
+    p.add_argument(
+        "--save",
+        metavar="DIR",
+        help="where the runs on either side of each change go "
+        "(default: traces/runs/<TRACE name>-sweep/; never beside TRACE)",
     )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_sweep)
 
 
-def cmd_sweep(args: argparse.Namespace) -> int:
-    import os
+def _tolerance(args: argparse.Namespace) -> float:
+    if args.tolerance is None:
+        return 0.01 if args.latency_scale else 1e6
+    try:
+        if args.latency_scale:
+            return scale(args.tolerance)
+        return float(time_value(positive=True)(args.tolerance))
+    except argparse.ArgumentTypeError as e:
+        raise OptionError(f"--tolerance: {e}") from None
 
-    from ..replay.whatif import EditError, sweep
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from ..replay.whatif import sweep
     from ..trace.reader import read_trace
 
     trace = read_trace(args.trace)
-    try:
-        if args.latency_scale:
-            param, (lo, hi) = "latency-scale", _range(args.latency_scale, False)
-            tol = float(args.tolerance) if args.tolerance else 0.01
-        else:
-            param, (lo, hi) = "deadline", _range(args.deadline, True)
-            tol = float(parse_time(args.tolerance)) if args.tolerance else 1e6
-    except ValueError as e:
-        raise EditError(str(e)) from None
-    save = args.save or os.path.dirname(os.path.abspath(args.trace))
+    if args.latency_scale:
+        param, (lo, hi) = "latency-scale", args.latency_scale
+    else:
+        param, (lo, hi) = "deadline", (float(args.deadline[0]), float(args.deadline[1]))
+    tol = _tolerance(args)
+    save = ensure_dir(args.save or _default_output(args.trace, "sweep"), "--save folder")
+
+    def write(run: Any, path: str) -> None:
+        with atomic_output(path) as tmp:
+            run.save(trace, tmp)
+
     con = render.console(stderr=True)
-    with con.status(f"bisecting {param} over {lo:g}..{hi:g}") as status:
+    with con.status(f"sweeping {param} over {lo:g}..{hi:g}") as status:
         res = sweep(
             trace,
             param,
@@ -294,7 +336,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             tolerance=tol,
             save_dir=save,
             match=args.reuse,
-            progress=lambda n: status.update(f"bisecting {param}: {n} runs"),
+            save=write,
+            progress=lambda n: status.update(f"sweeping {param}: {n} runs"),
         )
     if args.json:
         render.print_json(res.to_json())
@@ -308,19 +351,27 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     table.add_column(param)
     table.add_column("outcome")
     for pt in res.points:
-        table.add_row(show(pt.value), pt.verdict)
+        table.add_row(show(pt.value) + (" (recorded)" if pt.recorded else ""), pt.verdict)
     out.print(table)
-    if res.critical is None:
-        out.print(f"no change of outcome between {show(lo)} and {show(hi)}: {res.below}")
+    out.print(_reuse_line(res.match))
+    for a, b in res.unexplored:
+        verdict = next(p.verdict for p in res.points if p.value == a)
+        out.print(
+            f"between {show(a)} and {show(b)}: {verdict} at both ends; unexplored inside "
+            "(the outcome may change and change back there: sweep a narrower range)"
+        )
+    if not res.crossings:
+        out.print(f"no change of outcome found between {show(lo)} and {show(hi)}")
         return 0
-    a, b = res.critical
-    out.print(
-        f"[bold]critical {param}: between {show(a)} ({res.below}) and {show(b)} ({res.above})[/]"
-    )
-    if res.first_divergence:
-        out.print(f"the two runs first diverge at {render.tag_text(res.first_divergence)}")
-    for path in res.saved:
-        out.print(f"  saved {path}")
+    for c in res.crossings:
+        out.print(
+            f"[bold]critical {param}: between {show(c.below.value)} ({c.below.verdict}) and "
+            f"{show(c.above.value)} ({c.above.verdict})[/]"
+        )
+        if c.first_divergence:
+            out.print(f"  the two runs first diverge at {render.tag_text(c.first_divergence)}")
+        for path in c.saved:
+            out.print(f"  saved {path}")
     return 0
 
 
@@ -333,8 +384,12 @@ def add_timeline(sub: Sub) -> None:
         "their outputs, mode changes and deadline checks.",
     )
     p.add_argument("trace", metavar="TRACE")
-    p.add_argument("--around", required=True, metavar="T", help="logical time, e.g. 2.4s")
-    p.add_argument("--window", type=int, default=3, help="tags on either side (default 3)")
+    p.add_argument(
+        "--around", required=True, type=time_value(), metavar="T", help="logical time, e.g. 2.4s"
+    )
+    p.add_argument(
+        "--window", type=count(0, 10_000), default=3, help="tags on either side (default 3)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_timeline)
 
@@ -345,7 +400,7 @@ def cmd_timeline(args: argparse.Namespace) -> int:
     from ..replay.timeline import timeline
     from ..trace.reader import read_trace
 
-    views = timeline(read_trace(args.trace), parse_time(args.around), args.window)
+    views = timeline(read_trace(args.trace), args.around, args.window)
     if args.json:
         render.print_json([v.to_json() for v in views])
         return 0

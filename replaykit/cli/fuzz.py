@@ -2,29 +2,60 @@
 
 ``replay fuzz SCENARIO`` draws fuzz cases (LLM latencies and replies, driver actions) by
 (seed, run index), runs each against the scenario's program in memory, checks the declared
-properties, shrinks every failing property's first failure with Hypothesis and saves it as
-an MCAP trace. ``replay fuzz --reproduce FILE`` reruns a saved failure. ``replay shrink``
-minimises a recorded failing trace (e.g. a live run) with counterfactual edits.
+properties, shrinks every failing property's first failure with the domain shrinker and
+saves it as an MCAP trace. ``replay fuzz --reproduce FILE`` reruns a saved failure.
+``replay shrink`` minimises a recorded failing trace (e.g. a live run) with counterfactual
+edits.
 
-Exit codes: 0 every property held, 1 a property failed, 2 unusable input.
+Exit codes (both commands): 0 every property held, 1 a property failed (in any run, shrunk
+or not), 2 unusable input.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import socket
 import time
 from typing import Any
 
 from ..errors import ReplayKitError
-from ..reactor.tag import parse_time
+from ..outputs import atomic_output, check_output, ensure_dir
 from . import render
+from .options import count, refuse, time_value
 
 Sub = Any
 
 
 class FuzzOptionError(ReplayKitError):
     """A bad ``replay fuzz``/``replay shrink`` option."""
+
+
+#: Campaign options and their defaults; none of them applies to --reproduce.
+CAMPAIGN_DEFAULTS: dict[str, Any] = {
+    "runs": 100,
+    "seed": 0,
+    "properties": None,
+    "workers": 1,
+    "ray": None,
+    "save": os.path.join("traces", "fuzz"),
+    "time_budget": None,
+    "driver": "beginner",
+    "deadline": None,
+    "model": None,
+    "max_calls": 64,
+    "min_calls": 0,
+    "no_replies": False,
+    "no_driver": False,
+    "shrink_limit": 1,
+    "shrink_runs": 200,
+}
+
+
+def _property_names() -> str:
+    from ..fuzz import properties as props
+
+    return ", ".join(sorted(props.PROPERTIES))
 
 
 def add_fuzz(sub: Sub) -> None:
@@ -35,7 +66,7 @@ def add_fuzz(sub: Sub) -> None:
         description="Run SCENARIO many times with fuzzed LLM latencies and replies and "
         "perturbed driver actions, check its properties, shrink and save every failure. "
         "Deterministic for a given --seed, whatever --workers or --ray. Exit 0 all held, "
-        "1 a property failed, 2 unusable input.",
+        "1 a property failed in some run (shrunk or not), 2 unusable input.",
     )
     p.add_argument(
         "scenario",
@@ -43,58 +74,87 @@ def add_fuzz(sub: Sub) -> None:
         nargs="?",
         help="scenario name or TOML file (not with --reproduce)",
     )
-    p.add_argument("--runs", type=int, default=100, help="runs (default 100)")
-    p.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    p.add_argument("--runs", type=count(0), help="runs (default 100)")
+    p.add_argument("--seed", type=int, help="campaign seed (default 0)")
     p.add_argument(
         "--property",
         action="append",
         dest="properties",
         metavar="P",
-        help="property to check (repeatable; default: the scenario's)",
+        help=f"property to check (repeatable; default: the scenario's): {_property_names()}",
     )
-    p.add_argument("--workers", type=int, default=1, help="local worker processes")
-    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster (extra: ray)")
+    p.add_argument("--workers", type=count(1, 256), help="local worker processes (default 1)")
+    p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster, host:port (extra: ray)")
+    p.add_argument("--save", metavar="DIR", help="where shrunk failures go (default traces/fuzz)")
     p.add_argument(
-        "--save",
-        metavar="DIR",
-        default=os.path.join("traces", "fuzz"),
-        help="where shrunk failures go (default traces/fuzz)",
+        "--time-budget",
+        type=time_value(positive=True),
+        metavar="T",
+        help="stop starting runs after this long (wall clock), e.g. 60s",
     )
+    p.add_argument("--driver", help="driver profile (default beginner)")
     p.add_argument(
-        "--time-budget", type=float, metavar="SECONDS", help="stop starting runs after this long"
+        "--deadline",
+        type=time_value(positive=True),
+        help="LLM deadline, e.g. 100ms (default: the model's)",
     )
-    p.add_argument("--driver", default="beginner", help="driver profile (default beginner)")
-    p.add_argument("--deadline", help="LLM deadline, e.g. 100ms (default: the model's)")
     p.add_argument("--model", help="model key of the scenario (picks deadline and latency)")
     p.add_argument(
         "--max-calls",
-        type=int,
-        default=64,
-        help="LLM answers a case scripts (later calls: policy at median latency)",
+        type=count(0, 10_000),
+        help="LLM answers a case scripts (default 64; later calls: policy at median latency)",
     )
     p.add_argument(
         "--min-calls",
-        type=int,
-        default=0,
-        help="LLM answers a case scripts at least (reach late calls more often)",
+        type=count(0, 10_000),
+        help="LLM answers a case scripts at least (default 0; reach late calls more often)",
     )
     p.add_argument("--no-replies", action="store_true", help="fuzz timing only")
     p.add_argument("--no-driver", action="store_true", help="keep the driver's script")
     p.add_argument(
         "--shrink-limit",
-        type=int,
-        default=1,
-        help="failing runs shrunk and saved per property (default 1)",
+        type=count(0),
+        help="failing runs shrunk and saved per property (default 1; 0: report only)",
     )
     p.add_argument(
         "--shrink-runs",
-        type=int,
-        default=200,
+        type=count(0),
         help="runs the shrinker may spend per failure (default 200)",
     )
-    p.add_argument("--reproduce", metavar="FILE", help="rerun a saved failure")
+    p.add_argument(
+        "--reproduce", metavar="FILE", help="rerun a saved failure (no campaign options)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_fuzz)
+
+
+def _option(name: str) -> str:
+    return "--" + {"properties": "property"}.get(name, name).replace("_", "-")
+
+
+def _campaign_options(args: argparse.Namespace) -> None:
+    """Fill in the defaults of the campaign options, refusing them with --reproduce."""
+    for name, default in CAMPAIGN_DEFAULTS.items():
+        given = getattr(args, name)
+        if args.reproduce:
+            if given not in (None, False):
+                refuse(_option(name), "does not apply with --reproduce (the trace says it)")
+        elif given is None:
+            setattr(args, name, default)
+
+
+def _probe_ray(address: str) -> None:
+    """Refuse a Ray address nothing answers at, before a campaign waits on it."""
+    if address == "auto":
+        return
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+        refuse("--ray", f"{address!r}: expected host:port (or auto)")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=5):
+            pass
+    except OSError as e:
+        refuse("--ray", f"{address}: no Ray cluster answers there ({e.strerror or e})")
 
 
 def _spec(args: argparse.Namespace) -> Any:
@@ -103,15 +163,8 @@ def _spec(args: argparse.Namespace) -> Any:
     from ..fuzz.campaign import CampaignSpec
     from ..fuzz.target import coach_target
 
-    if args.runs < 0 or args.workers < 1 or args.max_calls < 0:
-        raise FuzzOptionError("--runs and --max-calls must be >= 0 and --workers >= 1")
     scenario = load_scenario(args.scenario)
-    deadline = None
-    if args.deadline:
-        try:
-            deadline = parse_time(args.deadline)
-        except ValueError as e:
-            raise FuzzOptionError(f"--deadline: {e}") from None
+    deadline = args.deadline
     if args.model and args.model not in scenario.models and deadline is None:
         raise FuzzOptionError(
             f"--model {args.model}: not in the scenario's deadline table "
@@ -142,16 +195,24 @@ def _spec(args: argparse.Namespace) -> Any:
 
 def cmd_fuzz(args: argparse.Namespace) -> int:
     """Handler of ``replay fuzz``."""
+    _campaign_options(args)
     if args.reproduce:
+        if args.scenario:
+            refuse("SCENARIO", "does not apply with --reproduce (the trace names its program)")
         return _reproduce(args)
     if not args.scenario:
         raise FuzzOptionError("give a SCENARIO (or --reproduce FILE)")
+    spec = _spec(args)
+    if args.ray:
+        _probe_ray(args.ray)
+    if args.save:
+        ensure_dir(args.save, "--save folder")
+    from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
 
     from ..fuzz.campaign import fuzz
 
-    spec = _spec(args)
     con = render.console(stderr=True)
     bar = Progress(
         TextColumn("[bold]{task.description}"),
@@ -183,41 +244,51 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
             progress=progress,
             command=" ".join(["replay", "fuzz", args.scenario]),
         )
+    failed = 1 if report.failing_runs else 0
     if args.json:
         render.print_json(report.to_json())
-        return 1 if report.failures else 0
+        return failed
     out = render.console()
     counts = report.counts()
     table = Table(
         title=f"fuzz {args.scenario} · seed {spec.seed} · {report.runs} runs · "
+        f"{report.failing_runs} failing · "
         f"{report.runs / max(1e-9, report.wall_seconds):.1f} runs/s overall"
     )
     table.add_column("property")
     table.add_column("failing runs", justify="right")
     table.add_column("first")
     table.add_column("minimal failure")
-    by = {f.property: f for f in report.failures}
+    by: dict[str, Any] = {}
+    for failure in report.failures:
+        by.setdefault(failure.property, failure)
     for name in spec.properties:
         f = by.get(name)
+        if f is None:
+            verdict = "[green]held[/]"
+        elif f.shrunk:
+            verdict = escape(f.shrunk_message or f.message)
+        else:
+            verdict = escape(f.message) + " [dim](not shrunk: --shrink-limit 0)[/]"
         table.add_row(
             name,
             str(counts[name]),
             "" if f is None else f"run {f.run}",
-            "[green]held[/]" if f is None else f.shrunk_message or f.message,
+            verdict,
             style=None if f is None else "red",
         )
     out.print(table)
     for f in report.failures:
-        if f.case is not None:
+        if f.case is not None and f.shrunk:
             out.print(
                 f"[bold]{f.property}[/] minimal case ({f.shrink_runs} shrink runs): "
-                f"{f.case.describe()}",
+                + escape(f.case.describe()),
                 markup=True,
                 highlight=False,
             )
         if f.trace:
-            out.print(f"  saved -> [bold]{f.trace}[/]")
-    return 1 if report.failures else 0
+            out.print(f"  saved -> [bold]{escape(f.trace)}[/]")
+    return failed
 
 
 def _reproduce(args: argparse.Namespace) -> int:
@@ -238,7 +309,11 @@ def _reproduce(args: argparse.Namespace) -> int:
     except (KeyError, TypeError, ValueError) as e:
         raise FuzzOptionError(f"{args.reproduce}: malformed fuzz case: {e}") from None
     name = str(fz["property"])
-    _, failures = check(target, case, (name,))
+    from ..replay.session import on_trace_data
+
+    _, failures = on_trace_data(
+        lambda: check(target, case, (name,)), args.reproduce, "fuzz target does not run"
+    )
     now = next((m for n, m in failures if n == name), None)
     report = verify(args.reproduce, trace=trace)
     data = {
@@ -258,9 +333,9 @@ def _reproduce(args: argparse.Namespace) -> int:
             f"{args.reproduce}: replay verify {'identical' if report.identical else 'DIVERGES'}"
         )
         if now is None:
-            con.print(f"[green]property {name} now holds[/] (recorded: {fz.get('message')})")
+            con.print(f"property {name} now holds (recorded: {fz.get('message')})", markup=False)
         else:
-            con.print(f"[red]property {name} still fails[/]: {now}", highlight=False)
+            con.print(f"property {name} still fails: {now}", highlight=False, markup=False)
     return 1 if now is not None else 0
 
 
@@ -271,12 +346,19 @@ def add_shrink(sub: Sub) -> None:
         help="minimise a recorded failing trace while its property still fails",
         description="Re-execute TRACE with its LLM calls softened (policy reply) and shortened "
         "(median latency) wherever the property still fails, and save the minimal run with "
-        "its edits. Exit 0 saved, 2 unusable input (or the property holds).",
+        "its edits. Exit 1 the property fails (the minimal trace is saved), 0 it holds "
+        "(nothing to shrink, nothing written), 2 unusable input.",
     )
     p.add_argument("trace", metavar="TRACE", help="a trace that fails the property")
-    p.add_argument("--property", required=True, metavar="P", help="the failing property")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="minimal trace to write")
-    p.add_argument("--max-runs", type=int, default=300, help="re-executions allowed")
+    p.add_argument(
+        "--property", required=True, metavar="P", help=f"the failing property: {_property_names()}"
+    )
+    p.add_argument(
+        "-o", "--output", required=True, metavar="OUT", help="minimal trace to write (not TRACE)"
+    )
+    p.add_argument(
+        "--max-runs", type=count(1), default=300, help="re-executions allowed (default 300)"
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_shrink)
 
@@ -284,25 +366,35 @@ def add_shrink(sub: Sub) -> None:
 def cmd_shrink(args: argparse.Namespace) -> int:
     """Handler of ``replay shrink``."""
     from ..fuzz import properties as props
-    from ..fuzz.shrink_trace import save_shrunk, shrink_trace
+    from ..fuzz.shrink_trace import PropertyHolds, save_shrunk, shrink_trace
     from ..trace.reader import read_trace
 
     try:
         props.get(args.property)
     except props.UnknownProperty as e:
         raise FuzzOptionError(str(e.args[0])) from None
+    check_output(args.output, inputs=(args.trace,))
     trace = read_trace(args.trace)
-    result = shrink_trace(trace, args.property, max_runs=args.max_runs)
-    save_shrunk(
-        trace,
-        args.property,
-        result,
-        args.output,
-        command=f"replay shrink {args.trace} --property {args.property}",
-    )
+    try:
+        result = shrink_trace(trace, args.property, max_runs=args.max_runs)
+    except PropertyHolds as e:
+        if args.json:
+            render.print_json({"property": args.property, "holds": True, "output": None})
+        else:
+            render.console().print(f"{e}; nothing written", markup=False, highlight=False)
+        return 0
+    with atomic_output(args.output) as tmp:
+        save_shrunk(
+            trace,
+            args.property,
+            result,
+            tmp,
+            command=f"replay shrink {args.trace} --property {args.property}",
+        )
     data = {
         "output": args.output,
         "property": args.property,
+        "holds": False,
         "message": result.message,
         "llm_calls": result.calls,
         "kept_calls": result.kept,
@@ -312,10 +404,12 @@ def cmd_shrink(args: argparse.Namespace) -> int:
     if args.json:
         render.print_json(data)
     else:
-        render.console().print(
+        con = render.console()
+        con.print(
             f"{args.property} still fails with {len(result.kept)} of {result.calls} LLM calls "
-            f"as recorded (kept: {result.kept}); {result.runs} re-executions -> "
-            f"[bold]{args.output}[/]\n  {result.message}",
+            f"as recorded (kept: {result.kept}); {result.runs} re-executions -> {args.output}",
+            markup=False,
             highlight=False,
         )
-    return 0
+        con.print(f"  {result.message}", markup=False, highlight=False)
+    return 1

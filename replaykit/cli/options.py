@@ -4,29 +4,19 @@ Each time option is parsed by one ``argparse`` ``type=`` converter (:func:`time_
 :func:`time_range`), so every command accepts the same LF time values (``250 ms``,
 ``0.5 sec``, ``2 minutes``: a unit is required) and refuses the same bad ones (no unit, an
 unknown unit, ``inf``, ``1e400 ms``, a negative time) with exit 2 and one line. Counts use
-:func:`count`. Output paths are checked before any work starts (:func:`output_file`,
-:func:`output_dir`), and a file that is written is written whole or not at all
-(:func:`atomic_output`), so a failure never leaves a broken file and never exits 3.
+:func:`count`, factors :func:`scale`. Output paths are checked before any work starts and
+written whole or not at all by :mod:`replaykit.outputs`.
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
-import os
-import tempfile
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from typing import NoReturn
 
 from ..errors import ReplayKitError
 from ..reactor.tag import parse_time
-
-
-class OutputError(ReplayKitError):
-    """An output path cannot be written (exit 2)."""
-
-    exit_code = 2
 
 
 def time_value(*, positive: bool = False) -> Callable[[str], int]:
@@ -106,61 +96,3 @@ class OptionError(ReplayKitError):
 def refuse(option: str, why: str) -> NoReturn:
     """An option that does not apply: exit 2 saying so, rather than ignore it."""
     raise OptionError(f"{option} {why}")
-
-
-def _makedirs(folder: str, what: str) -> None:
-    try:
-        os.makedirs(folder or ".", exist_ok=True)
-    except OSError as e:
-        raise OutputError(f"cannot create {what} {folder!r}: {e.strerror or e}") from None
-    if not os.path.isdir(folder or "."):
-        raise OutputError(f"cannot write into {folder!r}: not a folder")
-
-
-def output_dir(path: str, what: str = "output folder") -> str:
-    """Create ``path`` if needed and check that a file can be written into it."""
-    _makedirs(path, what)
-    try:
-        with tempfile.TemporaryFile(dir=path):
-            pass
-    except OSError as e:
-        raise OutputError(f"cannot write into {what} {path!r}: {e.strerror or e}") from None
-    return path
-
-
-def output_file(path: str, *, inputs: tuple[str, ...] = ()) -> str:
-    """Check that ``path`` can be written and is none of ``inputs`` (a command never
-    overwrites what it reads, through a link or otherwise)."""
-    if os.path.isdir(path):
-        raise OutputError(f"cannot write {path!r}: it is a folder")
-    for source in inputs:
-        same = os.path.abspath(path) == os.path.abspath(source)
-        with contextlib.suppress(OSError):
-            same = same or os.path.samefile(path, source)
-        if same:
-            raise OutputError(f"{path!r} is the input trace; give another output path")
-    output_dir(os.path.dirname(os.path.abspath(path)), "the folder of")
-    return path
-
-
-@contextlib.contextmanager
-def atomic_output(path: str) -> Iterator[str]:
-    """A temporary path beside ``path``, renamed onto it if the body succeeds, removed if not.
-
-    Yields the temporary path to write to.
-    """
-    folder = os.path.dirname(os.path.abspath(path))
-    stem, ext = os.path.splitext(os.path.basename(path))
-    try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".partial{ext}", dir=folder)
-        os.close(fd)
-    except OSError as e:
-        raise OutputError(f"cannot write {path!r}: {e.strerror or e}") from None
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except OSError as e:
-        raise OutputError(f"cannot write {path!r}: {e.strerror or e}") from None
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)

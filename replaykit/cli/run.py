@@ -10,9 +10,11 @@ import time
 from typing import Any
 
 from ..errors import ReplayKitError
+from ..outputs import check_output, ensure_dir
 from ..reactor import Environment, Observer, Reaction, Tag
 from ..reactor.tag import format_time
 from . import render
+from .options import count, refuse, time_value
 
 Sub = Any
 
@@ -22,9 +24,9 @@ class UsageError(ReplayKitError):
 
 
 def default_trace_path(name: str) -> str:
-    """``traces/runs/<name>-<UTC timestamp>.mcap``."""
+    """``traces/runs/<name>-<UTC timestamp>.mcap`` (the folder created and checked)."""
     stamp = datetime.datetime.now(datetime.UTC).strftime("%Y%m%dT%H%M%S")
-    os.makedirs(os.path.join("traces", "runs"), exist_ok=True)
+    ensure_dir(os.path.join("traces", "runs"), "the default folder")
     return os.path.join("traces", "runs", f"{name}-{stamp}.mcap")
 
 
@@ -61,7 +63,6 @@ def add_run(sub: Sub) -> None:
     p.add_argument(
         "--llm",
         choices=["embedded", "ollama", "policy"],
-        default="embedded",
         help="LLM backend (default: embedded llama.cpp SmolLM2-135M)",
     )
     p.add_argument(
@@ -69,11 +70,19 @@ def add_run(sub: Sub) -> None:
         help="model name (ollama) or latency profile (policy); also picks "
         "the deadline from the scenario's table",
     )
-    p.add_argument("--host", help="Ollama host (default: $OLLAMA_HOST or 127.0.0.1:11434)")
-    p.add_argument("--driver", default="beginner", help="driver profile (default: beginner)")
-    p.add_argument("--deadline", help="LLM deadline, e.g. 250ms (default: the model's)")
     p.add_argument(
-        "--grammar", action="store_true", help="constrain embedded replies to TOKEN|Message"
+        "--host", help="Ollama host, --llm ollama only (default: $OLLAMA_HOST or 127.0.0.1:11434)"
+    )
+    p.add_argument("--driver", help="driver profile (default: beginner)")
+    p.add_argument(
+        "--deadline",
+        type=time_value(positive=True),
+        help="LLM deadline, e.g. 250ms (default: the model's)",
+    )
+    p.add_argument(
+        "--grammar",
+        action="store_true",
+        help="constrain replies to TOKEN|Message (--llm embedded only)",
     )
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
@@ -81,13 +90,14 @@ def add_run(sub: Sub) -> None:
         dest="realtime",
         action="store_true",
         default=False,
-        help="real clock: wait for physical time (the LF default)",
+        help="real clock: wait for physical time, as LF programs run by default",
     )
     mode.add_argument(
         "--fast",
         dest="realtime",
         action="store_false",
-        help="simulated clock: no waiting; measured LLM latency advances virtual time (default)",
+        help="simulated clock: no waiting; measured LLM latency advances virtual time "
+        "(replay run's default)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed for the backend (default 0)")
     p.add_argument(
@@ -95,7 +105,9 @@ def add_run(sub: Sub) -> None:
         metavar="FILE.mcap",
         help="trace to write (default: traces/runs/<scenario>-<time>.mcap)",
     )
-    p.add_argument("--ticks", type=int, default=30, help="oracle example only: ticks to run")
+    p.add_argument(
+        "--ticks", type=count(1, 10_000_000), help="oracle example only: ticks to run (default 30)"
+    )
     p.add_argument("--echo-tags", action="store_true", help=argparse.SUPPRESS)
     p.add_argument(
         "--guard",
@@ -107,9 +119,34 @@ def add_run(sub: Sub) -> None:
     p.set_defaults(handler=cmd_run)
 
 
+#: Options the oracle example does not use.
+_COACH_ONLY = ("llm", "model", "host", "driver", "deadline", "grammar")
+
+
+def _check_options(args: argparse.Namespace) -> None:
+    """Refuse options that would be silently ignored; fill in the defaults."""
+    if args.scenario == "oracle":
+        for name in _COACH_ONLY:
+            if getattr(args, name) not in (None, False):
+                refuse(f"--{name}", "does not apply to the oracle example")
+        args.ticks = 30 if args.ticks is None else args.ticks
+        return
+    if args.ticks is not None:
+        refuse("--ticks", "applies to the oracle example only (a scenario sets its own length)")
+    args.llm = args.llm or "embedded"
+    args.driver = args.driver or "beginner"
+    if args.host is not None and args.llm != "ollama":
+        refuse("--host", f"applies to --llm ollama only, not --llm {args.llm}")
+    if args.grammar and args.llm != "embedded":
+        refuse("--grammar", f"applies to --llm embedded only, not --llm {args.llm}")
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from ..replay.session import record
 
+    _check_options(args)
+    name = os.path.splitext(os.path.basename(args.scenario))[0]
+    path = check_output(args.record) if args.record else None
     if args.scenario == "oracle":
         program, config, live, backend = (
             "replaykit.examples.oracle",
@@ -123,8 +160,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from .coach import prepare
 
         program, config, live, backend, horizon, summarize = prepare(args)
-    path = args.record or default_trace_path(os.path.splitext(os.path.basename(args.scenario))[0])
-    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    path = path or default_trace_path(name)
     con = render.console(stderr=True)
     started = time.perf_counter()
     outcome: Any = summarize() if summarize else None

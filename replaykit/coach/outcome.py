@@ -9,10 +9,10 @@ The CLI's summary table and the fuzz properties are built on it.
 
 from __future__ import annotations
 
-import statistics
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
+from .. import stats
 from ..reactor.observer import Observer
 from ..reactor.tag import Tag
 from .envelope import inside
@@ -102,6 +102,10 @@ class Summary:
     misses_at_check: int
     mode_changes: int
     llm_calls: int
+    #: Calls whose reply was an error (refused, timed out, ...); the first error's text.
+    llm_errors: int
+    llm_error: str | None
+    #: Latency of the calls that answered (errors excluded), by :mod:`replaykit.stats`.
     latency_min_ms: float | None
     latency_median_ms: float | None
     latency_max_ms: float | None
@@ -215,7 +219,9 @@ class CoachOutcome(Observer):
             if not inside(scenario.envelope, s.remaining, s.v):
                 outside += 1
         last = self.samples[-1] if self.samples else None
-        ms = [ns / 1e6 for _, ns in self.latencies]
+        failed = program.coach.llm.failed
+        failed_tags = {t for t, _ in failed}
+        answered = sorted(ns for t, ns in self.latencies if t not in failed_tags)
         return Summary(
             scenario=scenario.name,
             driver=program.driver_name,
@@ -235,8 +241,10 @@ class CoachOutcome(Observer):
             misses_at_start=sum(1 for m in self.misses if m.where == "start"),
             misses_at_check=sum(1 for m in self.misses if m.where == "check"),
             mode_changes=len(self.modes),
-            llm_calls=len(ms),
-            latency_min_ms=min(ms) if ms else None,
-            latency_median_ms=statistics.median(ms) if ms else None,
-            latency_max_ms=max(ms) if ms else None,
+            llm_calls=len(self.latencies),
+            llm_errors=len(failed),
+            llm_error=failed[0][1] if failed else None,
+            latency_min_ms=answered[0] / 1e6 if answered else None,
+            latency_median_ms=stats.median(answered) / 1e6 if answered else None,
+            latency_max_ms=answered[-1] / 1e6 if answered else None,
         )

@@ -29,6 +29,7 @@ from typing import Any
 from ..errors import ValidationError
 from ..llm.protocol import Backend, ChatRequest, Reply
 from ..reactor.reactor import Reactor
+from ..reactor.tag import Tag
 from .fallback import actuation_command, fallback_policy
 from .parsing import parse_reply
 from .plant import (
@@ -199,6 +200,8 @@ class LLMInference(Reactor):
         self.latency = self.output("latency")
         #: What the handler emitted last; it stays silent rather than repeat it.
         self.last_fallback: tuple[str, str] = ("", "")
+        #: (tag, error) of every call whose reply was an error (the run summary counts them).
+        self.failed: list[tuple[Tag, str]] = []
         self.reaction(
             self.infer,
             triggers=[self.s, self.v, self.st, self.h],
@@ -234,6 +237,7 @@ class LLMInference(Reactor):
         self.latency.set(duration)
         missed = self.check_deadline()
         if reply.error is not None:
+            self.failed.append((self.tag, reply.error))
             if not missed:
                 # A failed call is a missed reply: the safe rules answer instead.
                 self.fallback()

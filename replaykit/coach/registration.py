@@ -13,7 +13,7 @@ from typing import Any
 
 from ..programs import Built, ProgramSpec, register
 from .program import PROGRAM_ID, build_program
-from .scenario import Scenario, load_scenario, parse_scenario
+from .scenario import Scenario, scenario_from_config
 
 
 def config(
@@ -31,16 +31,13 @@ def config(
     }
 
 
-BUILTIN_SCENARIOS = ("stop_sign", "speed_change", "lane_change")
-
-
 def build(cfg: Mapping[str, Any], live: Any) -> Built:
     """Build from :func:`config` output (``scenario`` may also be a built-in name).
 
     The config comes from a trace, which is untrusted: a scenario is the embedded table or
-    the name of a built-in one, never a path to read.
+    the name of a built-in one, never a path to read (:func:`scenario_from_config`).
     """
-    scenario = _scenario(cfg)
+    scenario = scenario_from_config(cfg.get("scenario"))
     deadline = cfg.get("deadline_ns")
     program = build_program(
         scenario,
@@ -67,7 +64,7 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
     from ..llm.protocol import ChatRequest, Reply
     from .policy import policy_rule
 
-    scenario = _scenario(cfg)
+    scenario = scenario_from_config(cfg.get("scenario"))
     rule = policy_rule(scenario)
     script = scenario.driver(str(cfg.get("driver"))).actions
     model = str(cfg.get("model") or scenario.default_model)
@@ -99,15 +96,6 @@ def _verdict(s: Mapping[str, Any]) -> str:
         ok = s["stopped"] and s["stop_offset"] >= 0
         return "stops before the sign" if ok else "does not stop before the sign"
     return "inside the envelope" if s["time_outside"] == 0 else "leaves the envelope"
-
-
-def _scenario(cfg: Mapping[str, Any]) -> Scenario:
-    raw = cfg.get("scenario")
-    if isinstance(raw, Mapping):
-        return parse_scenario(dict(raw), "manifest config")
-    if raw not in BUILTIN_SCENARIOS:
-        raise ValueError(f"scenario must be an embedded table or one of {BUILTIN_SCENARIOS}")
-    return load_scenario(str(raw))
 
 
 SPEC = register(

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import string
 import tomllib
+from collections.abc import Mapping
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -513,3 +514,22 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         path = _find(str(name_or_path))
     shown = _display(path)
     return parse_scenario(_resolve(path, []), shown)
+
+
+def scenario_from_config(raw: Any, source: str = "manifest config") -> Scenario:
+    """The scenario a program config names: an embedded table, or a built-in name.
+
+    This is the one way a config (a trace's manifest, a fuzz target, a calibration) becomes
+    a :class:`Scenario`; every builder, fill model and plot uses it. A config comes from a
+    trace, which is untrusted, so it is never a path: nothing named in a trace is opened.
+    """
+    if isinstance(raw, Mapping):
+        return parse_scenario(dict(raw), source)
+    if isinstance(raw, str) and raw in BUILTIN:
+        return load_scenario(raw)
+    shown = repr(raw) if len(repr(raw)) <= 60 else repr(raw)[:57] + "..."
+    raise ScenarioError(
+        source,
+        "scenario",
+        f"{shown} is neither a table nor a built-in scenario ({', '.join(BUILTIN)})",
+    )

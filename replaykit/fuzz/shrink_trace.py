@@ -30,15 +30,20 @@ from ..llm.latency import LATENCY_MODELS, canonical_model_name
 from ..llm.protocol import ChatRequest, Reply
 from ..reactor import Environment, Observers, SimulatedClock
 from ..replay.counterfactual import CounterfactualSource, Edit
+from ..replay.session import build_from_trace
 from ..trace.reader import Trace
 from ..trace.recorder import MemoryRecorder
 from . import properties as props
 
 
 class ShrinkError(ReplayKitError):
-    """The trace cannot be shrunk for this property (e.g. it does not fail it)."""
+    """The trace cannot be shrunk for this property."""
 
     exit_code = 2
+
+
+class PropertyHolds(ShrinkError):
+    """The property holds on the trace: there is no failure to shrink."""
 
 
 @dataclass
@@ -96,7 +101,7 @@ class _Shrinker:
         self.runs = 0
         m = trace.manifest
         self.spec = programs.get(m.program.id)
-        built = self.spec.build(m.config, None)
+        built = build_from_trace(self.spec, m.config, trace.path)
         main: Any = built.main
         scenario = getattr(main, "scenario", None)
         if scenario is None:
@@ -123,7 +128,7 @@ class _Shrinker:
     def run(self, edits: Sequence[Edit]) -> tuple[str | None, MemoryRecorder]:
         self.runs += 1
         m = self.trace.manifest
-        built = self.spec.build(m.config, None)
+        built = build_from_trace(self.spec, m.config, self.trace.path)
         rec = MemoryRecorder(self.spec.log_ports)
         checker = self.prop.checker()
         source = _SofteningSource(
@@ -157,7 +162,7 @@ def shrink_trace(trace: Trace, name: str, max_runs: int = 300) -> ShrinkResult:
     s = _Shrinker(trace, name, max_runs)
     first, _ = s.run(())
     if first is None:
-        raise ShrinkError(f"{trace.path}: property {name} holds on this trace; nothing to shrink")
+        raise PropertyHolds(f"{trace.path}: property {name} holds on this trace")
     n = len(s.calls)
     normal: set[int] = set()  # calls fully normalised (reply and latency)
 

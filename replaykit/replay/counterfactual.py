@@ -9,7 +9,10 @@ its inputs changed. :class:`CounterfactualSource` answers the program's question
   (request digest) is the same;
 - an :class:`Edit` replaces the latency and/or reply of a call;
 - where the program asks something the trace cannot answer (a new request, or more calls
-  than were recorded), a declared *fill* model answers, and the answer is logged;
+  than were recorded), a declared *fill* model answers, and the answer is logged with what
+  edits then replaced in it (so a report never credits the model with an edited answer);
+- a call has one latency: its duration; an LLM reply's own ``latency_ns`` is kept equal to
+  it when an edit or a fill sets the duration;
 - clock readings come from the journal for as long as the run is still in step with the
   recording (same key, same question, nothing changed yet), so a run with no edits
   reproduces the original bit for bit; from the first change on, physical time is
@@ -18,6 +21,7 @@ its inputs changed. :class:`CounterfactualSource` answers the program's question
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,6 +49,20 @@ class Edit:
     reply: Any = None
     label: str = ""
 
+    def __post_init__(self) -> None:
+        # An edit is validated before any run: a negative or non-finite duration would write
+        # a trace that breaks its own schema.
+        if self.latency_ns is not None and (
+            not isinstance(self.latency_ns, int) or self.latency_ns < 0
+        ):
+            raise ValueError(f"a latency must be zero or more nanoseconds, not {self.latency_ns}")
+        if self.scale is not None and not (
+            math.isfinite(self.scale) and self.scale > 0 and self.scale * 1e12 < 2**63
+        ):
+            raise ValueError(f"a latency scale must be finite and positive, not {self.scale:g}")
+        if self.index is not None and self.index < 0:
+            raise ValueError(f"a call index must be zero or more, not {self.index}")
+
     def to_json(self) -> dict[str, Any]:
         """Plain data, for the manifest."""
         return {
@@ -65,6 +83,13 @@ class Filled:
     name: str
     index: int
     reason: str
+    #: What edits then replaced in this answer (``latency``, ``reply``).
+    edited: tuple[str, ...] = ()
+
+    @property
+    def by_model(self) -> bool:
+        """True if the model's reply stands (an edit did not replace it)."""
+        return "reply" not in self.edited
 
     def to_json(self) -> dict[str, Any]:
         """Plain data, for the manifest."""
@@ -74,6 +99,7 @@ class Filled:
             "name": self.name,
             "call_index": self.index,
             "reason": self.reason,
+            "edited": list(self.edited),
         }
 
 
@@ -163,6 +189,7 @@ class CounterfactualSource(LiveSource):
         calls.asked += 1
         rec = calls.recorded[k] if k < len(calls.recorded) else None
         origin = "replay"
+        filled: int | None = None
         if rec is not None and (
             self.match == "position" or rec["request_digest"] == request_digest
         ):
@@ -187,20 +214,36 @@ class CounterfactualSource(LiveSource):
             recorded = int(rec["duration_ns"]) if rec is not None else None
             reply, duration = self.fill(name, request, recorded)
             reason = "new request" if rec is not None else "more calls than recorded"
+            filled = len(self.filled)
             self.filled.append(Filled(key, name, k, reason))
             origin = f"model:{self.fill_name}"
             self._leave_step(key)
+        edited: set[str] = set()
         for edit in self.edits:
             if edit.name == name and (edit.index is None or edit.index == k):
                 if edit.latency_ns is not None:
                     duration = edit.latency_ns
+                    edited.add("latency")
                 if edit.scale is not None:
                     duration = round(duration * edit.scale)
+                    edited.add("latency")
                 if edit.reply is not None:
                     reply = _apply_reply(reply, edit.reply)
+                    edited.add("reply")
                 origin = "edit"
                 self._leave_step(key)
-        return reply, duration, origin
+        if edited and filled is not None:
+            f = self.filled[filled]
+            self.filled[filled] = Filled(f.key, f.name, f.index, f.reason, tuple(sorted(edited)))
+        return _with_latency(reply, duration), duration, origin
+
+
+def _with_latency(reply: Any, duration: int) -> Any:
+    """An LLM reply carries its own ``latency_ns``: keep it equal to the call's duration."""
+    latency = reply.get("latency_ns") if isinstance(reply, dict) else None
+    if isinstance(latency, int) and latency != duration:
+        return {**reply, "latency_ns": duration}
+    return reply
 
 
 def _apply_reply(recorded: Any, new: Any) -> Any:

@@ -17,10 +17,10 @@ the journal's clock readings and call durations, that explains every miss:
 
 from __future__ import annotations
 
-import statistics
 from dataclasses import dataclass, field
 from typing import Any
 
+from .. import stats
 from ..reactor import Mode, Observer, Port, Reaction, Reactor, Tag
 from ..reactor.tag import format_duration as format_time
 from ..trace.reader import Trace
@@ -147,21 +147,8 @@ class Explanation:
 
 
 def _percentiles(values: list[int]) -> dict[str, int] | None:
-    if not values:
-        return None
-
-    def q(p: float) -> int:
-        return values[min(len(values) - 1, max(0, round(p * (len(values) - 1))))]
-
-    return {
-        "min": values[0],
-        "p50": q(0.5),
-        "p90": q(0.9),
-        "p95": q(0.95),
-        "p99": q(0.99),
-        "max": values[-1],
-        "mean": round(statistics.fmean(values)),
-    }
+    # The one percentile definition of every report (replaykit.stats).
+    return stats.summary(values)
 
 
 class _Watcher(Observer):

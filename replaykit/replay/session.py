@@ -10,9 +10,9 @@ from __future__ import annotations
 import datetime
 import platform
 import sys
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, TypeVar
 
 from .. import __version__, programs
 from ..errors import ReplayKitError
@@ -23,6 +23,8 @@ from ..trace.format import FORMAT_VERSION
 from ..trace.reader import Trace, TraceError
 from ..trace.recorder import Recorder
 from .guard import guarded
+
+T = TypeVar("T")
 
 
 def versions() -> dict[str, str]:
@@ -142,21 +144,30 @@ def record(
 _CONFIG_ERRORS = (ValueError, TypeError, KeyError, IndexError, AttributeError, ArithmeticError)
 
 
+def on_trace_data(fn: Callable[[], T], path: str, what: str) -> T:
+    """``fn()``, with any rejection of the trace's data turned into a :class:`TraceError`.
+
+    Every builder, fill model or outcome a command constructs from a trace's manifest goes
+    through here, so a config the program rejects is unusable input (exit 2), never a bug.
+    """
+    try:
+        return fn()
+    except ReplayKitError as e:  # e.g. a scenario table that fails validation
+        raise TraceError(path, f"{what}: {e}") from None
+    except _CONFIG_ERRORS as e:
+        text = str(e).splitlines()[0][:120] if str(e) else ""
+        raise TraceError(
+            path, f"{what}: {type(e).__name__}" + (f": {text}" if text else "")
+        ) from None
+
+
 def build_from_trace(
     spec: programs.ProgramSpec, config: Mapping[str, Any], path: str, what: str = "manifest"
 ) -> programs.Built:
     """Build a replay's program (no backend); a config it rejects is a :class:`TraceError`."""
-    try:
-        return spec.build(config, None)
-    except ReplayKitError as e:  # e.g. a scenario table that fails validation
-        raise TraceError(path, f"{what} config does not build program {spec.id}: {e}") from None
-    except _CONFIG_ERRORS as e:
-        text = str(e).splitlines()[0][:120] if str(e) else ""
-        raise TraceError(
-            path,
-            f"{what} config does not build program {spec.id}: {type(e).__name__}"
-            + (f": {text}" if text else ""),
-        ) from None
+    return on_trace_data(
+        lambda: spec.build(config, None), path, f"{what} config does not build program {spec.id}"
+    )
 
 
 def replay(

@@ -8,12 +8,20 @@ program's declared model fills in the rest, and the new trace's manifest records
 and every filled-in answer. The result is compared with the original: first divergence,
 and the change in outcome.
 
-A sweep bisects a parameter (latency scale or deadline) for the value at which the outcome
-class changes (e.g. the car no longer stops in time), saving the runs on either side.
+A sweep evaluates a parameter (latency scale or deadline) at both ends of a range and at the
+recorded value (which reproduces the recording exactly), bisects every interval whose ends
+have different outcome classes (e.g. the car no longer stops in time) and saves the runs on
+either side of each change. An interval whose ends agree is reported as unexplored: the
+outcome may change and change back inside it.
+
+Both reuse recorded answers in one way by default, :data:`DEFAULT_REUSE`, and say which.
+Every builder, fill model and outcome made from the trace's manifest goes through
+:func:`~.session.on_trace_data`, so a config the program rejects is exit 2.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import random
 from collections.abc import Callable, Mapping
@@ -30,7 +38,18 @@ from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder
 from .counterfactual import CounterfactualSource, Edit, Filled
 from .diff import DiffReport, diff
-from .session import build_from_trace, make_manifest, replay
+from .session import build_from_trace, make_manifest, on_trace_data, replay
+
+#: How ``whatif`` and ``sweep`` reuse recorded answers unless told otherwise: the k-th
+#: call gets the k-th recorded reply whatever it asks (the same replies arriving at other
+#: times: what "the LLM were 30 % slower" means). ``request``: only for the same question,
+#: the declared model answering new ones.
+DEFAULT_REUSE = "position"
+
+REUSE_MEANING = {
+    "position": "the k-th call gets the k-th recorded reply, whatever it asks",
+    "request": "a recorded reply only for the same question; the declared model answers new ones",
+}
 
 
 class EditError(ReplayKitError):
@@ -75,6 +94,8 @@ class WhatIf:
 
     path: str
     labels: list[str]
+    match: str
+    #: Every answer the fill model was asked for (``Filled.edited``: what edits replaced).
     filled: list[Filled]
     fill_model: str
     first_change: tuple[int, int] | None
@@ -88,8 +109,10 @@ class WhatIf:
         return {
             "trace": self.path,
             "edits": self.labels,
+            "reuse": self.match,
             "fill_model": self.fill_model,
             "filled": [f.to_json() for f in self.filled],
+            "filled_by_model": sum(f.by_model for f in self.filled),
             "first_input_change": list(self.first_change) if self.first_change else None,
             "diff": self.diff.to_json(),
             "before": self.before,
@@ -114,14 +137,17 @@ def parse_edit(
         if key == "deadline":
             if spec.with_deadline is None:
                 raise EditError(f"program {spec.id} has no editable deadline")
-            return [], spec.with_deadline(config, parse_time(value))
+            ns = parse_time(value)
+            if ns <= 0:
+                raise ValueError("a deadline must be positive")
+            return [], spec.with_deadline(config, ns)
         if key == "latency-scale":
             return [Edit(spec.primary_call, None, scale=float(value), label=text)], config
         if key == "latency-model":
             from ..llm.latency import latency_model
 
             name, _, seed = value.partition(":")
-            model = latency_model(name)
+            model = on_trace_data(lambda: latency_model(name), trace.path, "latency-model")
             rng = random.Random(int(seed) if seed else 0)
             n = 4 * max(1, len(_calls_of(trace, spec.primary_call)))
             return [
@@ -173,11 +199,16 @@ def run_counterfactual(
     """Re-execute ``trace`` with ``edits`` and ``config``, in memory."""
     m = trace.manifest
     spec = programs.get(m.program.id)
-    fill = spec.fill(config) if spec.fill is not None else None
+    built = build_from_trace(spec, config, trace.path, "edited")
+    make_fill = spec.fill
+    fill = (
+        on_trace_data(lambda: make_fill(config), trace.path, f"no fill model for {spec.id}")
+        if make_fill is not None
+        else None
+    )
     source = CounterfactualSource(trace.entries, edits, fill, fill_name=spec.fill_name, match=match)
     recorder = MemoryRecorder(spec.log_ports)
-    outcome = spec.outcome() if spec.outcome is not None else None
-    built = build_from_trace(spec, config, trace.path, "edited")
+    outcome = _outcome(spec, trace)
     observer = Observers(recorder, outcome) if outcome is not None else recorder
     env = Environment(
         built.main,
@@ -190,7 +221,7 @@ def run_counterfactual(
     env.run()
     return Counterfactual(
         recorder,
-        outcome.summary() if outcome is not None else {},
+        _summary(outcome, trace),
         source,
         dict(config),
         edits,
@@ -198,27 +229,46 @@ def run_counterfactual(
     )
 
 
-def original_outcome(trace: Trace) -> dict[str, Any]:
-    """The outcome summary of the recorded run (by replaying it)."""
-    spec = programs.get(trace.manifest.program.id)
-    if spec.outcome is None:
+def _outcome(spec: ProgramSpec, trace: Trace) -> Any:
+    make = spec.outcome
+    if make is None:
+        return None
+    return on_trace_data(make, trace.path, f"no outcome for {spec.id}")
+
+
+def _summary(outcome: Any, trace: Trace) -> dict[str, Any]:
+    if outcome is None:
         return {}
-    outcome = spec.outcome()
-    replay(trace, observer=outcome)
-    result: dict[str, Any] = outcome.summary()
+    result: dict[str, Any] = on_trace_data(outcome.summary, trace.path, "no outcome summary")
     return result
 
 
-def whatif(
-    trace: Trace, texts: list[str], out: str, command: str = "", match: str = "request"
-) -> WhatIf:
-    """Apply the edits, run, save the new trace to ``out`` and compare it with ``trace``."""
+def original_outcome(trace: Trace) -> dict[str, Any]:
+    """The outcome summary of the recorded run (by replaying it)."""
+    spec = programs.get(trace.manifest.program.id)
+    outcome = _outcome(spec, trace)
+    if outcome is None:
+        return {}
+    replay(trace, observer=outcome)
+    return _summary(outcome, trace)
+
+
+def parse_edits(trace: Trace, texts: list[str]) -> tuple[list[Edit], dict[str, Any]]:
+    """Every ``--set`` edit, validated before anything runs: (call edits, config)."""
     spec = programs.get(trace.manifest.program.id)
     config = dict(trace.manifest.config)
     edits: list[Edit] = []
     for text in texts:
         more, config = parse_edit(text, trace, spec, config)
         edits.extend(more)
+    return edits, config
+
+
+def whatif(
+    trace: Trace, texts: list[str], out: str, command: str = "", match: str = DEFAULT_REUSE
+) -> WhatIf:
+    """Apply the edits, run, save the new trace to ``out`` and compare it with ``trace``."""
+    edits, config = parse_edits(trace, texts)
     cf = run_counterfactual(trace, edits, config, texts, match)
     cf.save(trace, out, command)
     new = read_trace(out)
@@ -227,6 +277,7 @@ def whatif(
     return WhatIf(
         out,
         texts,
+        match,
         cf.source.filled,
         cf.source.fill_name,
         (cf.source.first_change[0], cf.source.first_change[1]) if cf.source.first_change else None,
@@ -242,36 +293,91 @@ def whatif(
 
 @dataclass
 class SweepPoint:
-    """One evaluated parameter value."""
+    """One evaluated parameter value (``recorded``: the value the trace ran with)."""
 
     value: float
     verdict: str
     outcome: dict[str, Any]
+    recorded: bool = False
 
 
 @dataclass
-class Sweep:
-    """The result of a bisection."""
+class Crossing:
+    """Where the outcome class changes: between ``below`` and ``above`` (bisected)."""
 
-    parameter: str
-    points: list[SweepPoint]
-    critical: tuple[float, float] | None
-    below: str | None = None
-    above: str | None = None
+    below: SweepPoint
+    above: SweepPoint
     first_divergence: tuple[int, int] | None = None
     saved: list[str] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
         return {
-            "parameter": self.parameter,
-            "critical": list(self.critical) if self.critical else None,
-            "verdict_below": self.below,
-            "verdict_above": self.above,
+            "between": [self.below.value, self.above.value],
+            "verdicts": [self.below.verdict, self.above.verdict],
             "first_divergence": list(self.first_divergence) if self.first_divergence else None,
-            "points": [{"value": p.value, "verdict": p.verdict} for p in self.points],
             "saved": self.saved,
         }
+
+
+@dataclass
+class Sweep:
+    """The result of a sweep: the evaluated points, every change, the unexplored intervals."""
+
+    parameter: str
+    match: str
+    points: list[SweepPoint]
+    crossings: list[Crossing]
+    #: Intervals whose two ends have the same outcome: nothing inside them was evaluated.
+    unexplored: list[tuple[float, float]]
+    recorded: float | None = None
+
+    @property
+    def critical(self) -> tuple[float, float] | None:
+        """The first change (lowest values), or None."""
+        c = self.crossings[0] if self.crossings else None
+        return (c.below.value, c.above.value) if c else None
+
+    @property
+    def saved(self) -> list[str]:
+        """Every trace written (the runs on either side of each change)."""
+        return [p for c in self.crossings for p in c.saved]
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain data for ``--json``."""
+        first = self.crossings[0] if self.crossings else None
+        return {
+            "parameter": self.parameter,
+            "reuse": self.match,
+            "recorded": self.recorded,
+            "critical": list(self.critical) if self.critical else None,
+            "verdict_below": first.below.verdict if first else None,
+            "verdict_above": first.above.verdict if first else None,
+            "first_divergence": (
+                list(first.first_divergence) if first and first.first_divergence else None
+            ),
+            "crossings": [c.to_json() for c in self.crossings],
+            "unexplored": [list(u) for u in self.unexplored],
+            "points": [
+                {"value": p.value, "verdict": p.verdict, "recorded": p.recorded}
+                for p in self.points
+            ],
+            "saved": self.saved,
+        }
+
+
+def recorded_value(trace: Trace, parameter: str) -> float:
+    """The value of ``parameter`` the trace ran with (1 for a latency scale)."""
+    if parameter == "latency-scale":
+        return 1.0
+    if parameter != "deadline":
+        raise EditError(f"cannot sweep {parameter!r} (latency-scale or deadline)")
+    spec = programs.get(trace.manifest.program.id)
+    built = build_from_trace(spec, trace.manifest.config, trace.path)
+    deadline = getattr(built.main, "deadline", None)
+    if not isinstance(deadline, int):
+        raise EditError(f"program {spec.id} has no deadline to sweep")
+    return float(deadline)
 
 
 def sweep(
@@ -283,18 +389,29 @@ def sweep(
     tolerance: float,
     save_dir: str | None = None,
     progress: Callable[[int], None] | None = None,
-    match: str = "position",
+    match: str = DEFAULT_REUSE,
+    save: Callable[[Counterfactual, str], None] | None = None,
 ) -> Sweep:
-    """Bisect ``parameter`` (``latency-scale`` or ``deadline`` in ns) over [lo, hi]."""
+    """Sweep ``parameter`` (``latency-scale`` or ``deadline`` in ns) over [lo, hi].
+
+    ``save(run, path)`` writes a boundary run (default: :meth:`Counterfactual.save`).
+    """
     spec = programs.get(trace.manifest.program.id)
     if spec.verdict is None:
         raise EditError(f"program {spec.id} declares no outcome verdict to sweep on")
+    if not (lo < hi and tolerance > 0):
+        raise EditError(f"a sweep needs lo < hi and a positive tolerance, got {lo:g}..{hi:g}")
     verdict = spec.verdict
     base = dict(trace.manifest.config)
+    recorded = recorded_value(trace, parameter)
+    if parameter == "deadline" and spec.with_deadline is None:
+        raise EditError(f"program {spec.id} has no editable deadline")
     runs: dict[float, Counterfactual] = {}
 
     def evaluate(p: float) -> SweepPoint:
-        if parameter == "latency-scale":
+        if p == recorded:  # no edit at all: the recording itself, bit for bit
+            cf = run_counterfactual(trace, [], base, [], match)
+        elif parameter == "latency-scale":
             cf = run_counterfactual(
                 trace,
                 [Edit(spec.primary_call, None, scale=p)],
@@ -302,42 +419,47 @@ def sweep(
                 [f"latency-scale={p:g}"],
                 match,
             )
-        elif parameter == "deadline":
-            if spec.with_deadline is None:
-                raise EditError(f"program {spec.id} has no editable deadline")
-            cf = run_counterfactual(
-                trace, [], spec.with_deadline(base, round(p)), [f"deadline={round(p)}ns"], match
-            )
         else:
-            raise EditError(f"cannot sweep {parameter!r} (latency-scale or deadline)")
+            assert spec.with_deadline is not None
+            config = spec.with_deadline(base, round(p))
+            cf = run_counterfactual(trace, [], config, [f"deadline={round(p)}ns"], match)
         runs[p] = cf
         if progress is not None:
             progress(len(runs))
-        return SweepPoint(p, verdict(cf.outcome), cf.outcome)
+        v = on_trace_data(lambda: verdict(cf.outcome), trace.path, "no outcome verdict")
+        return SweepPoint(p, v, cf.outcome, recorded=p == recorded)
 
-    a, b = evaluate(lo), evaluate(hi)
-    points = [a, b]
-    if a.verdict == b.verdict:
-        return Sweep(parameter, points, None, a.verdict, b.verdict)
-    for _ in range(60):
-        if b.value - a.value <= tolerance:
-            break
-        mid = evaluate((a.value + b.value) / 2)
-        points.append(mid)
-        if mid.verdict == a.verdict:
-            a = mid
-        else:
-            b = mid
+    ends = [lo, recorded, hi] if lo < recorded < hi else [lo, hi]
+    anchors = [evaluate(v) for v in ends]
+    points = list(anchors)
+    crossings: list[Crossing] = []
+    unexplored: list[tuple[float, float]] = []
+    for a, b in itertools.pairwise(anchors):
+        if a.verdict == b.verdict:
+            unexplored.append((a.value, b.value))
+            continue
+        for _ in range(60):
+            if b.value - a.value <= tolerance:
+                break
+            mid = evaluate((a.value + b.value) / 2)
+            points.append(mid)
+            if mid.verdict == a.verdict:
+                a = mid
+            else:
+                b = mid
+        crossings.append(Crossing(a, b))
     result = Sweep(
-        parameter, sorted(points, key=lambda p: p.value), (a.value, b.value), a.verdict, b.verdict
+        parameter, match, sorted(points, key=lambda p: p.value), crossings, unexplored, recorded
     )
-    if save_dir is not None:
+    if save_dir is not None and crossings:
+        write = save or (lambda run, path: run.save(trace, path))
         os.makedirs(save_dir, exist_ok=True)
         stem = os.path.splitext(os.path.basename(trace.path))[0]
-        for side, point in (("below", a), ("above", b)):
-            path = os.path.join(save_dir, f"{stem}-{parameter}-{side}-{point.value:.6g}.mcap")
-            runs[point.value].save(trace, path)
-            result.saved.append(path)
-        d = diff(read_trace(result.saved[0]), read_trace(result.saved[1]))
-        result.first_divergence = d.first_output
+        for c in crossings:
+            for side, point in (("below", c.below), ("above", c.above)):
+                path = os.path.join(save_dir, f"{stem}-{parameter}-{side}-{point.value:.6g}.mcap")
+                write(runs[point.value], path)
+                c.saved.append(path)
+            d = diff(read_trace(c.saved[0]), read_trace(c.saved[1]))
+            c.first_divergence = d.first_output
     return result

@@ -2,12 +2,14 @@
 
 :func:`plot_trace` reads a coach trace, explains its deadline misses and returns the
 paper's figure (see :mod:`replaykit.viz.figure`) with the series it plots
-(:mod:`replaykit.viz.series`, which needs no matplotlib). matplotlib is imported lazily;
+(:mod:`replaykit.viz.series`, which needs no matplotlib); :func:`plot_traces` draws several
+runs side by side. matplotlib is imported lazily;
 without it, :class:`PlotExtraMissing` says which extra to install.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from ..errors import ReplayKitError
@@ -40,13 +42,19 @@ def require_matplotlib() -> None:
 
 def plot_trace(path: str) -> tuple[Figure, CoachSeries]:
     """The coach figure of the trace at ``path`` and the series it shows."""
+    fig, (series,) = plot_traces([path])
+    return fig, series
+
+
+def plot_traces(paths: Sequence[str]) -> tuple[Figure, list[CoachSeries]]:
+    """One figure with a column per trace (shared axis ranges), and the series shown."""
     require_matplotlib()
     from ..trace.reader import read_trace
     from .figure import coach_figure
     from .series import coach_series
 
-    series = coach_series(read_trace(path))
-    return coach_figure(series), series
+    runs = [coach_series(read_trace(p)) for p in paths]
+    return coach_figure(runs), runs
 
 
-__all__ = ["PlotExtraMissing", "plot_trace", "require_matplotlib"]
+__all__ = ["PlotExtraMissing", "plot_trace", "plot_traces", "require_matplotlib"]

@@ -1,13 +1,17 @@
 """The paper's coach figure, drawn with matplotlib from :class:`~.series.CoachSeries`.
 
-Three panels:
+One column per run (several runs side by side share their axes' ranges, as the paper's
+Fig. 3 compares models), three panels each:
 
 1. velocity against distance travelled, with the safety envelope band and the desired
    velocity; coach instructions as green triangles, actuation commands as orange
    triangles (where they reach the car), deadline misses as red crosses (``x`` caught at
    reaction start, ``+`` caught mid-reaction by the body's deadline check);
-2. the same against time; for a lane change, both velocity panels carry a strip of the
-   car's steering position (each colour border is a steer change);
+   distance travelled integrates v·dt, so a car that runs the sign is drawn past it, and
+   the overrun is marked;
+2. the same against logical time; for a lane change, both velocity panels carry a strip of
+   the car's steering position and one of the driver's head position (each colour border
+   is a change: the "check right" step is where the head strip turns to Right);
 3. every LLM call: the lag the reaction started with and the call's latency, stacked, so
    the bar's top is the lag at the mid-reaction check, against the deadline (slack is the
    gap between the two); misses as red crosses at their lag, the longest cascade's origin
@@ -19,6 +23,7 @@ backend), so tests can inspect its artists; each marker series carries a ``gid``
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -44,39 +49,97 @@ _STRIP_CHECK = -0.15
 _POINT = {"stop": "stop sign", "speed": "speed sign", "lane": "lane change point"}
 
 
-def coach_figure(series: CoachSeries) -> Figure:
-    """The three-panel figure of one coach run."""
+def coach_figure(series: CoachSeries | Sequence[CoachSeries]) -> Figure:
+    """The figure of one coach run, or of several side by side (one column each)."""
     require_matplotlib()
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(13, 12), layout="constrained")
-    grid = fig.add_gridspec(3, 1, height_ratios=[1.0, 1.0, 0.9])
-    ax_d = fig.add_subplot(grid[0])
-    ax_t = fig.add_subplot(grid[1])
-    ax_l = fig.add_subplot(grid[2], sharex=ax_t)
-    _velocity_panel(ax_d, series, against="travelled")
-    _velocity_panel(ax_t, series, against="t")
-    _latency_panel(ax_l, series)
-    handles, labels = ax_d.get_legend_handles_labels()
-    ax_d.legend(
-        handles, labels, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False
-    )
-    s = series.scenario
-    fig.suptitle(
-        f"{s.name} · driver {series.driver} · model {series.model} · deadline "
-        f"{series.deadline_ms:g} ms\n{_outcome(series)}",
-        fontsize=12,
-    )
+    runs = [series] if isinstance(series, CoachSeries) else list(series)
+    if not runs:
+        raise ValueError("no run to draw")
+    n = len(runs)
+    fig = Figure(figsize=(13, 12) if n == 1 else (3 + 6 * n, 12), layout="constrained")
+    grid = fig.add_gridspec(3, n, height_ratios=[1.0, 1.0, 0.9])
+    limits = _Limits(runs)
+    for col, run in enumerate(runs):
+        ax_d = fig.add_subplot(grid[0, col])
+        ax_t = fig.add_subplot(grid[1, col])
+        ax_l = fig.add_subplot(grid[2, col], sharex=ax_t)
+        _velocity_panel(ax_d, run, "travelled", limits)
+        _velocity_panel(ax_t, run, "t", limits)
+        _latency_panel(ax_l, run, legend=col == n - 1, title_width=200 if n == 1 else 60)
+        ax_t.set_xlim(0, limits.t_end)
+        ax_l.set_ylim(0, limits.lag_top)
+        if n > 1:
+            head = textwrap.fill(f"{_run_title(run)} · {_outcome(run)}", 70)
+            ax_d.set_title(head, fontsize=9, loc="left")
+        if col == n - 1:
+            handles, labels = ax_d.get_legend_handles_labels()
+            ax_d.legend(
+                handles,
+                labels,
+                loc="upper left",
+                bbox_to_anchor=(1.01, 1.0),
+                fontsize=9,
+                frameon=False,
+            )
+    if n == 1:
+        fig.suptitle(f"{_run_title(runs[0])}\n{_outcome(runs[0])}", fontsize=12)
+    else:
+        fig.suptitle(f"{n} runs compared (logical time; shared axes)", fontsize=12)
     return fig
 
 
-def save_figure(fig: Figure, path: str, dpi: int = 120) -> None:
-    """Write ``fig`` to ``path`` (format from the extension), without a GUI backend."""
+def _run_title(series: CoachSeries) -> str:
+    name = series.path.rsplit("/", 1)[-1]
+    return (
+        f"{name}: {series.scenario.name} · driver {series.driver} · model {series.model} · "
+        f"deadline {series.deadline_ms:g} ms"
+    )
+
+
+class _Limits:
+    """Axis ranges shared by every column, so runs compare at a glance."""
+
+    def __init__(self, runs: Sequence[CoachSeries]) -> None:
+        values: list[float] = []
+        for r in runs:
+            values += [s.v for s in r.samples]
+            for rem in (0.0, r.distance):
+                values += list(r.band(rem))
+        values = values or [0.0, 1.0]
+        # Velocities that reach (near) zero keep 0 on the axis; a lane change around 18 m/s
+        # zooms in on its band.
+        self.lo = 0.0 if min(values) < 3.0 else float(int(min(values) - 1.0))
+        self.hi = max(values) + 0.08 * (max(values) - self.lo) + 0.3
+        self.x_end = max(
+            [r.distance for r in runs] + [s.travelled for r in runs for s in r.samples]
+        )
+        self.t_end = max([s.t for r in runs for s in r.samples] or [1.0])
+        lags = [(c.start_lag_ms or 0.0) + c.latency_ms for r in runs for c in r.calls] + [
+            r.deadline_ms for r in runs
+        ]
+        self.lag_top = 1.08 * max(lags or [1.0])
+
+
+def image_formats() -> dict[str, str]:
+    """The file extensions a figure can be saved as (``png``: ``Portable Network Graphics``)."""
+    require_matplotlib()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    formats: dict[str, str] = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    return formats
+
+
+def save_figure(fig: Figure, path: str, dpi: int = 120, format: str | None = None) -> None:
+    """Write ``fig`` to ``path`` (format from the extension, or ``format``), without a GUI
+    backend."""
     require_matplotlib()
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=dpi)
+    fig.savefig(path, dpi=dpi, format=format)
 
 
 def _outcome(series: CoachSeries) -> str:
@@ -102,13 +165,13 @@ def _xs(markers: Sequence[Any], against: str) -> list[float]:
     return [getattr(m, against) for m in markers]
 
 
-def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
+def _velocity_panel(ax: Axes, series: CoachSeries, against: str, limits: _Limits) -> None:
     samples = series.samples
     x = [getattr(s, against) for s in samples]
     v = [s.v for s in samples]
     distance = series.distance
     if against == "travelled":
-        end = max([distance, *x]) if x else distance
+        end = limits.x_end
         grid = [end * i / 400 for i in range(401)]
         remaining = [max(distance - g, 0.0) for g in grid]
         ax.axvline(distance, color="0.3", linestyle=":", linewidth=1)
@@ -122,13 +185,27 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
             va="top",
             ha="left",
         )
-        ax.set_xlabel("distance travelled (m)")
+        if series.offset < 0 and series.scenario.kind == "stop":
+            ax.axvspan(distance, distance - series.offset, color=RED, alpha=0.08, gid="overrun")
+            ax.text(
+                distance - series.offset,
+                0.55,
+                f"ran the {_POINT[series.scenario.kind]} by {-series.offset:.1f} m ",
+                color=RED,
+                fontsize=9,
+                transform=ax.get_xaxis_transform(),
+                va="top",
+                ha="right",
+                gid="overrun-label",
+            )
+        ax.set_xlim(0, end * 1.01)
+        ax.set_xlabel("distance travelled (m), integrated from v·dt")
         ax.set_title("velocity against distance travelled", fontsize=10, loc="left")
     else:
         grid = x
         remaining = [s.remaining for s in samples]
-        ax.set_xlabel("time (s)")
-        ax.set_title("velocity against time", fontsize=10, loc="left")
+        ax.set_xlabel("logical time (s)")
+        ax.set_title("velocity against logical time", fontsize=10, loc="left")
     band = [series.band(r) for r in remaining]
     ax.fill_between(
         grid,
@@ -150,31 +227,33 @@ def _velocity_panel(ax: Axes, series: CoachSeries, against: str) -> None:
         gid="desired",
     )
     ax.plot(x, v, color=BLUE, linewidth=1.8, label="velocity", gid="velocity", zorder=3)
-    values = [*v, *(b[0] for b in band), *(b[1] for b in band)] or [0.0, 1.0]
-    # Velocities that reach (near) zero keep 0 on the axis; a lane change around 18 m/s
-    # zooms in on its band.
-    lo = 0.0 if min(values) < 3.0 else float(int(min(values) - 1.0))
-    hi = max(values) + 0.08 * (max(values) - lo) + 0.3
+    lo, hi = limits.lo, limits.hi
     span = hi - lo
     _markers(ax, series, against, lo, span)
     top = hi
     extra: list[tuple[float, str]] = []
-    if series.steer_positions:
-        top = hi + 0.1 * span
-        _steer_strip(ax, series, against, hi + 0.015 * span, 0.07 * span)
-        extra.append((hi + 0.05 * span, "steer"))
+    strips = (
+        (series.steer_positions, "steer", _STEER_COLOURS),
+        (series.head_positions, "head", _HEAD_COLOURS),
+    )
+    for positions, name, colours in strips:
+        if positions:
+            y = top + 0.015 * span
+            _position_strip(ax, series, positions, against, y, 0.07 * span, colours, name)
+            extra.append((y + 0.035 * span, name))
+            top += 0.1 * span
     ax.set_ylabel("velocity (m/s)")
     ax.set_ylim(bottom=lo - _STRIP * span, top=top)
     ticks = [y for y in ax.get_yticks() if lo <= y <= hi]
-    strips = [
+    labels = [
         (lo + _STRIP_CHECK * span, "misses: mid-reaction"),
         (lo + _STRIP_START * span, "misses: at start"),
         *extra,
     ]
     ax.set_yticks(
-        [y for y, _ in strips] + ticks, [t for _, t in strips] + [f"{y:g}" for y in ticks]
+        [y for y, _ in labels] + ticks, [t for _, t in labels] + [f"{y:g}" for y in ticks]
     )
-    for i, label in enumerate(ax.get_yticklabels()[: len(strips)]):
+    for i, label in enumerate(ax.get_yticklabels()[: len(labels)]):
         label.set_color(RED if i < 2 else "0.3")
         label.set_fontsize(8)
     ax.axhspan(lo - _STRIP * span, lo, color=RED, alpha=0.04, linewidth=0)
@@ -189,26 +268,36 @@ _STEER_COLOURS = {
     "Right": "#f4987a",
     "Rightmost": "#b40426",
 }
+#: Colours of the head positions, the same scale.
+_HEAD_COLOURS = {"Left": "#8db0fe", "Center": "#dddddd", "Right": "#f4987a"}
 
 
-def _steer_strip(ax: Axes, series: CoachSeries, against: str, y: float, height: float) -> None:
-    """The car's steering position over the run as coloured segments; a change is a border."""
-    positions = series.steer_positions
+def _position_strip(
+    ax: Axes,
+    series: CoachSeries,
+    positions: Sequence[Marker],
+    against: str,
+    y: float,
+    height: float,
+    colours: dict[str, str],
+    name: str,
+) -> None:
+    """A position over the run as coloured segments; each border is a change."""
     end = getattr(series.samples[-1], against)
     seen: set[str] = set()
     for i, p in enumerate(positions):
         x0 = getattr(p, against)
         x1 = getattr(positions[i + 1], against) if i + 1 < len(positions) else end
-        label = None if p.label in seen else f"steer {p.label}"
+        label = None if p.label in seen else f"{name} {p.label}"
         seen.add(p.label)
         ax.broken_barh(
             [(x0, max(x1 - x0, 1e-6))],
             (y, height),
-            facecolors=_STEER_COLOURS.get(p.label, "0.5"),
+            facecolors=colours.get(p.label, "0.5"),
             edgecolor="white",
             linewidth=0.6,
             label=label,
-            gid="steer",
+            gid=name,
         )
 
 
@@ -271,7 +360,9 @@ def _markers(ax: Axes, series: CoachSeries, against: str, lo: float, span: float
     )
 
 
-def _latency_panel(ax: Axes, series: CoachSeries) -> None:
+def _latency_panel(
+    ax: Axes, series: CoachSeries, legend: bool = True, title_width: int = 200
+) -> None:
     calls = series.calls
     width = 0.07
     t = [c.t for c in calls]
@@ -349,9 +440,9 @@ def _latency_panel(ax: Axes, series: CoachSeries) -> None:
         )
     else:
         title = "no LLM calls"
-    ax.set_title(title, fontsize=10, loc="left")
-    ax.set_xlabel("time (s)")
+    ax.set_title(textwrap.fill(title, title_width), fontsize=10, loc="left")
+    ax.set_xlabel("logical time (s)")
     ax.set_ylabel("ms")
-    ax.set_ylim(bottom=0)
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)
+    if legend:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=9, frameon=False)

@@ -7,8 +7,11 @@ from :func:`replaykit.replay.explain.explain` (a deterministic replay of the tra
 
 Conventions:
 
-- *travelled* distance is ``initial distance - remaining`` (the Environment's
-  ``displacement`` port is the distance left);
+- *travelled* distance integrates ``v·dt`` over the Car's samples, with the same float
+  operations as the run summary (:class:`~replaykit.coach.outcome.CoachOutcome`), so a car
+  that runs the sign shows how far past it went; the Environment's ``displacement`` port
+  (the distance left) stops at 0 at the sign and is kept as ``remaining``;
+- times are *logical* times (the tags), not wall-clock times;
 - an instruction is every value the planner's ``planned_instr`` port spoke (the same as
   ``/foxglove/log`` and the run summary's "instructions spoken", announcements of a sent
   command included);
@@ -25,14 +28,16 @@ from typing import Any
 
 from ..coach.envelope import bounds, desired
 from ..coach.program import PROGRAM_ID
-from ..coach.scenario import Scenario, parse_scenario
+from ..coach.scenario import Scenario, scenario_from_config
 from ..errors import ReplayKitError
 from ..replay.explain import Explanation, explain
+from ..replay.session import on_trace_data
 from ..trace.reader import Trace
 
 VELOCITY = "main.car.velocity"
 REMAINING = "main.environment.displacement"
 STEER = "main.car.steer_pos"
+HEAD = "main.car.head_pos"
 INSTRUCTION = "main.coach.planner.planned_instr"
 ACTUATION = "main.coach.planner.act"
 LLM_REACTION = "main.coach.llm.infer"
@@ -55,7 +60,11 @@ class NotACoachTrace(ReplayKitError):
 
 @dataclass(frozen=True)
 class Sample:
-    """The car after one Car reaction: time (s), travelled and remaining (m), v (m/s)."""
+    """The car after one Car reaction: logical time (s), travelled and remaining (m), v (m/s).
+
+    ``travelled`` is integrated (it goes on past the sign); ``remaining`` is the
+    Environment's distance left, which stops at 0.
+    """
 
     t: float
     travelled: float
@@ -130,6 +139,8 @@ class CoachSeries:
     steer_changes: list[Marker]
     #: The steering position where it was first reported and at every change.
     steer_positions: list[Marker] = field(default_factory=list)
+    #: The driver's head position likewise (a lane change's "check right" step).
+    head_positions: list[Marker] = field(default_factory=list)
     #: Distance from the sign when the run ended without the Environment's clamp at 0:
     #: negative past it (as the run summary's ``stop_offset``).
     offset: float = 0.0
@@ -185,6 +196,8 @@ class CoachSeries:
             "latency_ms": self.latency_ms,
             "min_slack_ms": self.min_slack_ms,
             "steer_changes": [_marker(m) for m in self.steer_changes],
+            "steer_positions": [_marker(m) for m in self.steer_positions],
+            "head_positions": [_marker(m) for m in self.head_positions],
         }
 
 
@@ -197,10 +210,9 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
     m = trace.manifest
     if m.program.id != PROGRAM_ID:
         raise NotACoachTrace(trace.path, m.program.id)
-    raw = m.config.get("scenario")
-    if not isinstance(raw, dict):
-        raise NotACoachTrace(trace.path, m.program.id)
-    scenario = parse_scenario(dict(raw), f"{trace.path}: manifest config")
+    scenario = on_trace_data(
+        lambda: scenario_from_config(m.config.get("scenario")), trace.path, "manifest config"
+    )
     exp = explanation if explanation is not None else explain(trace)
     distance = scenario.plant.distance
 
@@ -208,6 +220,7 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
     v_at: dict[tuple[int, int], float] = {}
     rem_at: dict[tuple[int, int], float] = {}
     steer: list[tuple[tuple[int, int], str]] = []
+    head: list[tuple[tuple[int, int], str]] = []
     spoken: list[tuple[tuple[int, int], str]] = []
     acts: list[tuple[tuple[int, int], str]] = []
     for p in trace.ports:
@@ -219,6 +232,8 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
             rem_at[key] = float(r.value)
         elif r.port == STEER:
             steer.append((key, str(r.value)))
+        elif r.port == HEAD:
+            head.append((key, str(r.value)))
         elif r.port == INSTRUCTION:
             spoken.append((key, str(r.value)))
         elif r.port == ACTUATION:
@@ -226,14 +241,13 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
 
     samples = [Sample(0.0, 0.0, distance, scenario.plant.initial_velocity)]
     remaining = distance
+    offset = distance  # distance to the sign, negative past it
     for key in sorted(v_at):
         remaining = rem_at.get(key, remaining)
-        samples.append(Sample(key[0] / NS, distance - remaining, remaining, v_at[key]))
-    times = [s.t for s in samples]
-    offset = distance
-    for s in samples[1:]:
         # The same float operations as the run summary, so the two agree.
-        offset -= s.v * scenario.plant.dt
+        offset -= v_at[key] * scenario.plant.dt
+        samples.append(Sample(key[0] / NS, distance - offset, remaining, v_at[key]))
+    times = [s.t for s in samples]
 
     def at(t: float) -> Sample:
         """The car's latest state at time ``t`` (s)."""
@@ -296,15 +310,21 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
         key=lambda c: (-c.length, c.origin_t),
     )
 
-    steer_changes: list[Marker] = []
-    steer_positions: list[Marker] = []
-    last = None
-    for key, value in steer:
-        if value != last:
-            steer_positions.append(marker(key, value))
-            if last is not None:
-                steer_changes.append(marker(key, f"{last}→{value}"))
-        last = value
+    def positions(values: list[tuple[tuple[int, int], str]]) -> tuple[list[Marker], list[Marker]]:
+        """(the position first reported and at every change, the changes)."""
+        at: list[Marker] = []
+        changes: list[Marker] = []
+        last = None
+        for key, value in values:
+            if value != last:
+                at.append(marker(key, value))
+                if last is not None:
+                    changes.append(marker(key, f"{last}→{value}"))
+            last = value
+        return at, changes
+
+    steer_positions, steer_changes = positions(steer)
+    head_positions, _ = positions(head)
 
     summary = exp.summary()
     lat = summary["latency_ns"] or {}
@@ -323,6 +343,7 @@ def coach_series(trace: Trace, explanation: Explanation | None = None) -> CoachS
         cascades=cascades,
         steer_changes=steer_changes,
         steer_positions=steer_positions,
+        head_positions=head_positions,
         offset=offset,
         latency_ms={k: v / MS for k, v in lat.items()},
         min_slack_ms=None if summary["min_slack_ns"] is None else summary["min_slack_ns"] / MS,
