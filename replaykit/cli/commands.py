@@ -10,6 +10,7 @@ from typing import Any
 
 from rich.table import Table
 
+from ..outputs import check_output
 from ..reactor.tag import format_time
 from . import render
 
@@ -101,7 +102,13 @@ def cmd_verify(args: argparse.Namespace) -> int:
 
 
 def add_info(sub: Sub) -> None:
-    p = sub.add_parser("info", help="manifest, channels, duration, misses and digest of a trace")
+    p = sub.add_parser(
+        "info",
+        help="manifest, channels, duration, misses and digest of a trace",
+        description="Read TRACE (no replay) and print its manifest (program, config, "
+        "backend, versions), its channels and message counts, its logical duration, deadline "
+        "misses, status (complete, recovered, incomplete) and final digest.",
+    )
     _traces(p)
     _json(p)
     p.set_defaults(handler=cmd_info)
@@ -173,7 +180,14 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def add_diff(sub: Sub) -> None:
-    p = sub.add_parser("diff", help="where two runs part, and why (exit 0 same outputs, 1 not)")
+    p = sub.add_parser(
+        "diff",
+        help="where two runs part, and why (exit 0 same outputs, 1 not)",
+        description="Align traces A and B by tag and report where their inputs first differ "
+        "(journal entries), where their outputs first differ, how many tags differ, and the "
+        "neighbourhood of the first difference side by side. Exit 0 same outputs, 1 different "
+        "outputs, 2 unusable input.",
+    )
     p.add_argument("a", metavar="A", help="first trace")
     p.add_argument("b", metavar="B", help="second trace")
     p.add_argument("--context", type=int, default=2, help="tags shown around the first difference")
@@ -243,7 +257,7 @@ def add_recover(sub: Sub) -> None:
 def cmd_recover(args: argparse.Namespace) -> int:
     from ..trace.recover import recover
 
-    os.makedirs(os.path.dirname(os.path.abspath(args.output)), exist_ok=True)
+    check_output(args.output, inputs=(args.trace,))
     t = recover(args.trace, args.output)
     data = {
         "output": args.output,

@@ -148,10 +148,14 @@ def add_calibrate(sub: Sub) -> None:
         help="a model of the scenario's deadline table, else: the Ollama "
         "model name (ollama), a latency profile (policy) or a GGUF path (embedded)",
     )
-    p.add_argument("--host", help="Ollama host (default: $OLLAMA_HOST or 127.0.0.1:11434)")
+    p.add_argument(
+        "--host", help="Ollama host, --llm ollama only (default: $OLLAMA_HOST or 127.0.0.1:11434)"
+    )
     p.add_argument("--seed", type=int, default=0, help="seed for the backend (default 0)")
     p.add_argument(
-        "--grammar", action="store_true", help="constrain embedded replies to TOKEN|Message"
+        "--grammar",
+        action="store_true",
+        help="constrain replies to TOKEN|Message (--llm embedded only)",
     )
     p.add_argument(
         "--warmup",
@@ -218,6 +222,12 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         raise CalibrationError(f"--runs must be in 1..{MAX_RUNS}, got {args.runs}")
     if args.warmup is not None and args.warmup < 0:
         raise CalibrationError(f"--warmup must not be negative, got {args.warmup}")
+    if args.host is not None and args.llm != "ollama":
+        refuse("--host", f"applies to --llm ollama only, not --llm {args.llm}")
+    if args.grammar and args.llm != "embedded":
+        refuse("--grammar", f"applies to --llm embedded only, not --llm {args.llm}")
+    if args.record:
+        check_output(args.record)
     scenario = load_scenario(args.scenario)
     backend, key, tag = _backend(args, scenario)
     warmup = args.warmup if args.warmup is not None else (0 if args.llm == "policy" else 1)

@@ -126,6 +126,14 @@ def _calls_of(trace: Trace, name: str) -> list[Any]:
     return sorted(calls, key=lambda e: (e.time, e.microstep, e.reaction, e.index))
 
 
+def _time(text: str, what: str, positive: bool = False) -> int:
+    """An LF time (unit required) that makes sense here: never negative, maybe positive."""
+    ns = parse_time(text)
+    if ns < 0 or (positive and ns == 0):
+        raise ValueError(f"{what} must be {'positive' if positive else 'zero or more'}")
+    return ns
+
+
 def parse_edit(
     text: str, trace: Trace, spec: ProgramSpec, config: dict[str, Any]
 ) -> tuple[list[Edit], dict[str, Any]]:
@@ -137,10 +145,7 @@ def parse_edit(
         if key == "deadline":
             if spec.with_deadline is None:
                 raise EditError(f"program {spec.id} has no editable deadline")
-            ns = parse_time(value)
-            if ns <= 0:
-                raise ValueError("a deadline must be positive")
-            return [], spec.with_deadline(config, ns)
+            return [], spec.with_deadline(config, _time(value, "a deadline", positive=True))
         if key == "latency-scale":
             return [Edit(spec.primary_call, None, scale=float(value), label=text)], config
         if key == "latency-model":
@@ -164,7 +169,7 @@ def parse_edit(
         if field_name == "driver":
             call, what = "driver", "reply"
         call = call or spec.primary_call
-        t = parse_time(at)
+        t = _time(at, "a call's time")
         recorded = _calls_of(trace, call)
         index = next((k for k, e in enumerate(recorded) if e.time == t), None)
         if index is None:
@@ -178,7 +183,7 @@ def parse_edit(
                 + (f" (nearby: {near})" if near else "")
             )
         if what == "latency":
-            return [Edit(call, index, latency_ns=parse_time(value), label=text)], config
+            return [Edit(call, index, latency_ns=_time(value, "a latency"), label=text)], config
         if what == "reply":
             reply: Any = value
             if call == "driver":

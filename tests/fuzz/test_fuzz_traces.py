@@ -107,7 +107,7 @@ def test_replay_shrink_keeps_only_the_calls_that_matter(tmp_path: Path) -> None:
     assert recheck(small) is None
     assert (
         main(["shrink", live, "--property", "safety", "-o", str(tmp_path / "cli.mcap"), "--json"])
-        == 0
+        == 1  # the property fails (the minimal trace is saved)
     )
 
 

@@ -97,7 +97,11 @@ def test_series_geometry(coach_trace: Callable[[str], Path]) -> None:
     _, series = plot_trace(str(coach_trace("stop_sign")))
     first, *rest = series.samples
     assert (first.t, first.travelled, first.v) == (0.0, 0.0, 10.0)
+    # Distance travelled integrates v·dt; before the sign it is what the road says is left.
+    travelled = 0.0
     for s in rest:
+        travelled += s.v * 0.1
+        assert s.travelled == pytest.approx(travelled)
         assert s.travelled == pytest.approx(series.distance - s.remaining)
     # Actuations are placed where the command reaches the car: 200 ms after it was sent.
     assert series.actuations
@@ -105,12 +109,70 @@ def test_series_geometry(coach_trace: Callable[[str], Path]) -> None:
         assert a.t == pytest.approx(a.sent_t + 0.2)
 
 
-def test_lane_change_band_and_steer(coach_trace: Callable[[str], Path]) -> None:
-    fig, series = plot_trace(str(coach_trace("lane_change")))
+def test_lane_change_band_steer_and_head(coach_trace: Callable[[str], Path]) -> None:
+    path = coach_trace("lane_change")
+    fig, series = plot_trace(str(path))
     assert series.band(50.0) == (17.0, 20.0)  # the paper's 18.5 +- 1.5 m/s
     assert series.steer_changes
-    strip = [c for c in fig.axes[0].collections if c.get_gid() == "steer"]
-    assert len(strip) == len(series.steer_positions) == len(series.steer_changes) + 1
+    for ax in fig.axes[:2]:
+        strip = [c for c in ax.collections if c.get_gid() == "steer"]
+        assert len(strip) == len(series.steer_positions) == len(series.steer_changes) + 1
+        heads = [c for c in ax.collections if c.get_gid() == "head"]
+        assert len(heads) == len(series.head_positions)
+        labels = [t.get_text() for t in ax.get_yticklabels()]
+        assert "head" in labels and "steer" in labels
+    # The head strip is the trace's head port: every change, in order ("check right").
+    t = read_trace(str(path))
+    values = [str(p.record.value) for p in t.ports if p.record.port == "main.car.head_pos"]
+    changes = [v for i, v in enumerate(values) if i == 0 or v != values[i - 1]]
+    assert [m.label for m in series.head_positions] == changes and "Right" in changes
+
+
+def test_a_sign_overrun_is_drawn_past_the_sign(tmp_path: Path) -> None:
+    from replaykit.fuzz.campaign import check
+    from replaykit.fuzz.case import Answer, FuzzCase
+    from replaykit.fuzz.target import coach_target, save_run
+
+    # Every call answers NONE on time: the coach never brakes and the car runs the sign.
+    case = FuzzCase(tuple(Answer(150_000_000, "text", "NONE|") for _ in range(140)), 150_000_000)
+    target = coach_target("stop_sign", "beginner")
+    run, _ = check(target, case, ())
+    path = tmp_path / "overrun.mcap"
+    save_run(run, str(path), {"property": "", "case": case.to_json()})
+    fig, series = plot_trace(str(path))
+    assert series.offset < -10.0
+    last = series.samples[-1]
+    assert last.remaining == 0.0  # the road's distance left stops at the sign...
+    assert last.travelled == pytest.approx(series.distance - series.offset)  # ...travel goes on
+    ax_d = fig.axes[0]
+    (velocity,) = _lines(ax_d, "velocity")
+    assert max(velocity.get_xdata()) == pytest.approx(series.distance - series.offset)
+    assert ax_d.get_xlim()[1] > series.distance - series.offset
+    (label,) = [t for t in ax_d.texts if t.get_gid() == "overrun-label"]
+    assert label.get_text().strip() == f"ran the stop sign by {-series.offset:.1f} m"
+    assert [p for p in ax_d.patches if p.get_gid() == "overrun"]
+    assert fig.axes[1].get_xlabel() == "logical time (s)"
+
+
+def test_several_traces_side_by_side(
+    coach_trace: Callable[[str], Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    paths = [str(coach_trace(s)) for s in ("stop_sign", "speed_change")]
+    out = tmp_path / "both.png"
+    assert main(["plot", *paths, "-o", str(out), "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert [r["trace"] for r in data["runs"]] == paths and data["figure"] == str(out)
+    from replaykit.viz import plot_traces
+
+    fig, runs = plot_traces(paths)
+    assert len(fig.axes) == 6
+    # Shared ranges: both columns show the same time span and velocity scale.
+    assert fig.axes[1].get_xlim() == fig.axes[4].get_xlim()
+    assert fig.axes[0].get_ylim() == fig.axes[3].get_ylim()
+    for col, series in enumerate(runs):
+        ax_d = fig.axes[3 * col]
+        assert _points(ax_d, "instructions") == len(series.instructions)
+        assert Path(series.path).name in ax_d.get_title(loc="left")
 
 
 def test_cli_writes_png_and_json(
