@@ -36,6 +36,22 @@ Every command accepts `--help`. Commands that print results accept `--json` for 
 | 3 | internal error: a bug in replaykit (one line on stderr; please report it) |
 | 130 | interrupted (Ctrl-C); a recording in progress is still finished cleanly |
 
+## Time values
+
+Every time option (`--deadline`, `--tag`, `--around`, `--time-budget`, sweep ranges, the
+times in `whatif --set`) takes an LF time value: a number and one of LF's units, `nsec`,
+`usec`, `msec`, `sec`, `minute`, `hour`, `day`, `week`, their plurals (`msecs`, `seconds`,
+...) or short forms (`ns`, `us`, `ms`, `s`, `min`, `h`, `d`, `wk`), e.g. `250 ms` or `0.5sec`.
+A unit is required (only `0` may go without); `inf`, `nan`, negative times and times beyond
+about 292 years are refused with exit 2.
+
+## Outputs
+
+A command never writes over its input, writes a file whole or not at all (an error leaves
+nothing behind), and by default writes under `traces/runs/` of the current folder (ignored
+by git and pytest), never beside its input: running a command on a corpus such as `traces/`
+adds nothing to it.
+
 ## Commands
 """
 

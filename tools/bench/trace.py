@@ -25,6 +25,7 @@ import tempfile
 import time
 from collections.abc import Callable
 
+from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
@@ -33,9 +34,25 @@ from replaykit.reactor import Environment, SimulatedClock
 from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
-from tests.support.mcaptools import raw_messages
 
 ORACLE = "replaykit.examples.oracle"
+
+
+def raw_messages(path: str) -> list[tuple[str, Message]]:
+    """(topic, message) of every message, through the raw ``mcap`` record stream.
+
+    Defined here (not imported from the tests) so the script runs from an installed
+    replaykit without the repository on ``sys.path``.
+    """
+    topics: dict[int, str] = {}
+    out = []
+    with open(path, "rb") as f:
+        for r in StreamReader(f, validate_crcs=True).records:
+            if isinstance(r, Channel):
+                topics[r.id] = r.topic
+            elif isinstance(r, Message):
+                out.append((topics[r.channel_id], r))
+    return out
 
 
 def best(fn: Callable[[], object], repeat: int) -> float:
@@ -76,7 +93,7 @@ def main() -> None:
             w.start()
             sid = w.register_schema("s", "jsonschema", b"{}")
             chans: dict[str, int] = {}
-            for topic, m, _ in msgs:
+            for topic, m in msgs:
                 ch = chans.get(topic)
                 if ch is None:
                     ch = chans[topic] = w.register_channel(topic, "json", sid)
