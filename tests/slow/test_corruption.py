@@ -1,8 +1,9 @@
-"""Reduced corruption campaign, in the normal suite (< 60 s), plus the specific limits.
+"""Reduced corruption campaign, in the normal suite (about a minute), plus the specific limits.
 
 The full campaign is ``python -m tools.campaigns.corruption`` (5,000 mutations over four
 golden traces, every 100th also as subprocesses). Here: 300 mutations over a short oracle
-trace and the lane-change trace (9:1), every 150th as subprocesses, every 50th under tracemalloc.
+trace and the lane-change trace (9:1), every 150th as subprocesses, every 50th under
+tracemalloc, through every command that reads a trace (forensics included).
 """
 
 from __future__ import annotations
@@ -40,19 +41,6 @@ def oracle(sources: dict[str, Path]) -> Source:
     return Source.load("oracle_short", str(sources["oracle_short"]))
 
 
-def _is_known(
-    files: list[corruption.FileResult], f: corruption.FileResult, r: corruption.Run
-) -> bool:
-    """``explain`` on a manifest config its builder rejects: exit 3 until session.replay
-    turns builder errors into TraceError (verify does since this campaign)."""
-    verify = next(x for x in f.runs if x.command == "verify" and not x.subprocess)
-    return (
-        r.command == "explain"
-        and r.failure == "internal"
-        and "manifest config does not build" in verify.message
-    )
-
-
 def test_reduced_campaign(sources: dict[str, Path]) -> None:
     settings = corruption.Settings(
         mutations=REDUCED,
@@ -67,21 +55,21 @@ def test_reduced_campaign(sources: dict[str, Path]) -> None:
     assert len(report.files) == REDUCED
     runs = report.runs
     assert sum(r.subprocess for r in runs) >= 10
-    unknown = [(f, r) for f, r in report.failures if not _is_known(report.files, f, r)]
-    assert not unknown, [
-        (f.cls, f.detail, r.command, r.failure, r.detail[-300:]) for f, r in unknown[:10]
+    assert not report.failures, [
+        (f.cls, f.detail, r.command, r.failure, r.detail[-300:]) for f, r in report.failures[:10]
     ]
     assert report.count("hang") == 0 and report.count("traceback") == 0
     assert max(r.seconds for r in runs) < settings.timeout
     # Every class produced usable-input refusals, and intact-enough files still verified.
     labels = {r.label for r in runs}
     assert {"exit 0", "exit 2"} <= labels
-    known = [f for f, r in report.failures]
-    if known:
-        pytest.xfail(
-            f"{len(known)} explain runs on unbuildable manifest configs exit 3 "
-            "(fix belongs in replaykit/replay/session.py)"
-        )
+    # Every command of the campaign ran, the forensics ones included, and each one both
+    # refused damaged files and worked on intact-enough ones.
+    commands = {r.command for r in runs}
+    assert set(corruption.COMMANDS) - {"verify(recovered)", "verify(whatif)"} <= commands
+    for command in ("timeline", "whatif", "plot"):
+        seen = {r.label for r in runs if r.command == command}
+        assert {"exit 0", "exit 2"} <= seen, (command, seen)
 
 
 def _one_error_line(err: str) -> str:

@@ -1,9 +1,11 @@
 """Corruption campaign: damaged and crafted traces against every command that reads one.
 
 For each mutated file (see :mod:`.mutations`) it runs ``replay verify``, ``info``, ``diff``
-(against the original), ``explain`` and ``recover -o`` in-process through
-``replaykit.cli.main.main`` with output captured, each under a watchdog (a hang fails) and
-tracemalloc (a peak over the limit fails), then ``verify`` on whatever ``recover`` wrote. A
+(against the original), ``explain``, ``timeline``, ``whatif``, ``sweep``, ``plot``,
+``shrink`` and ``recover -o`` in-process through ``replaykit.cli.main.main`` with output
+captured, each under a watchdog (a hang fails) and tracemalloc (a peak over the limit
+fails), then ``verify`` on whatever ``recover`` and ``whatif`` wrote. The forensics
+commands run bounded (a coarse sweep tolerance, a few shrink runs, a low-resolution plot). A
 sample also runs as real subprocesses, to prove that no traceback reaches a terminal.
 Every run must end with exit 0, 1 or 2, and exit 2 with exactly one ``replay: error:``
 line on stderr; a traceback, exit 3 (internal error), a hang or a memory blow-up fails the
@@ -46,7 +48,23 @@ from tools.campaigns.common import (
 )
 from tools.campaigns.mutations import Mutant, Source, mutate, plan
 
-COMMANDS = ("verify", "info", "diff", "explain", "recover", "verify(recovered)")
+COMMANDS = (
+    "verify",
+    "info",
+    "diff",
+    "explain",
+    "timeline",
+    "whatif",
+    "sweep",
+    "plot",
+    "shrink",
+    "recover",
+    "verify(recovered)",
+    "verify(whatif)",
+)
+#: The commands also run as real subprocesses on a sample (the slow forensics ones are
+#: covered in-process: a subprocess adds only the interpreter's start).
+SUBPROCESS_COMMANDS = ("verify", "info", "diff", "explain", "timeline", "whatif", "recover")
 #: How often each source is the one mutated (the oracle trace is the quickest to replay).
 SOURCE_WEIGHTS = {
     "oracle": 6,
@@ -192,16 +210,25 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
         mutant: Mutant = mutate(rng, cls, src, dst)
     except Exception as e:  # a bug in the campaign itself, not in replaykit
         raise RuntimeError(f"mutation {index} ({cls}) failed: {e!r}") from e
+    edited = str(work / f"m{index}.whatif.mcap")
+    shrunk = str(work / f"m{index}.shrunk.mcap")
+    figure = str(work / f"m{index}.png")
+    swept = str(work / f"m{index}.sweep")
     argvs = {
         "verify": ["verify", dst],
         "info": ["info", dst],
         "diff": ["diff", dst, src.path],
         "explain": ["explain", dst],
+        "timeline": ["timeline", dst, "--around", "1s", "--window", "1"],
+        "whatif": ["whatif", dst, "--set", "latency-scale=1.5", "-o", edited],
+        "sweep": ["sweep", dst, "--latency-scale", "0.5..2", "--tolerance", "0.5", "--save", swept],
+        "plot": ["plot", dst, "-o", figure, "--dpi", "10"],
+        "shrink": ["shrink", dst, "--property", "safety", "--max-runs", "4", "-o", shrunk],
         "recover": ["recover", dst, "-o", out],
     }
-    paths = [dst, out, src.path]
+    paths = [dst, out, edited, shrunk, figure, swept, src.path]
     result = FileResult(index, mutant.cls, mutant.detail, source, 0.0)
-    recovered = False
+    written: dict[str, str] = {}
     traced = settings.trace_every > 0 and index % settings.trace_every == 0
     if traced:
         start_memory_meter()
@@ -209,16 +236,19 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
         for command, argv in argvs.items():
             o = run_inprocess(argv, timeout=settings.timeout, memory_limit=settings.memory_limit)
             result.runs.append(_record(o, command, paths))
-            recovered = recovered or (command == "recover" and o.code == 0)
-        if recovered:
+            if command in ("recover", "whatif") and o.code == 0:
+                written[command] = out if command == "recover" else edited
+        for command, path in written.items():
+            name = "verify(recovered)" if command == "recover" else "verify(whatif)"
             o = run_inprocess(
-                ["verify", out], timeout=settings.timeout, memory_limit=settings.memory_limit
+                ["verify", path], timeout=settings.timeout, memory_limit=settings.memory_limit
             )
-            result.runs.append(_record(o, "verify(recovered)", paths))
+            result.runs.append(_record(o, name, paths))
     if traced:
         tracemalloc.stop()
     if as_subprocess:
-        for command, argv in argvs.items():
+        for command in SUBPROCESS_COMMANDS:
+            argv = argvs[command]
             o = run_subprocess(argv, timeout=max(60.0, settings.timeout * 2))
             result.runs.append(_record(o, command, paths, sub=True))
     result.seconds = time.perf_counter() - started
@@ -228,8 +258,8 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
         if os.path.isfile(dst) and not os.path.islink(dst):
             shutil.copyfile(dst, kept)
             result.kept = kept
-    _cleanup(dst)
-    _cleanup(out)
+    for path in paths[:-1]:
+        _cleanup(path)
     return result
 
 
@@ -388,7 +418,10 @@ def render(report: Report) -> None:
     rows = [
         ("mutations tried", f"{len(report.files):,}"),
         ("command runs in-process", f"{len(runs):,}"),
-        ("command runs as subprocesses", f"{len(subs):,} ({len(subs) // 5} files)"),
+        (
+            "command runs as subprocesses",
+            f"{len(subs):,} ({len(subs) // len(SUBPROCESS_COMMANDS)} files)",
+        ),
         ("tracebacks", str(report.count("traceback"))),
         ("internal errors (exit 3)", str(report.count("internal"))),
         ("hangs", str(report.count("hang"))),
