@@ -38,7 +38,8 @@ CAMPAIGN_DEFAULTS: dict[str, Any] = {
     "properties": None,
     "workers": 1,
     "ray": None,
-    "save": os.path.join("traces", "fuzz"),
+    # Under traces/runs/ (ignored by git and pytest): a regression corpus is curated by hand.
+    "save": os.path.join("traces", "runs", "fuzz"),
     "time_budget": None,
     "driver": "beginner",
     "deadline": None,
@@ -85,7 +86,12 @@ def add_fuzz(sub: Sub) -> None:
     )
     p.add_argument("--workers", type=count(1, 256), help="local worker processes (default 1)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster, host:port (extra: ray)")
-    p.add_argument("--save", metavar="DIR", help="where shrunk failures go (default traces/fuzz)")
+    p.add_argument(
+        "--save",
+        metavar="DIR",
+        help="where shrunk failures go (default traces/runs/fuzz; move one into a corpus "
+        "such as traces/regressions/ to keep it as a regression test)",
+    )
     p.add_argument(
         "--time-budget",
         type=time_value(positive=True),

@@ -322,3 +322,37 @@ def test_a_calibration_trace_naming_a_path_is_refused_too(tmp_path: Path) -> Non
         timeout=120,
     )
     assert r.stdout.split()[-2:] == ["CLEAN", "2"], r.stdout + r.stderr
+
+
+def test_fuzz_saves_outside_any_corpus_by_default(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    assert main(["fuzz", "stop_sign", "--runs", "2", "--property", "liveness", "--json"]) == 1
+    (f,) = json.loads(capsys.readouterr().out)["failures"]
+    assert Path(f["trace"]).parent == Path("traces", "runs", "fuzz")
+
+
+# ------------------------------------------------------------------ run summary
+
+
+def test_the_run_summary_counts_failed_llm_calls(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on: every call is refused
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "refused.mcap"
+    args = ["run", "stop_sign", "--llm", "ollama", "--host", f"127.0.0.1:{port}"]
+    assert main([*args, "--record", str(out), "--json"]) == 0
+    outcome = json.loads(capsys.readouterr().out)["outcome"]
+    assert outcome["llm_errors"] == outcome["llm_calls"] > 0
+    assert "Connection refused" in outcome["llm_error"]
+    assert outcome["latency_median_ms"] is None  # no call answered: no latency to report
+    assert main([*args, "--record", str(tmp_path / "again.mcap")]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"{outcome['llm_calls']}, {outcome['llm_errors']} failed" in text
+    assert "no call answered" in text
+    assert "executions of the LLM reaction" in text
