@@ -105,9 +105,11 @@ def add_info(sub: Sub) -> None:
     p = sub.add_parser(
         "info",
         help="manifest, channels, duration, misses and digest of a trace",
-        description="Read TRACE (no replay) and print its manifest (program, config, "
-        "backend, versions), its channels and message counts, its logical duration, deadline "
-        "misses, status (complete, recovered, incomplete) and final digest.",
+        description="What TRACE holds, read without replaying: its manifest (program, config, "
+        "backend, versions), channels and message counts, logical duration, deadline misses, "
+        "status (complete, recovered, incomplete) and final digest. An MCAP file that is not "
+        "a replaykit trace (a ROS bag, say) gets what `mcap info` prints: library, profile, "
+        "messages, times, compression, channels.",
     )
     _traces(p)
     _json(p)
@@ -115,9 +117,16 @@ def add_info(sub: Sub) -> None:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from ..trace.reader import read_trace
+    from ..trace.reader import TraceError, read_trace
 
-    t = read_trace(args.trace)
+    try:
+        t = read_trace(args.trace)
+    except TraceError:
+        from .doctor import foreign_info
+
+        if foreign_info(args.trace, args.json):  # another profile's MCAP file: mcap info
+            return 0
+        raise
     m = t.manifest
     data = {
         "path": t.path,
@@ -293,6 +302,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     add_verify,
     add_diff,
     add_info,
+    _lazy(".doctor", "add_doctor"),
     add_recover,
     _lazy(".forensics", "add_explain"),
     _lazy(".forensics", "add_whatif"),

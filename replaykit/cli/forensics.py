@@ -25,9 +25,11 @@ def add_explain(sub: Sub) -> None:
         "explain",
         help="explain every deadline miss: which call, how late, what it cascaded into",
         description="Replay TRACE (no backend) and explain each deadline miss: tag, reaction, "
-        "deadline, lag, where it was caught, the call that caused it and the later tags its "
-        "lag delayed, what the handler emitted, the modes and state, and what the body "
-        "would have emitted on time. A summary first, then the details.",
+        "deadline, lag, where it was caught, the call that contributed most to its lag (each "
+        "call's own contribution, not the first call of a chain) and the later tags that call "
+        "made late, what its server reported (a reply cut at num_predict, a cold start), what "
+        "the handler emitted, the modes and state, and what the body would have emitted on "
+        "time. A summary first, then the details.",
     )
     p.add_argument("trace", metavar="TRACE")
     p.add_argument(
@@ -290,11 +292,13 @@ def add_sweep(sub: Sub) -> None:
     )
     _reuse(p)
     p.add_argument(
-        "--save",
+        "-o",
+        "--output",
         metavar="DIR",
-        help="where the runs on either side of each change go "
+        help="folder for the runs on either side of each change "
         "(default: traces/runs/<TRACE name>-sweep/; never beside TRACE)",
     )
+    p.add_argument("--save", dest="output", help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_sweep)
 
@@ -320,7 +324,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     else:
         param, (lo, hi) = "deadline", (float(args.deadline[0]), float(args.deadline[1]))
     tol = _tolerance(args)
-    save = ensure_dir(args.save or _default_output(args.trace, "sweep"), "--save folder")
+    save = ensure_dir(args.output or _default_output(args.trace, "sweep"), "-o folder")
 
     def write(run: Any, path: str) -> None:
         with atomic_output(path) as tmp:

@@ -39,7 +39,7 @@ CAMPAIGN_DEFAULTS: dict[str, Any] = {
     "workers": 1,
     "ray": None,
     # Under traces/runs/ (ignored by git and pytest): a regression corpus is curated by hand.
-    "save": os.path.join("traces", "runs", "fuzz"),
+    "output": os.path.join("traces", "runs", "fuzz"),
     "time_budget": None,
     "driver": "beginner",
     "deadline": None,
@@ -87,10 +87,14 @@ def add_fuzz(sub: Sub) -> None:
     p.add_argument("--workers", type=count(1, 256), help="local worker processes (default 1)")
     p.add_argument("--ray", metavar="ADDRESS", help="run on a Ray cluster, host:port (extra: ray)")
     p.add_argument(
-        "--save",
+        "-o",
+        "--output",
         metavar="DIR",
-        help="where shrunk failures go (default traces/runs/fuzz; move one into a corpus "
-        "such as traces/regressions/ to keep it as a regression test)",
+        help="folder for the shrunk failures (default traces/runs/fuzz; move one into a "
+        "corpus such as traces/regressions/ to keep it as a regression test)",
+    )
+    p.add_argument(  # the old spelling
+        "--save", dest="output", default=argparse.SUPPRESS, help=argparse.SUPPRESS
     )
     p.add_argument(
         "--time-budget",
@@ -211,8 +215,8 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
     spec = _spec(args)
     if args.ray:
         _probe_ray(args.ray)
-    if args.save:
-        ensure_dir(args.save, "--save folder")
+    if args.output:
+        ensure_dir(args.output, "-o folder")
     from rich.markup import escape
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
     from rich.table import Table
@@ -244,7 +248,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
             workers=args.workers,
             ray_address=args.ray,
             time_budget=args.time_budget,
-            save=args.save,
+            save=args.output,
             shrink_limit=args.shrink_limit,
             shrink_runs=args.shrink_runs,
             progress=progress,

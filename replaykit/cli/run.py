@@ -101,10 +101,12 @@ def add_run(sub: Sub) -> None:
     )
     p.add_argument("--seed", type=int, default=0, help="seed for the backend (default 0)")
     p.add_argument(
-        "--record",
+        "-o",
+        "--output",
         metavar="FILE.mcap",
         help="trace to write (default: traces/runs/<scenario>-<time>.mcap)",
     )
+    p.add_argument("--record", dest="output", help=argparse.SUPPRESS)  # the old spelling
     p.add_argument(
         "--ticks", type=count(1, 10_000_000), help="oracle example only: ticks to run (default 30)"
     )
@@ -146,7 +148,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     _check_options(args)
     name = os.path.splitext(os.path.basename(args.scenario))[0]
-    path = check_output(args.record) if args.record else None
+    path = check_output(args.output) if args.output else None
     if args.scenario == "oracle":
         program, config, live, backend = (
             "replaykit.examples.oracle",

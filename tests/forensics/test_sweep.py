@@ -67,7 +67,7 @@ def test_an_interval_with_equal_ends_is_reported_unexplored(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     out = tmp_path / "sw"
-    args = ["sweep", str(NON_MONOTONE), "--latency-scale", "1.1..1.4", "--save", str(out)]
+    args = ["sweep", str(NON_MONOTONE), "--latency-scale", "1.1..1.4", "-o", str(out)]
     assert main(args) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert "between 1.1x and 1.4x: stops before the sign at both ends; unexplored inside" in text
@@ -93,7 +93,7 @@ def test_whatif_and_sweep_share_one_reuse_default_and_print_it(
     assert main(["whatif", stop_trace.path, "--set", "latency-scale=1.3", "-o", out]) == 0
     whatif_text = " ".join(capsys.readouterr().out.split())
     assert line in whatif_text
-    assert main(["sweep", stop_trace.path, "--latency-scale", "1..2", "--save", str(tmp_path)]) == 0
+    assert main(["sweep", stop_trace.path, "--latency-scale", "1..2", "-o", str(tmp_path)]) == 0
     sweep_text = " ".join(capsys.readouterr().out.split())
     assert line in sweep_text
     # One answer to "would the car still stop if the LLM were 30 % slower?": the what-if
@@ -107,9 +107,7 @@ def test_cli_json(
     stop_trace: RunResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     assert (
-        main(
-            ["sweep", stop_trace.path, "--latency-scale", "1..2", "--save", str(tmp_path), "--json"]
-        )
+        main(["sweep", stop_trace.path, "--latency-scale", "1..2", "-o", str(tmp_path), "--json"])
         == 0
     )
     data = json.loads(capsys.readouterr().out)
@@ -155,7 +153,7 @@ def test_an_unwritable_save_folder_exits_2(
 ) -> None:
     blocker = tmp_path / "file"
     blocker.write_text("")
-    args = ["sweep", stop_trace.path, "--latency-scale", "1..2", "--save", str(blocker / "d")]
+    args = ["sweep", stop_trace.path, "--latency-scale", "1..2", "-o", str(blocker / "d")]
     assert main(args) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "cannot create --save folder" in err[0]
+    assert len(err) == 1 and "cannot create -o folder" in err[0]

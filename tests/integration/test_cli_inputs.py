@@ -23,7 +23,7 @@ BAD_TIMES = ("2.4x", "inf s", "1e400ms", "300", "nan ms", "-5 ms")
 @pytest.fixture(scope="module")
 def stop(tmp_path_factory: pytest.TempPathFactory) -> str:
     path = tmp_path_factory.mktemp("inputs") / "stop.mcap"
-    assert main(["run", "stop_sign", "--llm", "policy", "--record", str(path), "--json"]) == 0
+    assert main(["run", "stop_sign", "--llm", "policy", "-o", str(path), "--json"]) == 0
     return str(path)
 
 
@@ -61,7 +61,7 @@ def test_every_time_option_refuses_what_is_not_an_lf_time(
     if args[0] == "whatif":
         args += ["-o", str(tmp_path / "w.mcap")]
     if args[0] == "run":
-        args += ["--record", str(tmp_path / "r.mcap")]
+        args += ["-o", str(tmp_path / "r.mcap")]
     assert main(args) == 2
     line = _one_line(capsys)
     assert any(
@@ -98,14 +98,14 @@ def test_unwritable_outputs_exit_2(
     data = Path(stop).read_bytes()
     cut.write_bytes(data[: len(data) // 2])
     commands = [
-        ["run", "stop_sign", "--llm", "policy", "--record", f"{blocked}.mcap"],
-        ["run", "oracle", "--record", f"{blocked}.mcap"],
+        ["run", "stop_sign", "--llm", "policy", "-o", f"{blocked}.mcap"],
+        ["run", "oracle", "-o", f"{blocked}.mcap"],
         ["plot", stop, "-o", f"{blocked}.png"],
         ["recover", str(cut), "-o", f"{blocked}.mcap"],
         ["whatif", stop, "--set", "deadline=300ms", "-o", f"{blocked}.mcap"],
-        ["sweep", stop, "--latency-scale", "1..2", "--save", str(blocked)],
-        ["fuzz", "stop_sign", "--runs", "2", "--save", str(blocked)],
-        ["calibrate", "--llm", "policy", "--runs", "3", "--record", f"{blocked}.mcap"],
+        ["sweep", stop, "--latency-scale", "1..2", "-o", str(blocked)],
+        ["fuzz", "stop_sign", "--runs", "2", "-o", str(blocked)],
+        ["calibrate", "--llm", "policy", "--runs", "3", "-o", f"{blocked}.mcap"],
         ["shrink", stop, "--property", "safety", "-o", f"{blocked}.mcap"],
     ]
     for args in commands:
@@ -180,7 +180,7 @@ def test_reproduce_refuses_a_scenario_and_campaign_options(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     save = tmp_path / "fz"
-    assert main(["fuzz", "stop_sign", "--runs", "4", "--save", str(save), "--json"]) == 1
+    assert main(["fuzz", "stop_sign", "--runs", "4", "-o", str(save), "--json"]) == 1
     capsys.readouterr()
     (saved,) = sorted(save.glob("*liveness*.mcap"))
     assert main(["fuzz", "speed_change", "--reproduce", str(saved)]) == 2
@@ -250,8 +250,8 @@ def test_a_config_the_builder_rejects_is_exit_2_everywhere(
         ["timeline", bad, "--around", "1s"],
         ["whatif", bad, "--set", "deadline=300ms", "-o", str(tmp_path / "w.mcap")],
         ["whatif", bad, "--set", "latency-scale=2", "-o", str(tmp_path / "w2.mcap")],
-        ["sweep", bad, "--latency-scale", "1..2", "--save", str(tmp_path / "s")],
-        ["sweep", bad, "--deadline", "100ms..1s", "--save", str(tmp_path / "s")],
+        ["sweep", bad, "--latency-scale", "1..2", "-o", str(tmp_path / "s")],
+        ["sweep", bad, "--deadline", "100ms..1s", "-o", str(tmp_path / "s")],
         ["plot", bad, "-o", str(tmp_path / "p.png")],
         ["shrink", bad, "--property", "safety", "-o", str(tmp_path / "m.mcap")],
     ]
@@ -306,9 +306,7 @@ def test_a_scenario_named_by_path_is_refused_and_never_opened(
 
 def test_a_calibration_trace_naming_a_path_is_refused_too(tmp_path: Path) -> None:
     cal = tmp_path / "cal.mcap"
-    assert (
-        main(["calibrate", "--llm", "policy", "--runs", "5", "--record", str(cal), "--json"]) == 0
-    )
+    assert main(["calibrate", "--llm", "policy", "--runs", "5", "-o", str(cal), "--json"]) == 0
     scenario = tmp_path / "planted-cal.toml"
     scenario.write_text((ROOT / "scenarios" / "stop_sign.toml").read_text())
     bad = _with_config(
@@ -346,12 +344,12 @@ def test_the_run_summary_counts_failed_llm_calls(
         port = s.getsockname()[1]
     out = tmp_path / "refused.mcap"
     args = ["run", "stop_sign", "--llm", "ollama", "--host", f"127.0.0.1:{port}"]
-    assert main([*args, "--record", str(out), "--json"]) == 0
+    assert main([*args, "-o", str(out), "--json"]) == 0
     outcome = json.loads(capsys.readouterr().out)["outcome"]
     assert outcome["llm_errors"] == outcome["llm_calls"] > 0
     assert "Connection refused" in outcome["llm_error"]
     assert outcome["latency_median_ms"] is None  # no call answered: no latency to report
-    assert main([*args, "--record", str(tmp_path / "again.mcap")]) == 0
+    assert main([*args, "-o", str(tmp_path / "again.mcap")]) == 0
     text = " ".join(capsys.readouterr().out.split())
     assert f"{outcome['llm_calls']}, {outcome['llm_errors']} failed" in text
     assert "no call answered" in text

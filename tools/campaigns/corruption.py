@@ -1,11 +1,12 @@
 """Corruption campaign: damaged and crafted traces against every command that reads one.
 
-For each mutated file (see :mod:`.mutations`) it runs ``replay verify``, ``info``, ``diff``
-(against the original), ``explain``, ``timeline``, ``whatif``, ``sweep``, ``plot``,
-``shrink`` and ``recover -o`` in-process through ``replaykit.cli.main.main`` with output
-captured, each under a watchdog (a hang fails) and tracemalloc (a peak over the limit
-fails), then ``verify`` on whatever ``recover`` and ``whatif`` wrote. The forensics
-commands run bounded (a coarse sweep tolerance, a few shrink runs, a low-resolution plot). A
+For each mutated file (see :mod:`.mutations`) it runs ``replay verify``, ``info``,
+``doctor``, ``diff`` (against the original), ``explain``, ``timeline``, ``whatif``,
+``sweep``, ``plot``, ``shrink`` and ``recover -o`` in-process through
+``replaykit.cli.main.main`` with output captured, each under a watchdog (a hang fails) and
+tracemalloc (a peak over the limit fails), then ``verify`` on whatever ``recover`` and
+``whatif`` wrote. The forensics commands run bounded (a coarse sweep tolerance, a few shrink
+runs, a low-resolution plot). A
 sample also runs as real subprocesses, to prove that no traceback reaches a terminal.
 Every run must end with exit 0, 1 or 2, and exit 2 with exactly one ``replay: error:``
 line on stderr; a traceback, exit 3 (internal error), a hang or a memory blow-up fails the
@@ -51,6 +52,7 @@ from tools.campaigns.mutations import Mutant, Source, mutate, plan
 COMMANDS = (
     "verify",
     "info",
+    "doctor",
     "diff",
     "explain",
     "timeline",
@@ -64,7 +66,16 @@ COMMANDS = (
 )
 #: The commands also run as real subprocesses on a sample (the slow forensics ones are
 #: covered in-process: a subprocess adds only the interpreter's start).
-SUBPROCESS_COMMANDS = ("verify", "info", "diff", "explain", "timeline", "whatif", "recover")
+SUBPROCESS_COMMANDS = (
+    "verify",
+    "info",
+    "doctor",
+    "diff",
+    "explain",
+    "timeline",
+    "whatif",
+    "recover",
+)
 #: How often each source is the one mutated (the oracle trace is the quickest to replay).
 SOURCE_WEIGHTS = {
     "oracle": 6,
@@ -217,11 +228,12 @@ def run_file(job: tuple[int, str, str, int, bool]) -> FileResult:
     argvs = {
         "verify": ["verify", dst],
         "info": ["info", dst],
+        "doctor": ["doctor", dst],
         "diff": ["diff", dst, src.path],
         "explain": ["explain", dst],
         "timeline": ["timeline", dst, "--around", "1s", "--window", "1"],
         "whatif": ["whatif", dst, "--set", "latency-scale=1.5", "-o", edited],
-        "sweep": ["sweep", dst, "--latency-scale", "0.5..2", "--tolerance", "0.5", "--save", swept],
+        "sweep": ["sweep", dst, "--latency-scale", "0.5..2", "--tolerance", "0.5", "-o", swept],
         "plot": ["plot", dst, "-o", figure, "--dpi", "10"],
         "shrink": ["shrink", dst, "--property", "safety", "--max-runs", "4", "-o", shrunk],
         "recover": ["recover", dst, "-o", out],
