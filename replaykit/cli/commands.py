@@ -10,6 +10,7 @@ from typing import Any
 
 from rich.table import Table
 
+from ..errors import ReplayKitError
 from ..outputs import check_output
 from ..reactor.tag import format_time
 from . import render
@@ -54,7 +55,6 @@ def add_verify(sub: Sub) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from ..errors import ReplayKitError
     from ..replay.verify import verify
 
     con = render.console()
@@ -312,4 +312,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     _lazy(".plot", "add_calibrate"),
     _lazy(".fuzz", "add_fuzz"),
     _lazy(".fuzz", "add_shrink"),
+    _lazy(".programs", "add_programs"),
+    _lazy(".importer", "add_import"),
+    _lazy(".tamper", "add_tamper"),
 ]

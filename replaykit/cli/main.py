@@ -19,13 +19,13 @@ from collections.abc import Sequence
 from ..errors import ReplayKitError
 from . import commands
 
-EXIT_OK, EXIT_DIFF, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 1, 2, 3, 130
+EXIT_OK, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 2, 3, 130
 
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"replay: error: {message}", file=sys.stderr)
+        # One line, like every other unusable input; the usage is one --help away.
+        print(f"replay: error: {message} (see `{self.prog} --help`)", file=sys.stderr)
         raise SystemExit(EXIT_INPUT)
 
 

@@ -9,7 +9,6 @@ import sys
 import time
 from typing import Any
 
-from ..errors import ReplayKitError
 from ..outputs import check_output, ensure_dir
 from ..reactor import Environment, Observer, Reaction, Tag
 from ..reactor.tag import format_time
@@ -17,10 +16,6 @@ from . import render
 from .options import count, refuse, time_value
 
 Sub = Any
-
-
-class UsageError(ReplayKitError):
-    """A bad option or combination of options."""
 
 
 def default_trace_path(name: str) -> str:

@@ -1,4 +1,4 @@
-"""Registers the coach program in replaykit's allow-list of programs (``replaykit.programs``).
+"""The coach program as a trace may name it (declared in the ``replaykit.programs`` entry points).
 
 A trace's manifest carries :func:`config` of the run: the *full* scenario (so a replay does
 not depend on the TOML file still saying the same thing), the driver profile, the model and
@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from ..programs import Built, ProgramSpec, register
+from ..programs import Built, ProgramSpec
 from .program import PROGRAM_ID, build_program
 from .scenario import Scenario, scenario_from_config
 
@@ -98,17 +98,16 @@ def _verdict(s: Mapping[str, Any]) -> str:
     return "inside the envelope" if s["time_outside"] == 0 else "leaves the envelope"
 
 
-SPEC = register(
-    ProgramSpec(
-        PROGRAM_ID,
-        build,
-        ("replaykit.coach",),
-        log_ports=frozenset({"main.coach.planner.planned_instr"}),
-        primary_call="llm",
-        with_deadline=_with_deadline,
-        fill=_fill,
-        fill_name="policy (the scenario's rules, at the recorded latency)",
-        outcome=_outcome,
-        verdict=_verdict,
-    )
+#: Declared in the ``replaykit.programs`` entry-point group (pyproject.toml).
+SPEC = ProgramSpec(
+    PROGRAM_ID,
+    build,
+    ("replaykit.coach",),
+    log_ports=frozenset({"main.coach.planner.planned_instr"}),
+    primary_call="llm",
+    with_deadline=_with_deadline,
+    fill=_fill,
+    fill_name="policy (the scenario's rules, at the recorded latency)",
+    outcome=_outcome,
+    verdict=_verdict,
 )

@@ -18,7 +18,6 @@ Latency (ns):
 
 - :func:`measured_latency`: a draw from a measured model (REFERENCE.md section 3) by its
   quantile at a uniform draw, exactly as :meth:`LatencyModel.quantile_ms` samples;
-- :func:`uniform_latency`: uniform over a range;
 - :func:`near_deadline`: just under or just over the deadline (±1 ns, ±1 µs, ±1 ms, ...);
 - :func:`latency_schedule`: a list of latencies with overlays: a cold first call, bursts of
   slow calls, a linear drift, values at the deadline's edge.
@@ -26,9 +25,9 @@ Latency (ns):
 Replies (text the LLM returns; JSON strings, so non-UTF-8 bytes appear as the decoded
 replacement characters or as escapes): :func:`valid_reply`, :func:`malformed_reply` (wrong
 token, lower case, missing ``|``, empty, whitespace, over-long, multi-line, non-UTF-8,
-prompt echoes, markup, anything), :func:`mutation` of real replies recorded in traces, and
-:func:`answer`, which combines them with the policy's, the contradicting (hallucinated)
-answer and a timed-out call.
+prompt echoes, markup, anything) and :func:`mutation` of real replies recorded in traces;
+a case's answers combine them with the policy's, the contradicting (hallucinated) answer
+and a timed-out call.
 
 Driver: :func:`random_actions`, :func:`perturbed_profile` (shifted, dropped and repeated
 actions), :func:`lane_sequence` (head and steer sequences for a lane change).
@@ -112,11 +111,6 @@ def median_latency(model: LatencyModel) -> int:
 def floor_latency(model: LatencyModel) -> int:
     """The model's fastest measured call, ns (the latency floor a shrinker moves towards)."""
     return round(model.min_ms * MS)
-
-
-def uniform_latency(low_ns: int, high_ns: int) -> Gen[int]:
-    """One latency drawn uniformly from [low_ns, high_ns]."""
-    return lambda rng: rng.randint(low_ns, high_ns)
 
 
 #: Offsets from the deadline that :func:`near_deadline` tries (just over first).
@@ -282,19 +276,6 @@ def _answer(
     if kind == "error":
         return Answer(timeout(rng), "error", "timeout")
     return Answer(ns, kind)
-
-
-def answer(
-    latency: Gen[int], deadline_ns: int, recorded: Sequence[str] = (), replies: bool = True
-) -> Gen[Answer]:
-    """One LLM answer with the given latency generator.
-
-    With ``replies`` the text is fuzzed too (most likely: the policy's reply); without,
-    every answer is the policy's, so only timing varies.
-    """
-    text = reply_text(recorded)
-    timeout = timeout_latency(deadline_ns)
-    return lambda rng: _answer(rng, latency(rng), text, timeout, replies)
 
 
 # -------------------------------------------------------------------------- driver
