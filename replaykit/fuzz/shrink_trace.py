@@ -29,7 +29,7 @@ from ..journal.entries import CallEntry
 from ..llm.latency import LATENCY_MODELS, canonical_model_name
 from ..llm.protocol import ChatRequest, Reply
 from ..reactor import Environment, Observers, SimulatedClock
-from ..replay.counterfactual import CounterfactualSource, Edit
+from ..replay.counterfactual import CounterfactualSource, Edit, check_ended, run_limit
 from ..replay.session import build_from_trace
 from ..trace.reader import Trace
 from ..trace.recorder import MemoryRecorder
@@ -135,9 +135,12 @@ class _Shrinker:
             self.trace.entries, edits, fill=self.fill, fill_name="policy", rule=self.rule
         )
         self.last_source = source
+        # The program's own timeout (not the trace's word for it), within the limit of
+        # every counterfactual run.
+        timeout, capped = run_limit(built.timeout, self.trace.end_tag.time)
         env = Environment(
             built.main,
-            timeout=m.timeout_ns,
+            timeout=timeout,
             keepalive=m.keepalive,
             clock=SimulatedClock(),
             boundary=JournalBoundary(source, sink=rec.entry),
@@ -148,6 +151,7 @@ class _Shrinker:
             env.run()
         except Exception as e:
             error = e
+        check_ended(env, timeout, capped, self.trace.path)
         run: Any = _Replayed(error)
         return checker.verdict(run), rec
 

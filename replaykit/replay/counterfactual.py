@@ -26,9 +26,40 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..errors import ReplayKitError
 from ..journal.boundary import Key, LiveSource, Plain
 from ..journal.entries import Entry
-from ..reactor import SimulatedClock
+from ..reactor import Environment, SimulatedClock
+from ..reactor.tag import SEC, format_time
+
+#: A counterfactual run may last this many times the recorded run's logical length, plus
+#: the margin, before it is called endless: a manifest config or an edit that makes the
+#: program run on (a fill model answers for ever) must not keep a command busy for ever.
+RUN_LIMIT_FACTOR = 4
+RUN_LIMIT_MARGIN_NS = 10 * SEC
+
+
+class EndlessRun(ReplayKitError):
+    """A counterfactual run did not end within its limit (unusable config or edits)."""
+
+
+def run_limit(timeout: int | None, recorded_end_ns: int) -> tuple[int, bool]:
+    """(the timeout to run with, whether it is the limit rather than the program's own)."""
+    limit = RUN_LIMIT_FACTOR * max(0, recorded_end_ns) + RUN_LIMIT_MARGIN_NS
+    if timeout is not None and timeout <= limit:
+        return timeout, False
+    return limit, True
+
+
+def check_ended(env: Environment, limit: int, capped: bool, path: str) -> None:
+    """Raise :class:`EndlessRun` if a capped run reached its limit instead of ending."""
+    if capped and env.tag.time >= limit:
+        raise EndlessRun(
+            f"{path}: the counterfactual run did not end within {format_time(limit)} of "
+            f"logical time ({RUN_LIMIT_FACTOR}x the recorded run plus "
+            f"{format_time(RUN_LIMIT_MARGIN_NS)}): its config or edits make the program run on"
+        )
+
 
 #: ``fill(name, request, recorded_duration or None) -> (reply, duration_ns)``.
 Fill = Callable[[str, Any, int | None], tuple[Any, int]]

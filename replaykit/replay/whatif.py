@@ -36,7 +36,7 @@ from ..reactor import Environment, Observers, SimulatedClock, Tag
 from ..reactor.tag import parse_time
 from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder
-from .counterfactual import CounterfactualSource, Edit, Filled
+from .counterfactual import CounterfactualSource, Edit, Filled, check_ended, run_limit
 from .diff import DiffReport, diff
 from .session import build_from_trace, make_manifest, on_trace_data, replay
 
@@ -215,15 +215,17 @@ def run_counterfactual(
     recorder = MemoryRecorder(spec.log_ports)
     outcome = _outcome(spec, trace)
     observer = Observers(recorder, outcome) if outcome is not None else recorder
+    timeout, capped = run_limit(built.timeout, trace.end_tag.time)
     env = Environment(
         built.main,
-        timeout=built.timeout,
+        timeout=timeout,
         keepalive=m.keepalive,
         clock=SimulatedClock(),
         boundary=JournalBoundary(source, recorder.entry),
         observer=observer,
     )
     env.run()
+    check_ended(env, timeout, capped, trace.path)
     return Counterfactual(
         recorder,
         _summary(outcome, trace),

@@ -354,3 +354,26 @@ def test_the_run_summary_counts_failed_llm_calls(
     assert f"{outcome['llm_calls']}, {outcome['llm_errors']} failed" in text
     assert "no call answered" in text
     assert "executions of the LLM reaction" in text
+
+
+def test_a_config_that_never_ends_is_refused_not_run_for_ever(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Found by the corruption campaign: an oracle trace whose manifest asks for 10^29 ticks.
+    # A replay runs out of journal at once; a counterfactual run has a fill model that
+    # would answer for ever.
+    oracle = tmp_path / "oracle.mcap"
+    assert main(["run", "oracle", "-o", str(oracle), "--json"]) == 0
+    capsys.readouterr()
+    bad = _with_config(
+        str(oracle), tmp_path / "endless.mcap", lambda cfg: cfg.__setitem__("ticks", 10**29)
+    )
+    commands = [
+        ["whatif", bad, "--set", "latency-scale=1.5", "-o", str(tmp_path / "w.mcap")],
+        ["sweep", bad, "--latency-scale", "0.5..2", "-o", str(tmp_path / "s")],
+    ]
+    for args in commands:
+        assert main(args) == 2, args
+        line = _one_line(capsys)
+        assert "did not end within 21.6 s of logical time (4x the recorded run" in line, line
+    assert not (tmp_path / "w.mcap").exists()
