@@ -38,7 +38,8 @@ from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder
 from .counterfactual import CounterfactualSource, Edit, Filled, check_ended, run_limit
 from .diff import DiffReport, diff
-from .session import build_from_trace, make_manifest, on_trace_data, replay
+from .session import build_from_trace, make_manifest, on_trace_data
+from .verify import proven
 
 #: How ``whatif`` and ``sweep`` reuse recorded answers unless told otherwise: the k-th
 #: call gets the k-th recorded reply whatever it asks (the same replies arriving at other
@@ -74,7 +75,8 @@ class Counterfactual:
             m.program.id,
             self.config,
             backend=m.backend,
-            simulated=True,
+            # Readings reused from a real-clock trace are measured, not simulated ones.
+            simulated=m.clock == "simulated",
             fast=False,
             timeout=m.timeout_ns,
             keepalive=m.keepalive,
@@ -251,12 +253,10 @@ def _summary(outcome: Any, trace: Trace) -> dict[str, Any]:
 
 
 def original_outcome(trace: Trace) -> dict[str, Any]:
-    """The outcome summary of the recorded run (by replaying it)."""
+    """The outcome summary of the recorded run (by replaying it; it must verify)."""
     spec = programs.get(trace.manifest.program.id)
     outcome = _outcome(spec, trace)
-    if outcome is None:
-        return {}
-    replay(trace, observer=outcome)
+    proven(trace, outcome, what="whatif")
     return _summary(outcome, trace)
 
 
@@ -276,10 +276,10 @@ def whatif(
 ) -> WhatIf:
     """Apply the edits, run, save the new trace to ``out`` and compare it with ``trace``."""
     edits, config = parse_edits(trace, texts)
+    before = original_outcome(trace)  # proves the trace first: nothing from unproven records
     cf = run_counterfactual(trace, edits, config, texts, match)
     cf.save(trace, out, command)
     new = read_trace(out)
-    before = original_outcome(trace)
     changes = {k: [before.get(k), v] for k, v in cf.outcome.items() if before.get(k) != v}
     return WhatIf(
         out,
@@ -408,6 +408,7 @@ def sweep(
         raise EditError(f"program {spec.id} declares no outcome verdict to sweep on")
     if not (lo < hi and tolerance > 0):
         raise EditError(f"a sweep needs lo < hi and a positive tolerance, got {lo:g}..{hi:g}")
+    proven(trace, what="sweep")
     verdict = spec.verdict
     base = dict(trace.manifest.config)
     recorded = recorded_value(trace, parameter)

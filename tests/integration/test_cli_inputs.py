@@ -361,19 +361,25 @@ def test_a_config_that_never_ends_is_refused_not_run_for_ever(
 ) -> None:
     # Found by the corruption campaign: an oracle trace whose manifest asks for 10^29 ticks.
     # A replay runs out of journal at once; a counterfactual run has a fill model that
-    # would answer for ever.
+    # would answer for ever. (Such a manifest no longer verifies, so the commands refuse it
+    # first; the bound holds for any config a counterfactual run is given.)
+    from replaykit.replay.counterfactual import EndlessRun
+    from replaykit.replay.whatif import run_counterfactual
+    from replaykit.trace.reader import read_trace
+
     oracle = tmp_path / "oracle.mcap"
     assert main(["run", "oracle", "-o", str(oracle), "--json"]) == 0
     capsys.readouterr()
-    bad = _with_config(
-        str(oracle), tmp_path / "endless.mcap", lambda cfg: cfg.__setitem__("ticks", 10**29)
-    )
-    commands = [
+    trace = read_trace(str(oracle))
+    endless = {**trace.manifest.config, "ticks": 10**29}
+    with pytest.raises(EndlessRun, match=r"did not end within 21\.6 s of logical time \(4x"):
+        run_counterfactual(trace, [], endless, [], "position")
+    assert EndlessRun("x").exit_code == 2
+    bad = _with_config(str(oracle), tmp_path / "endless.mcap", lambda c: c.update(ticks=10**29))
+    for args in (
         ["whatif", bad, "--set", "latency-scale=1.5", "-o", str(tmp_path / "w.mcap")],
         ["sweep", bad, "--latency-scale", "0.5..2", "-o", str(tmp_path / "s")],
-    ]
-    for args in commands:
-        assert main(args) == 2, args
-        line = _one_line(capsys)
-        assert "did not end within 21.6 s of logical time (4x the recorded run" in line, line
+    ):
+        assert main(args) in (1, 2), args
+        _one_line(capsys)
     assert not (tmp_path / "w.mcap").exists()
