@@ -64,12 +64,13 @@ def test_reduced_campaign(sources: dict[str, Path]) -> None:
     labels = {r.label for r in runs}
     assert {"exit 0", "exit 2"} <= labels
     # Every command of the campaign ran, the forensics ones included, and each one both
-    # refused damaged files and worked on intact-enough ones.
+    # refused unusable files (exit 2) and answered on others (it worked: exit 0, or the
+    # trace does not verify: exit 1).
     commands = {r.command for r in runs}
     assert set(corruption.COMMANDS) - {"verify(recovered)", "verify(whatif)"} <= commands
-    for command in ("timeline", "whatif", "plot"):
+    for command in ("timeline", "whatif", "sweep", "plot", "shrink"):
         seen = {r.label for r in runs if r.command == command}
-        assert {"exit 0", "exit 2"} <= seen, (command, seen)
+        assert "exit 2" in seen and seen & {"exit 0", "exit 1"}, (command, seen)
 
 
 def _one_error_line(err: str) -> str:
