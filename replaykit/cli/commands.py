@@ -12,14 +12,11 @@ from rich.table import Table
 from rich.text import Text
 
 from ..errors import ReplayKitError
+from ..outputs import check_output
 from ..reactor.tag import format_time
 from . import render
 
 Sub = Any  # argparse's private _SubParsersAction
-
-
-class OptionError(ReplayKitError):
-    """An option's value does not parse (exit 2, one line)."""
 
 
 def _traces(p: argparse.ArgumentParser, many: bool = False) -> None:
@@ -339,7 +336,7 @@ def add_recover(sub: Sub) -> None:
 def cmd_recover(args: argparse.Namespace) -> int:
     from ..trace.recover import recover
 
-    _output_folder(args.output)
+    check_output(args.output)  # recover() itself refuses its own input, links included
     t = recover(args.trace, args.output)
     data = {
         "output": args.output,
@@ -359,15 +356,6 @@ def cmd_recover(args: argparse.Namespace) -> int:
             )
         )
     return 0
-
-
-def _output_folder(path: str) -> None:
-    from ..trace.reader import TraceError
-
-    try:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    except OSError as e:
-        raise TraceError(path, f"cannot create its folder: {e.strerror}") from None
 
 
 # ----------------------------------------------------------------- upgrade
@@ -394,7 +382,7 @@ def cmd_upgrade(args: argparse.Namespace) -> int:
 
     if os.path.abspath(args.trace) == os.path.abspath(args.output):
         raise TraceError(args.output, "refusing to overwrite the trace being upgraded")
-    _output_folder(args.output)
+    check_output(args.output, inputs=(args.trace,))
     t = upgrade(args.trace, args.output)
     data = {"output": args.output, "tags": len(t.digests), "final_digest": t.final_digest}
     if args.json:

@@ -8,7 +8,7 @@ import os
 from typing import Any
 
 from . import render
-from .commands import OptionError
+from .options import OptionError, time_value
 
 
 def add_tamper(sub: Any) -> None:
@@ -25,7 +25,9 @@ def add_tamper(sub: Any) -> None:
     p.add_argument("trace", metavar="TRACE", help="the trace to copy")
     p.add_argument("-o", "--output", required=True, metavar="OUT", help="tampered copy to write")
     p.add_argument("--topic", required=True, help="e.g. /port/main.car.velocity, /journal/call")
-    p.add_argument("--at", required=True, help="logical time of the message, e.g. 2.4s")
+    p.add_argument(
+        "--at", required=True, type=time_value(), help="logical time of the message, e.g. 2.4s"
+    )
     p.add_argument("--index", type=int, default=0, help="which message at that time (from 0)")
     group = p.add_mutually_exclusive_group(required=True)
     group.add_argument(
@@ -37,13 +39,9 @@ def add_tamper(sub: Any) -> None:
 
 
 def cmd_tamper(args: argparse.Namespace) -> int:
-    from ..reactor.tag import parse_time
     from ..trace.rewrite import tamper
 
-    try:
-        at = parse_time(args.at)
-    except ValueError as e:
-        raise OptionError(f"--at: {e}") from None
+    at = args.at
     kwargs: dict[str, Any] = {"text": args.reply}
     if args.value is not None:
         try:

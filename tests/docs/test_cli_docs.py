@@ -121,7 +121,12 @@ def test_old_spellings_still_parse_to_the_output() -> None:
     for (_command, spelling), argv in old.items():
         assert parser.parse_args([*argv, spelling, "x"]).output == "x"
         assert parser.parse_args([*argv, "-o", "y"]).output == "y"
-    assert parser.parse_args(["fuzz", "stop_sign"]).output == os.path.join("traces", "fuzz")
+    # fuzz fills its campaign defaults in after parsing (to refuse them with --reproduce);
+    # its default folder is outside any corpus.
+    from replaykit.cli.fuzz import CAMPAIGN_DEFAULTS
+
+    assert parser.parse_args(["fuzz", "stop_sign"]).output is None
+    assert CAMPAIGN_DEFAULTS["output"] == os.path.join("traces", "runs", "fuzz")
 
 
 def test_every_command_has_json_and_help() -> None:

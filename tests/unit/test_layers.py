@@ -20,7 +20,7 @@ CHAIN = {
     "reactor": {"errors"},
     "journal": {"errors", "reactor"},
     "trace": {"errors", "reactor", "journal"},
-    "replay": {"errors", "reactor", "journal", "trace", "programs", "__version__"},
+    "replay": {"errors", "reactor", "journal", "trace", "programs", "stats", "__version__"},
 }
 #: Imports that break the rule today, each with the reason and where it is to go.
 KNOWN = {
