@@ -111,6 +111,11 @@ def get(program_id: str) -> ProgramSpec:
         _load_builtins()
     spec = _REGISTRY.get(program_id)
     if spec is None:
+        if program_id.startswith("lf:"):
+            # An LF program is allowed only as the file the user names (replaykit.lf).
+            from .lf.registration import missing_source
+
+            raise missing_source(program_id)
         raise UnknownProgram(program_id, sorted(_REGISTRY))
     return spec
 

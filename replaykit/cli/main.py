@@ -43,6 +43,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for register in commands.REGISTRARS:
         register(sub)
+    from ..lf.cli import add_source_option
+
+    add_source_option(sub)
     return parser
 
 
@@ -51,6 +54,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        from ..lf.cli import register_sources
+
+        register_sources(args)
         code: int = args.handler(args)
         return code
     except ReplayKitError as e:

@@ -52,12 +52,14 @@ class Progress(Observer):
 def add_run(sub: Sub) -> None:
     p = sub.add_parser(
         "run",
-        help="run a scenario live and record it",
+        help="run a scenario or an LF program live and record it",
         description="Run SCENARIO (stop_sign, speed_change, lane_change, a scenario TOML file, "
-        "or the 'oracle' example) and record every nondeterministic input and every output "
-        "to an MCAP trace.",
+        "the 'oracle' example, or an LF program FILE.lf) and record every nondeterministic "
+        "input and every output to an MCAP trace.",
     )
-    p.add_argument("scenario", metavar="SCENARIO", help="scenario name or TOML file, or 'oracle'")
+    p.add_argument(
+        "scenario", metavar="SCENARIO", help="scenario name or TOML file, 'oracle', or FILE.lf"
+    )
     p.add_argument(
         "--llm",
         choices=["embedded", "ollama", "policy"],
@@ -104,6 +106,9 @@ def add_run(sub: Sub) -> None:
         "network outside the journal boundary (verify does by default)",
     )
     p.add_argument("--json", action="store_true", help="machine-readable summary")
+    from ..lf.cli import add_run_options
+
+    add_run_options(p)
     p.set_defaults(handler=cmd_run)
 
 
@@ -119,6 +124,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         )
         horizon = args.ticks * 100_000_000
         summarize = None
+    elif args.scenario.endswith(".lf"):
+        from ..lf.cli import prepare as prepare_lf
+
+        program, config, live, backend, horizon, summarize = prepare_lf(args)
     else:
         from .coach import prepare
 
@@ -188,4 +197,4 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"in {wall:.2f} s wall, {result.summary.deadline_misses} deadline misses -> "
             f"[bold]{path}[/]"
         )
-    return 0
+    return env.exit_status or 0  # an LF program's exit(n)

@@ -14,7 +14,7 @@ from .observer import Observer, Observers
 from .port import Input, Output, Port
 from .reaction import Reaction
 from .reactor import Connection, Reactor
-from .scheduler import Environment, ReactionError
+from .scheduler import Environment, ProgramExit, ReactionError
 from .tag import (
     FOREVER,
     HOUR,
@@ -54,6 +54,7 @@ __all__ = [
     "Output",
     "PhysicalAction",
     "Port",
+    "ProgramExit",
     "Reaction",
     "ReactionError",
     "Reactor",

@@ -48,6 +48,19 @@ class ReactionError(ReplayKitError):
         super().__init__(f"reaction {reaction} at tag {tag} raised {type(error).__name__}: {error}")
 
 
+class ProgramExit(Exception):
+    """Raised by a reaction to end the run at once with ``status`` (LF's ``exit(n)``).
+
+    The tag's other reactions and the shutdown reactions do not run; the tag itself ends
+    (its values are kept, as a process that exits keeps what it printed) and the run
+    returns normally with :attr:`Environment.exit_status` set.
+    """
+
+    def __init__(self, status: int) -> None:
+        self.status = status
+        super().__init__(f"the program exited with status {status}")
+
+
 class Environment:
     """Runs one program once.
 
@@ -96,6 +109,8 @@ class Environment:
         self.tags_processed = 0
         #: Reaction bodies and handlers executed so far.
         self.reactions_executed = 0
+        #: The status a reaction ended the run with (:class:`ProgramExit`), else None.
+        self.exit_status: int | None = None
 
     # --------------------------------------------------------------- public
 
@@ -260,6 +275,12 @@ class Environment:
                         reaction.body()
                 except ReplayKitError:
                     raise
+                except ProgramExit as e:
+                    self.exit_status = e.status
+                    for index in queue:
+                        reactions[index]._queued = False
+                    queue.clear()
+                    final = True
                 except Exception as e:
                     assert reaction is not None
                     raise ReactionError(reaction.fqn, tag, e) from e
@@ -528,4 +549,4 @@ def _innermost_inactive(element: Trigger) -> Mode:
     raise AssertionError("element is active")
 
 
-__all__ = ["Environment", "ReactionError"]
+__all__ = ["Environment", "ProgramExit", "ReactionError"]

@@ -1,0 +1,377 @@
+"""Compiling an LF program's Python: one module, one class per reactor, as ``lfc`` writes.
+
+``lfc`` generates a module with the fixed imports of the Python target, the file-level
+preambles of every file that contributes a reactor, and a class ``_<Reactor>`` per reactor
+class (reactor preambles in the class body, methods, ``reaction_function_<i>`` and
+``deadline_function_<i>``). This module builds the same thing directly as Python ASTs, each
+code block parsed on its own and moved to its line in the ``.lf`` file, so tracebacks and
+errors point at the program's own lines. ``extends`` becomes Python inheritance (reactor
+preambles and methods are inherited as LF inherits them).
+
+A reaction function takes ``self`` and one argument per name among its triggers, sources
+and effects (timers and ``startup``/``shutdown``/``reset`` excepted), as LF passes them.
+``exit(n)`` inside it ends the run with status ``n`` (:class:`~replaykit.reactor.ProgramExit`).
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+import sys
+import types
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..reactor import ProgramExit
+from . import runtime
+from .errors import LFError
+from .interpose import program_builtins
+from .model import Code, MethodDecl, ReactionDecl, ReactorDecl, Span, Transition, VarRef
+from .program import Program
+from .runtime import Context
+
+#: The prefix of the ``sys.modules`` names under which programs' modules are registered
+#: (so that the determinism guard finds their globals).
+MODULE_PREFIX = "replaykit.lf.programs."
+
+
+@dataclass
+class Members:
+    """What a reactor class declares, its superclasses' members included (by name)."""
+
+    ports: dict[str, Any] = field(default_factory=dict)
+    timers: dict[str, Any] = field(default_factory=dict)
+    actions: dict[str, Any] = field(default_factory=dict)
+    children: dict[str, Any] = field(default_factory=dict)
+    modes: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, chain: list[ReactorDecl]) -> Members:
+        m = cls()
+        for d in chain:
+            for p in d.ports:
+                m.ports.setdefault(p.name, p)
+            for t in d.timers:
+                m.timers.setdefault(t.name, t)
+            for a in d.actions:
+                m.actions.setdefault(a.name, a)
+            for i in d.instantiations:
+                m.children.setdefault(i.name, i)
+            for mode in d.modes:
+                m.modes.setdefault(mode.name, mode)
+        return m
+
+
+def reaction_parameters(reaction: ReactionDecl, members: Members) -> list[str]:
+    """The argument names of a reaction function, in LF's order (triggers, sources, effects)."""
+    names: list[str] = []
+
+    def add(name: str) -> None:
+        if name not in names:
+            names.append(name)
+
+    for t in reaction.triggers:
+        if t.ref is not None:
+            _ref_parameter(t.ref, members, add, trigger=True)
+    for s in reaction.sources:
+        _ref_parameter(s, members, add, trigger=False)
+    for e in reaction.effects:
+        if isinstance(e, Transition):
+            if e.mode not in members.modes:
+                raise LFError(e.span, f"unknown mode '{e.mode}'")
+            add(e.mode)
+        else:
+            _ref_parameter(e, members, add, trigger=False, effect=True)
+    return names
+
+
+def _ref_parameter(
+    ref: VarRef, members: Members, add: Any, trigger: bool, effect: bool = False
+) -> None:
+    if ref.container is not None:
+        if ref.container not in members.children:
+            raise LFError(ref.span, f"unknown reactor instance '{ref.container}'")
+        add(ref.container)
+        return
+    name = ref.name
+    if name in members.timers:
+        if not trigger:
+            raise LFError(ref.span, f"timer '{name}' can only be a trigger")
+        return
+    if name in members.ports or name in members.actions:
+        add(name)
+        return
+    if effect and name in members.modes:
+        add(name)
+        return
+    raise LFError(ref.span, f"'{name}' is not a port, timer, action or mode of this reactor")
+
+
+@dataclass
+class Compiled:
+    """A program's module, with the generated class of every reactor class it uses."""
+
+    module: types.ModuleType
+    classes: dict[int, type]
+    #: Per reactor class (by ``id``): its reactions' (function name, handler name, params).
+    reactions: dict[int, list[tuple[str, str | None, list[str]]]]
+
+    @property
+    def namespace(self) -> dict[str, Any]:
+        return self.module.__dict__
+
+
+def _exit(error: SystemExit, ctx: Context) -> ProgramExit:
+    """``exit(n)``/``sys.exit(n)`` in a body: the status the run ends with."""
+    code = error.code
+    if code is None:
+        return ProgramExit(0)
+    if isinstance(code, int) and not isinstance(code, bool):
+        return ProgramExit(code)
+    if not ctx.quiet:
+        print(code, file=sys.stderr)
+    return ProgramExit(1)
+
+
+def make_module(program: Program, ctx: Context) -> types.ModuleType:
+    """The program's module with the Python target's fixed names (before any preamble)."""
+    name = MODULE_PREFIX + _identifier(program.name) + "_" + program.digest[:12]
+    module = types.ModuleType(name, f"LF program {program.name} ({program.path})")
+    builtins_ = program_builtins(ctx)
+    proxy = builtins_["_lf_proxy"]
+    lf = runtime.LFModule(ctx)
+    ctx.module = lf
+    ns = module.__dict__
+    ns.update(
+        {
+            "__builtins__": builtins_,
+            "__file__": program.path,
+            "os": proxy("os"),
+            "sys": proxy("sys"),
+            "copy": copy,
+            "lf": lf,
+            "Tag": runtime.Tag,
+            "request_stop": lf.request_stop,
+            "start": lf.start,
+            "get_fed_maxwait": lf.get_fed_maxwait,
+            "set_fed_maxwait": lf.set_fed_maxwait,
+            "action_capsule_t": object,
+            "port_capsule": object,
+            "BILLION": runtime.BILLION,
+            "FOREVER": runtime.FOREVER,
+            "NEVER": runtime.NEVER,
+            "instant_t": int,
+            "interval_t": int,
+            "NSEC": runtime.NSEC,
+            "USEC": runtime.USEC,
+            "MSEC": runtime.MSEC,
+            "SEC": runtime.SEC,
+            "MINUTE": runtime.MINUTE,
+            "HOUR": runtime.HOUR,
+            "DAY": runtime.DAY,
+            "WEEK": runtime.WEEK,
+            "Make": runtime.Make,
+            "ReactorBase": runtime.ReactorBase,
+            "_lf_exit": lambda e: _exit(e, ctx),
+        }
+    )
+    sys.modules[name] = module
+    return module
+
+
+def compile_program(program: Program, classes: list[ReactorDecl], ctx: Context) -> Compiled:
+    """Run the preambles and define a class per reactor class in ``classes``.
+
+    ``classes`` lists the reactor classes the program instantiates, in the order ``lfc``
+    emits them (each after its superclasses); their files' preambles run first, in the
+    order of the files' first appearance.
+    """
+    module = make_module(program, ctx)
+    ns = module.__dict__
+    if program.source_dir not in sys.path:
+        sys.path.insert(0, program.source_dir)  # `files` and modules beside the program
+    seen_files: list[str] = []
+    for decl in classes:
+        if decl.file not in seen_files:
+            seen_files.append(decl.file)
+    if program.path not in seen_files:
+        seen_files.append(program.path)
+    for file in seen_files:
+        for pre in program.models[file].preambles:
+            _run(pre.code, file, ns)
+    compiled = Compiled(module, {}, {})
+    names: set[str] = set()
+    for decl in classes:
+        chain = program.linearize(decl)
+        bases = [
+            compiled.classes[id(program.resolve(decl.file, s, decl.span))] for s in decl.extends
+        ]
+        cls_name = "_" + decl.name
+        while cls_name in names:
+            cls_name += "_"
+        names.add(cls_name)
+        compiled.classes[id(decl)] = _define_class(
+            decl, cls_name, bases, Members.of(chain), ns, compiled
+        )
+    return compiled
+
+
+def _identifier(name: str) -> str:
+    return "".join(c if c.isalnum() or c == "_" else "_" for c in name)
+
+
+def parse_code(code: Code, file: str) -> list[ast.stmt]:
+    """Parse a code block's statements, moved to their lines in ``file``."""
+    try:
+        tree = ast.parse(code.text, filename=file)
+    except SyntaxError as e:
+        line = code.line + (e.lineno or 1) - 1
+        raise LFError(Span(file, line, e.offset or 1), f"invalid Python: {e.msg}") from None
+    ast.increment_lineno(tree, code.line - 1)
+    return tree.body
+
+
+def _run(code: Code, file: str, ns: dict[str, Any]) -> None:
+    module = ast.Module(body=parse_code(code, file), type_ignores=[])
+    exec(compile(module, file, "exec"), ns)
+
+
+def _arguments(names: list[str]) -> ast.arguments:
+    return ast.arguments(
+        posonlyargs=[],
+        args=[ast.arg(arg=n) for n in names],
+        vararg=None,
+        kwonlyargs=[],
+        kw_defaults=[],
+        kwarg=None,
+        defaults=[],
+    )
+
+
+def _function(name: str, params: list[str], body: list[ast.stmt], line: int) -> ast.FunctionDef:
+    fn = ast.FunctionDef(
+        name=name,
+        args=_arguments(params),
+        body=body or [ast.Pass()],
+        decorator_list=[],
+        returns=None,
+        type_comment=None,
+    )
+    return fn
+
+
+def _catch_exit(body: list[ast.stmt]) -> list[ast.stmt]:
+    """``try: <body> except SystemExit as e: raise _lf_exit(e) from None``."""
+    handler = ast.ExceptHandler(
+        type=ast.Name(id="SystemExit", ctx=ast.Load()),
+        name="_lf_e",
+        body=[
+            ast.Raise(
+                exc=ast.Call(
+                    func=ast.Name(id="_lf_exit", ctx=ast.Load()),
+                    args=[ast.Name(id="_lf_e", ctx=ast.Load())],
+                    keywords=[],
+                ),
+                cause=ast.Constant(value=None),
+            )
+        ],
+    )
+    return [ast.Try(body=body or [ast.Pass()], handlers=[handler], orelse=[], finalbody=[])]
+
+
+def _define_class(
+    decl: ReactorDecl,
+    cls_name: str,
+    bases: list[type],
+    members: Members,
+    ns: dict[str, Any],
+    compiled: Compiled,
+) -> type:
+    body: list[ast.stmt] = []
+    for pre in decl.preambles:
+        body.extend(parse_code(pre.code, decl.file))
+    for m in decl.methods:
+        body.append(_method(m, decl.file))
+    infos: list[tuple[str, str | None, list[str]]] = []
+    for i, r in enumerate(decl.reactions):
+        if r.stp:
+            raise LFError(r.span, "STP/STAA and tardy handlers are only for federated programs")
+        params = reaction_parameters(r, members)
+        fname = f"reaction_function_{i}"
+        body.append(
+            _function(
+                fname, ["self", *params], _catch_exit(parse_code(r.code, decl.file)), r.code.line
+            )
+        )
+        hname = None
+        if r.deadline is not None:
+            hname = f"deadline_function_{i}"
+            code = r.deadline.code
+            body.append(
+                _function(
+                    hname, ["self", *params], _catch_exit(parse_code(code, decl.file)), code.line
+                )
+            )
+        infos.append((fname, hname, params))
+    base_names: list[ast.expr] = []
+    scratch = {}
+    for j, b in enumerate(bases or [runtime.ReactorBase]):
+        scratch[f"_lf_base_{j}"] = b
+        base_names.append(ast.Name(id=f"_lf_base_{j}", ctx=ast.Load()))
+    cls = ast.ClassDef(
+        name=cls_name,
+        bases=base_names,
+        keywords=[],
+        body=body or [ast.Pass()],
+        decorator_list=[],
+    )
+    module = ast.Module(body=[cls], type_ignores=[])
+    _locate(cls, decl.span.line)
+    ns.update(scratch)
+    try:
+        exec(compile(module, decl.file, "exec"), ns)
+    finally:
+        for k in scratch:
+            ns.pop(k, None)
+    generated: type = ns[cls_name]
+    for p in decl.parameters:
+        if p.name != "bank_index":
+            setattr(generated, p.name, property(_param_getter(p.name)))
+    compiled.reactions[id(decl)] = infos
+    return generated
+
+
+def _locate(node: ast.AST, line: int) -> tuple[int, int]:
+    """Give the nodes made here (not parsed) lines: those of what they enclose.
+
+    Returns the node's (first, last) line. Parsed code keeps its own positions.
+    """
+    first, last = line, line
+    children = list(ast.iter_child_nodes(node))
+    spans = [_locate(c, getattr(c, "lineno", None) or line) for c in children]
+    if spans:
+        first = min(s[0] for s in spans)
+        last = max(s[1] for s in spans)
+    if "lineno" in node._attributes:
+        if getattr(node, "lineno", None) is None:
+            node.lineno = min(first, line)  # type: ignore[attr-defined]
+            node.col_offset = 0  # type: ignore[attr-defined]
+        if getattr(node, "end_lineno", None) is None:
+            node.end_lineno = max(last, node.lineno)  # type: ignore[attr-defined]
+            node.end_col_offset = 0  # type: ignore[attr-defined]
+        return node.lineno, node.end_lineno  # type: ignore[attr-defined]
+    return first, last
+
+
+def _param_getter(name: str) -> Any:
+    attr = "_" + name
+
+    def get(self: Any) -> Any:
+        return getattr(self, attr)
+
+    get.__name__ = name
+    return get
+
+
+def _method(m: MethodDecl, file: str) -> ast.FunctionDef:
+    return _function(m.name, ["self", *m.arguments], parse_code(m.code, file), m.code.line)
