@@ -64,6 +64,12 @@ def to_plain(value: Any) -> Any:
     to_json = getattr(value, "to_json", None)
     if callable(to_json):
         return to_plain(to_json())
+    fields = getattr(value, "__dict__", None)
+    if type(fields) is dict and not isinstance(value, type):
+        # A plain object (an LF program's values are arbitrary Python objects): its class
+        # and its fields, never its identity.
+        cls = type(value)
+        return {"$object": f"{cls.__module__}.{cls.__qualname__}", "fields": to_plain(fields)}
     raise CanonicalError(f"{type(value).__name__} value has no canonical encoding: {value!r:.60}")
 
 

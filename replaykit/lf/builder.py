@@ -46,8 +46,31 @@ from .runtime import Context, Make, ModeCapsule, Multiport
 POLICIES = ("defer", "drop", "replace")
 
 
+class LFInput(Input):
+    """An input port; a reaction of its own reactor may also set it (the Python target's
+    capsules allow it: PersistentInputs.lf sets an input it only reads). Such a write
+    changes the value and presence seen at this tag and wakes nothing."""
+
+    __slots__ = ()
+
+    def set(self, value: Any) -> None:
+        env = self._env
+        reaction = env._current if env is not None else None
+        if reaction is not None and reaction.reactor is self.container:
+            assert env is not None
+            self.value = value
+            if not self.is_present:
+                self.is_present = True
+                env._touched.append(self)
+            return
+        Input.set(self, value)
+
+
 class LFReactor(Reactor):
     """An LF reactor instance on the executor (a bank member is named ``b[i]``)."""
+
+    def input(self, name: str) -> Input:
+        return LFInput(name, self)
 
     def __init__(self, name: str, parent: Reactor | None, index: int | None = None) -> None:
         super().__init__(name if index is None else f"{name}__{index}", parent)
@@ -417,9 +440,12 @@ class Builder:
                 capsules[e.name] = ModeCapsule(reactor, mode, False)
             else:
                 effects.extend(self._trigger_objects(inst, e, capsules, mutable, effect=True))
+        # The Python target lets a reaction schedule an action it is triggered by.
+        effects.extend(a for a in triggers if isinstance(a, LogicalAction | PhysicalAction))
         args = [capsules[p] for p in params]
-        cls = type(obj)
-        body_fn = getattr(cls, fname)
+        # The declaring class's own functions: a subclass's reaction_function_0 is another.
+        cls = self.compiled.classes[id(d)]
+        body_fn = cls.__dict__[fname]
         body: Callable[[], Any]
         if mutable:
             body = _mutable_body(body_fn, obj, params, args, mutable)
@@ -431,7 +457,7 @@ class Builder:
             deadline = self._time(r.deadline.delay, obj, d.file)
             if deadline < 0:
                 raise LFError(r.deadline.span, "a deadline must not be negative")
-            handler_fn = getattr(cls, hname)
+            handler_fn = cls.__dict__[hname]
             handler = (
                 _mutable_body(handler_fn, obj, params, args, mutable)
                 if mutable
@@ -488,12 +514,16 @@ class Builder:
             holder = [Make() for _ in members] if bank else Make()
             capsules[ref.container] = holder
         out: list[Any] = []
+        flat: list[Any] = []
         for j, m in enumerate(members):
             if ref.name not in m.ports:
                 raise LFError(ref.span, f"'{ref.name}' is not a port of {m.decl.name}")
             target = holder[j] if bank else holder
-            setattr(target, ref.name, self._port_capsule(m, ref.name))
+            capsule = self._port_capsule(m, ref.name)
+            setattr(target, ref.name, capsule)
+            flat.append(capsule)
             out.extend(m.ports[ref.name])
+        capsules[f"{ref.container}_{ref.name}"] = flat if bank else flat[0]
         return out
 
     def _is_mutable(self, inst: Instance, name: str) -> bool:

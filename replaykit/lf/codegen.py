@@ -91,7 +91,9 @@ def _ref_parameter(
     if ref.container is not None:
         if ref.container not in members.children:
             raise LFError(ref.span, f"unknown reactor instance '{ref.container}'")
+        # Both forms the Python target offers: ``c.out`` and ``c_out``.
         add(ref.container)
+        add(f"{ref.container}_{ref.name}")
         return
     name = ref.name
     if name in members.timers:
@@ -188,8 +190,10 @@ def compile_program(program: Program, classes: list[ReactorDecl], ctx: Context) 
     """
     module = make_module(program, ctx)
     ns = module.__dict__
-    if program.source_dir not in sys.path:
-        sys.path.insert(0, program.source_dir)  # `files` and modules beside the program
+    # lfc copies the `files` beside the generated module, whose folder is on sys.path.
+    for folder in program.import_dirs():
+        if folder not in sys.path:
+            sys.path.insert(0, folder)
     seen_files: list[str] = []
     for decl in classes:
         if decl.file not in seen_files:
@@ -233,7 +237,33 @@ def parse_code(code: Code, file: str) -> list[ast.stmt]:
 
 def _run(code: Code, file: str, ns: dict[str, Any]) -> None:
     module = ast.Module(body=parse_code(code, file), type_ignores=[])
-    exec(compile(module, file, "exec"), ns)
+    _exec(module, file, ns, code.span, "preamble")
+
+
+def _exec(module: ast.Module, file: str, ns: dict[str, Any], span: Span, what: str) -> None:
+    """Run generated code; what it raises is the program's error, at its line."""
+    try:
+        exec(compile(module, file, "exec"), ns)
+    except SystemExit:
+        raise LFError(span, f"the {what} called exit() while the program was built") from None
+    except Exception as e:
+        line = _line_in(e, file)
+        where = Span(file, line, 1) if line else span
+        detail = str(e).splitlines()[0] if str(e) else ""
+        raise LFError(
+            where, f"the {what} raised {type(e).__name__}" + (f": {detail}" if detail else "")
+        ) from None
+
+
+def _line_in(error: BaseException, file: str) -> int | None:
+    """The innermost line of ``file`` in ``error``'s traceback."""
+    line = None
+    tb = error.__traceback__
+    while tb is not None:
+        if tb.tb_frame.f_code.co_filename == file:
+            line = tb.tb_lineno
+        tb = tb.tb_next
+    return line
 
 
 def _arguments(names: list[str]) -> ast.arguments:
@@ -329,7 +359,7 @@ def _define_class(
     _locate(cls, decl.span.line)
     ns.update(scratch)
     try:
-        exec(compile(module, decl.file, "exec"), ns)
+        _exec(module, decl.file, ns, decl.span, f"body of reactor {decl.name}")
     finally:
         for k in scratch:
             ns.pop(k, None)

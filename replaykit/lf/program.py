@@ -107,6 +107,17 @@ class Program:
             self._linearize(self.resolve(decl.file, sup, decl.span), out, [*path, decl.name])
         out.append(decl)
 
+    def import_dirs(self) -> list[str]:
+        """Folders the program's ``files`` make importable (each entry's parent)."""
+        out: list[str] = []
+        for entry in _entries(self.properties.get("files")):
+            folder = os.path.dirname(os.path.normpath(os.path.join(self.source_dir, entry)))
+            if folder not in out:
+                out.append(folder)
+        if self.source_dir not in out:
+            out.append(self.source_dir)
+        return out
+
     def files(self) -> list[str]:
         """Every file whose content the digest covers."""
         return [*self.models, *self.extra_files]
@@ -211,12 +222,15 @@ def _package_root(directory: str) -> str:
         d = parent
 
 
-def _files_property(value: Any, base: str) -> list[str]:
+def _entries(value: Any) -> list[str]:
     if value is None:
         return []
-    items = value if isinstance(value, list) else [value]
+    return [str(v) for v in (value if isinstance(value, list) else [value])]
+
+
+def _files_property(value: Any, base: str) -> list[str]:
     out: list[str] = []
-    for item in items:
+    for item in _entries(value):
         p = os.path.normpath(os.path.join(base, str(item)))
         if os.path.isdir(p):
             for dirpath, _dirs, names in sorted(os.walk(p)):

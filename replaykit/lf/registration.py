@@ -95,7 +95,9 @@ def build_program(program: Program, cfg: Mapping[str, Any], live: Any) -> Built:
     """Build ``program`` for a run; ``live`` is the :class:`LiveWorld` (None in replay)."""
     if live is not None and not isinstance(live, LiveWorld):
         raise TypeError("an LF program's live world must be a LiveWorld")
-    ctx = Context(program.path, program.package_dir, live)
+    ctx = Context(
+        program.path, program.package_dir, live, program.properties.get("tracing") is True
+    )
     main = build(program, ctx)
     timeout = cfg.get("timeout_ns", program.timeout)
     return Built(

@@ -20,7 +20,7 @@ import time as _time
 from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
-from ..errors import PhaseError
+from ..errors import PhaseError, ReplayKitError
 from ..reactor import Environment, Mode, Reactor
 
 if TYPE_CHECKING:
@@ -68,6 +68,15 @@ def WEEK(t: Any) -> Any:
 
 #: The name of the boundary call that journals the run's start time (ns since the epoch).
 START_CALL = "lf.start_time"
+#: Readings of a standing simulated clock in a row, by one program at one tag, that are
+#: taken for a busy-wait (see :meth:`Context.polled`).
+POLL_LIMIT = 100_000
+
+
+class PollingError(ReplayKitError):
+    """A reaction busy-waits for physical time on a simulated clock (exit 1)."""
+
+    exit_code = 1
 
 
 class Context:
@@ -76,7 +85,9 @@ class Context:
     ``live`` is None in replay: nothing is performed, only journaled answers are served.
     """
 
-    def __init__(self, main_file: str, package_dir: str, live: Served | None) -> None:
+    def __init__(
+        self, main_file: str, package_dir: str, live: Served | None, tracing: bool = False
+    ) -> None:
         self.main_file = main_file
         self.source_dir = main_file.rsplit("/", 1)[0] if "/" in main_file else "."
         self.package_dir = package_dir
@@ -91,6 +102,11 @@ class Context:
         self.thread = threading.get_ident()
         self._start_ns: int | None = None
         self._wall_at_build = _time.time_ns()
+        self.tracing = tracing
+        self._last_read: int | None = None
+        self._last_tag: Any = None
+        self._same_reads = 0
+        self._trace_events: list[str] = []
 
     # --------------------------------------------------------------- the run
 
@@ -117,7 +133,28 @@ class Context:
         env = self.journaled()
         if env is None:
             return _time.time_ns() - self.start_ns()
-        return env.boundary.read_clock(reason)
+        return self.polled(env, env.boundary.read_clock(reason))
+
+    def polled(self, env: Environment, now: int) -> int:
+        """Note a reading of physical time; fail a reaction that polls a clock that stands.
+
+        A simulated clock only moves when the program waits, sleeps or calls out, so a
+        reaction that busy-waits for physical time to pass would spin for ever. (A replay
+        serves what was recorded, which ends.)
+        """
+        if self.live is None or not env.clock.simulated:
+            return now
+        if now != self._last_read or env.tag != self._last_tag:
+            self._last_read, self._last_tag, self._same_reads = now, env.tag, 0
+            return now
+        self._same_reads += 1
+        if self._same_reads >= POLL_LIMIT:
+            raise PollingError(
+                f"a reaction read physical time {POLL_LIMIT:,} times at tag {env.tag} and it "
+                "never moved: it waits for time to pass, which a simulated clock does only "
+                "when the program sleeps or calls out; run it with --realtime"
+            )
+        return now
 
     def start_ns(self) -> int:
         """The run's start time, ns since the epoch (journaled at its first use)."""
@@ -136,6 +173,16 @@ class Context:
     def microstep(self) -> int:
         env = self.env
         return env.tag.microstep if env is not None else 0
+
+    def register_trace_event(self, description: str) -> int:
+        """A handle for a user trace event: 0 unless the target enables tracing (as in LF).
+
+        The events themselves are not written anywhere: replaykit's trace is the record.
+        """
+        if not self.tracing:
+            return 0
+        self._trace_events.append(description)
+        return len(self._trace_events)
 
     def request_stop(self) -> None:
         env = self.env
@@ -271,7 +318,7 @@ class LFModule:
 
     @staticmethod
     def register_user_trace_event(reactor: ReactorBase, description: str, /) -> int:
-        return 0  # tracing is off: LF hands out 0 then
+        return reactor.register_user_trace_event(description)
 
     @staticmethod
     def tracepoint_user_event(reactor: ReactorBase, handle: int, /) -> None:
@@ -316,14 +363,17 @@ class ReactorBase:
         """Whether the running reaction's deadline has passed; if so, and asked, run its
         handler at once (the body continues afterwards)."""
         reactor = self._lf_reactor
-        if invoke_deadline_handler:
-            return reactor.check_deadline()
         env = reactor.env
         reaction = env._current
         if reaction is None or reaction.deadline is None:
             return False
-        lag = env.boundary.read_clock("check_deadline") - env.tag.time
-        return lag > reaction.deadline
+        if invoke_deadline_handler:
+            missed = reactor.check_deadline()
+            if not missed:
+                self._lf_ctx.polled(env, env.clock.now())
+            return missed
+        now = self._lf_ctx.polled(env, env.boundary.read_clock("check_deadline"))
+        return now - env.tag.time > reaction.deadline
 
     def update_deadline(self, ns: int) -> None:
         """Change the running reaction's deadline, for this and later invocations."""
@@ -333,7 +383,7 @@ class ReactorBase:
         reaction.deadline = int(ns)
 
     def register_user_trace_event(self, description: str) -> int:
-        return 0
+        return self._lf_ctx.register_trace_event(description)
 
     def tracepoint_user_event(self, handle: int) -> None:
         return None
