@@ -14,14 +14,25 @@ and its capsules (ports, actions, modes, contained reactors).
 from __future__ import annotations
 
 import ast
-import copy
 import functools
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from ..errors import ReplayKitError, ValidationError
-from ..reactor import Input, LogicalAction, Mode, Output, PhysicalAction, Port, Reactor, Timer
+from ..reactor import (
+    Input,
+    LogicalAction,
+    Mode,
+    Multiport,
+    Output,
+    PhysicalAction,
+    Port,
+    Reactor,
+    Timer,
+    WidthWarning,
+)
 from .codegen import Compiled, Members, compile_program
 from .errors import LFError
 from .model import (
@@ -41,7 +52,8 @@ from .model import (
     Width,
 )
 from .program import Program
-from .runtime import Context, Make, ModeCapsule, Multiport
+from .runtime import Context, Make, ModeCapsule
+from .runtime import Multiport as MultiportCapsule
 
 POLICIES = ("defer", "drop", "replace")
 
@@ -55,7 +67,7 @@ class LFInput(Input):
 
     def set(self, value: Any) -> None:
         env = self._env
-        reaction = env._current if env is not None else None
+        reaction = env.current_reaction if env is not None else None
         if reaction is not None and reaction.reactor is self.container:
             assert env is not None
             self.value = value
@@ -69,16 +81,20 @@ class LFInput(Input):
 class LFReactor(Reactor):
     """An LF reactor instance on the executor (a bank member is named ``b[i]``)."""
 
-    def input(self, name: str) -> Input:
-        return LFInput(name, self)
-
-    def __init__(self, name: str, parent: Reactor | None, index: int | None = None) -> None:
-        super().__init__(name if index is None else f"{name}__{index}", parent)
-        if index is not None:
-            # LF's name for a bank member; the placeholder above only reserves the slot.
-            self.name = f"{name}[{index}]"
-            self.fqn = self.name if parent is None else f"{parent.fqn}.{self.name}"
+    def __init__(self, name: str, parent: Reactor | None) -> None:
+        super().__init__(name, parent)
         self.lf: Instance | None = None
+
+
+def _input(reactor: Reactor, name: str, width: int | None, mutable: bool) -> Any:
+    """An input port or multiport; a plain one is an :class:`LFInput`."""
+    if mutable:
+        return reactor.input(name, width, mutable=True)
+    if width is None:
+        return LFInput(name, reactor)
+    return Multiport(
+        name, reactor, [LFInput(f"{name}[{i}]", reactor, claim=False) for i in range(width)]
+    )
 
 
 @dataclass
@@ -112,7 +128,7 @@ class Builder:
         """The top-level reactor, named after the main reactor."""
         main = self.program.main
         name = main.name if main.name.isidentifier() else "main"
-        inst = self._instance(main, name, None, None, {}, None)
+        inst = self._instance(main, name, None, {})
         self.ctx.main = inst.reactor
         return inst.reactor
 
@@ -199,20 +215,18 @@ class Builder:
         decl: ReactorDecl,
         name: str,
         parent: Instance | None,
-        index: int | None,
         overrides: dict[str, Any],
-        container_obj: Any,
     ) -> Instance:
         for span, message in decl.refused:
             raise LFError(span, message)
         chain = self.program.linearize(decl)
         cls = self.compiled.classes[id(decl)]
-        reactor = LFReactor(name, parent.reactor if parent else None, index)
+        reactor = LFReactor(name, parent.reactor if parent else None)
         obj: Any = object.__new__(cls)
         obj._lf_reactor = reactor
         obj._lf_ctx = self.ctx
         obj._lf_chain = chain
-        obj._bank_index = index or 0
+        obj._bank_index = reactor.bank_index
         inst = Instance(decl, chain, reactor, obj)
         reactor.lf = inst
         self._parameters(inst, overrides)
@@ -228,12 +242,15 @@ class Builder:
                 if p.name in inst.ports:
                     continue
                 width = self._width(p.width, None, obj, d.file)
-                make = reactor.input if p.kind == "input" else reactor.output
+                if p.kind == "input":
+                    port = _input(reactor, p.name, width, p.mutable)
+                else:
+                    port = reactor.output(p.name, width)
                 if width is None:
-                    inst.ports[p.name] = [make(p.name)]
+                    inst.ports[p.name] = [port]
                 else:
                     inst.multiports.add(p.name)
-                    inst.ports[p.name] = [make(f"{p.name}[{i}]") for i in range(width)]
+                    inst.ports[p.name] = list(port)
             for t in d.timers:
                 with self._mode(inst, t.mode):
                     offset = self._time(t.offset, obj, d.file)
@@ -304,27 +321,25 @@ class Builder:
         child_decl = self.program.resolve(d.file, i.reactor, i.span)
         width = self._width(i.width, inst, inst.obj, d.file)
         members: list[Instance] = []
+
+        def member(name: str, parent: Reactor, index: int = 0) -> LFReactor:
+            # In an assignment, code sees the new member's bank_index; a bare parameter
+            # name is the container's parameter.
+            overrides = {
+                a.name: self.evaluate(a.value, inst.obj, d.file, bank_index=index)
+                for a in i.assignments
+            }
+            child = self._instance(child_decl, name, inst, overrides)
+            members.append(child)
+            return child.reactor
+
         with self._mode(inst, i.mode):
-            for index in range(width if width is not None else 1):
-                overrides = {
-                    a.name: self.evaluate(
-                        a.value, inst.obj, d.file, bank_index=index if width is not None else 0
-                    )
-                    for a in i.assignments
-                }
-                members.append(
-                    self._instance(
-                        child_decl,
-                        i.name,
-                        inst,
-                        index if width is not None else None,
-                        overrides,
-                        inst.obj,
-                    )
-                )
+            if width is None:
+                member(i.name, inst.reactor)
+            else:
+                inst.reactor.bank(i.name, width, member, each=lambda k: {"index": k})
+                inst.banks.add(i.name)
         inst.children[i.name] = members
-        if width is not None:
-            inst.banks.add(i.name)
 
     # ----------------------------------------------------------- connections
 
@@ -350,21 +365,21 @@ class Builder:
         return [p for pm in per_member for p in pm]
 
     def _connect(self, inst: Instance, c: Any, d: ReactorDecl) -> None:
-        if c.physical:
-            raise LFError(c.span, "physical connections (~>) are not supported yet")
         if c.serializer is not None:
             raise LFError(c.span, "serializers are only for federated programs")
         left = [p for ref in c.left for p in self._endpoint(inst, ref)]
         right = [p for ref in c.right for p in self._endpoint(inst, ref)]
-        if c.iterated and left:
-            left = [left[i % len(left)] for i in range(max(len(right), len(left)))]
         delay = None if c.delay is None else self._time(c.delay, inst.obj, d.file)
-        with self._mode(inst, c.mode):
-            for src, dst in zip(left, right):
-                try:
-                    inst.reactor.connect(src, dst, after=delay)
-                except ValidationError as e:
-                    raise LFError(c.span, str(e)) from None
+        with self._mode(inst, c.mode), warnings.catch_warnings():
+            # LF warns about widths that do not match and connects what fits; so does the
+            # executor, and the program still runs: the warning is not an error here.
+            warnings.simplefilter("ignore", WidthWarning)
+            try:
+                inst.reactor.connect(
+                    left, right, after=delay, physical=c.physical, broadcast=c.iterated
+                )
+            except ValidationError as e:
+                raise LFError(c.span, str(e)) from None
 
     # -------------------------------------------------------------- reactions
 
@@ -415,20 +430,19 @@ class Builder:
         sources: list[Any] = []
         effects: list[Any] = []
         capsules: dict[str, Any] = {}
-        mutable: set[str] = set()
         for t in r.triggers:
             if t.builtin is not None:
                 triggers.append(getattr(reactor, t.builtin))
             else:
                 assert t.ref is not None
-                triggers.extend(self._trigger_objects(inst, t.ref, capsules, mutable))
+                triggers.extend(self._trigger_objects(inst, t.ref, capsules))
         if not r.triggers:
             for name, ports in inst.ports.items():
                 if ports and isinstance(ports[0], Input):
                     triggers.extend(ports)
                     capsules.setdefault(name, self._port_capsule(inst, name))
         for s in r.sources:
-            sources.extend(self._trigger_objects(inst, s, capsules, mutable))
+            sources.extend(self._trigger_objects(inst, s, capsules))
         for e in r.effects:
             if isinstance(e, Transition):
                 mode = inst.modes[e.mode]
@@ -439,18 +453,14 @@ class Builder:
                 effects.append(mode)
                 capsules[e.name] = ModeCapsule(reactor, mode, False)
             else:
-                effects.extend(self._trigger_objects(inst, e, capsules, mutable, effect=True))
+                effects.extend(self._trigger_objects(inst, e, capsules))
         # The Python target lets a reaction schedule an action it is triggered by.
         effects.extend(a for a in triggers if isinstance(a, LogicalAction | PhysicalAction))
         args = [capsules[p] for p in params]
         # The declaring class's own functions: a subclass's reaction_function_0 is another.
         cls = self.compiled.classes[id(d)]
         body_fn = cls.__dict__[fname]
-        body: Callable[[], Any]
-        if mutable:
-            body = _mutable_body(body_fn, obj, params, args, mutable)
-        else:
-            body = functools.partial(body_fn, obj, *args)
+        body: Callable[[], Any] = functools.partial(body_fn, obj, *args)
         deadline = None
         handler = None
         if r.deadline is not None and hname is not None:
@@ -458,11 +468,7 @@ class Builder:
             if deadline < 0:
                 raise LFError(r.deadline.span, "a deadline must not be negative")
             handler_fn = cls.__dict__[hname]
-            handler = (
-                _mutable_body(handler_fn, obj, params, args, mutable)
-                if mutable
-                else functools.partial(handler_fn, obj, *args)
-            )
+            handler = functools.partial(handler_fn, obj, *args)
         name = r.name or f"reaction_{k + 1}"
         with self._mode(inst, r.mode):
             try:
@@ -480,15 +486,13 @@ class Builder:
 
     def _port_capsule(self, inst: Instance, name: str) -> Any:
         ports = inst.ports[name]
-        return Multiport(ports) if name in inst.multiports else ports[0]
+        return MultiportCapsule(ports) if name in inst.multiports else ports[0]
 
     def _trigger_objects(
         self,
         inst: Instance,
         ref: VarRef,
         capsules: dict[str, Any],
-        mutable: set[str],
-        effect: bool = False,
     ) -> list[Any]:
         """What a reference among triggers, sources or effects makes the reaction use,
         filling in the capsule the body receives for it."""
@@ -501,8 +505,6 @@ class Builder:
                 return [inst.actions[name]]
             if name in inst.ports:
                 capsules.setdefault(name, self._port_capsule(inst, name))
-                if not effect and self._is_mutable(inst, name):
-                    mutable.add(name)
                 return list(inst.ports[name])
             raise LFError(ref.span, f"'{name}' is not a port, timer or action of {inst.decl.name}")
         members = inst.children.get(ref.container)
@@ -525,43 +527,6 @@ class Builder:
             out.extend(m.ports[ref.name])
         capsules[f"{ref.container}_{ref.name}"] = flat if bank else flat[0]
         return out
-
-    def _is_mutable(self, inst: Instance, name: str) -> bool:
-        return any(p.name == name and p.mutable for d in inst.chain for p in d.ports)
-
-
-class _Copy:
-    """A ``mutable input`` as its reaction sees it: a deep copy of the value."""
-
-    __slots__ = ("_port", "is_present", "value")
-
-    def __init__(self, port: Port) -> None:
-        self._port = port
-        self.value = copy.deepcopy(port.value)
-        self.is_present = port.is_present
-
-    def set(self, value: Any) -> None:
-        self._port.set(value)
-        self.value = value
-
-
-def _mutable_body(
-    fn: Any, obj: Any, params: list[str], args: list[Any], mutable: set[str]
-) -> Callable[[], Any]:
-    """A body whose mutable inputs are copied afresh at each invocation (Python target)."""
-    positions = [i for i, p in enumerate(params) if p in mutable]
-
-    def body() -> Any:
-        fresh = list(args)
-        for i in positions:
-            a = fresh[i]
-            if isinstance(a, Multiport):
-                fresh[i] = Multiport([_Copy(ch) for ch in a.channels])
-            else:
-                fresh[i] = _Copy(a)
-        return fn(obj, *fresh)
-
-    return body
 
 
 def _unique(items: list[Any]) -> list[Any]:

@@ -364,7 +364,7 @@ class ReactorBase:
         handler at once (the body continues afterwards)."""
         reactor = self._lf_reactor
         env = reactor.env
-        reaction = env._current
+        reaction = env.current_reaction
         if reaction is None or reaction.deadline is None:
             return False
         if invoke_deadline_handler:
@@ -377,10 +377,7 @@ class ReactorBase:
 
     def update_deadline(self, ns: int) -> None:
         """Change the running reaction's deadline, for this and later invocations."""
-        reaction = self._lf_reactor.env._current
-        if reaction is None or reaction.deadline is None:
-            raise RuntimeError("update_deadline() needs a reaction with a deadline")
-        reaction.deadline = int(ns)
+        self._lf_reactor.update_deadline(int(ns))
 
     def register_user_trace_event(self, description: str) -> int:
         return self._lf_ctx.register_trace_event(description)

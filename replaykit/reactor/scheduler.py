@@ -298,7 +298,8 @@ class Environment:
                         deadline = reaction.deadline
                         if deadline is not None:
                             lag = self.boundary.read_clock("deadline") - time
-                            if lag > deadline:
+                            # reactor-c: a zero deadline is missed whatever the lag.
+                            if lag > deadline or deadline == 0:
                                 if obs is not None:
                                     obs.deadline_missed(tag, reaction, lag, "start")
                                     obs.reaction_started(tag, reaction, True)

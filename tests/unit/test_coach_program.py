@@ -176,13 +176,14 @@ def test_late_reply_takes_the_handler_path_and_the_handler_stays_silent() -> Non
 
 
 def test_handler_speaks_only_when_its_answer_changes() -> None:
-    # Deadline 0: every call overruns, so the handler runs mid-body at every coach cycle.
+    # Deadline 1 ns: every call overruns, so the handler runs mid-body at every coach cycle
+    # (a zero deadline, as in LF, would be missed at the start already).
     program, outcome, writes, _ = run(
         "stop_sign",
         "beginner",
         ScriptedBackend(["NONE|"] * 200, latency=msec(1)),
         fast=False,
-        deadline_ns=0,
+        deadline_ns=1,
     )
     rules = program.scenario.fallback
     control = writes.of("main.coach.llm.control")
