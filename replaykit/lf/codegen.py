@@ -22,13 +22,15 @@ import types
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..journal.boundary import JournalDivergence
 from ..reactor import ProgramExit
+from ..replay.guard import DeterminismLeak
 from . import runtime
-from .errors import LFError
+from .errors import LFError, LFReactionError, source_location
 from .interpose import program_builtins
 from .model import Code, MethodDecl, ReactionDecl, ReactorDecl, Span, Transition, VarRef
 from .program import Program
-from .runtime import Context
+from .runtime import Context, PollingError
 
 #: The prefix of the ``sys.modules`` names under which programs' modules are registered
 #: (so that the determinism guard finds their globals).
@@ -135,6 +137,25 @@ def _exit(error: SystemExit, ctx: Context) -> ProgramExit:
     return ProgramExit(1)
 
 
+#: What a body raises that is not the program's own failure: the journal's divergences,
+#: the determinism guard's leaks, the busy-wait detector, and a failure already located.
+KEEP: tuple[type[BaseException], ...] = (
+    JournalDivergence,
+    DeterminismLeak,
+    PollingError,
+    LFReactionError,
+)
+
+
+def _fail(error: BaseException, ctx: Context, files: set[str]) -> LFReactionError:
+    """A body's exception as the program's failure, at its line in the ``.lf`` file."""
+    env = ctx.env
+    reaction = env.current_reaction if env is not None else None
+    where = source_location(error, files) or ctx.main_file
+    tag = str(env.tag) if env is not None else "(before start)"
+    return LFReactionError(where, reaction.fqn if reaction else "<none>", tag, error)
+
+
 def make_module(program: Program, ctx: Context) -> types.ModuleType:
     """The program's module with the Python target's fixed names (before any preamble)."""
     name = MODULE_PREFIX + _identifier(program.name) + "_" + program.digest[:12]
@@ -175,6 +196,8 @@ def make_module(program: Program, ctx: Context) -> types.ModuleType:
             "Make": runtime.Make,
             "ReactorBase": runtime.ReactorBase,
             "_lf_exit": lambda e: _exit(e, ctx),
+            "_lf_keep": KEEP,
+            "_lf_fail": lambda e: _fail(e, ctx, set(program.models)),
         }
     )
     sys.modules[name] = module
@@ -291,22 +314,35 @@ def _function(name: str, params: list[str], body: list[ast.stmt], line: int) -> 
 
 
 def _catch_exit(body: list[ast.stmt]) -> list[ast.stmt]:
-    """``try: <body> except SystemExit as e: raise _lf_exit(e) from None``."""
-    handler = ast.ExceptHandler(
-        type=ast.Name(id="SystemExit", ctx=ast.Load()),
-        name="_lf_e",
-        body=[
-            ast.Raise(
-                exc=ast.Call(
-                    func=ast.Name(id="_lf_exit", ctx=ast.Load()),
-                    args=[ast.Name(id="_lf_e", ctx=ast.Load())],
-                    keywords=[],
-                ),
-                cause=ast.Constant(value=None),
-            )
-        ],
+    """The body, with what it raises turned into the run's outcome::
+
+    try: <body>
+    except SystemExit as e: raise _lf_exit(e) from None      # exit(n)
+    except _lf_keep: raise                                   # the journal's, the guard's
+    except Exception as e: raise _lf_fail(e) from None       # the program's failure
+    """
+
+    def convert(kind: str, helper: str) -> ast.ExceptHandler:
+        return ast.ExceptHandler(
+            type=ast.Name(id=kind, ctx=ast.Load()),
+            name="_lf_e",
+            body=[
+                ast.Raise(
+                    exc=ast.Call(
+                        func=ast.Name(id=helper, ctx=ast.Load()),
+                        args=[ast.Name(id="_lf_e", ctx=ast.Load())],
+                        keywords=[],
+                    ),
+                    cause=ast.Constant(value=None),
+                )
+            ],
+        )
+
+    keep = ast.ExceptHandler(
+        type=ast.Name(id="_lf_keep", ctx=ast.Load()), name=None, body=[ast.Raise()]
     )
-    return [ast.Try(body=body or [ast.Pass()], handlers=[handler], orelse=[], finalbody=[])]
+    handlers = [convert("SystemExit", "_lf_exit"), keep, convert("Exception", "_lf_fail")]
+    return [ast.Try(body=body or [ast.Pass()], handlers=handlers, orelse=[], finalbody=[])]
 
 
 def _define_class(

@@ -24,7 +24,7 @@ class LFError(ReplayKitError):
         self.span = span
         self.message = message
         where = str(span) if span is not None else (file or "<lf>")
-        super().__init__(f"{where}: error: {message}")
+        super().__init__(f"{where}: {message}")
 
 
 class LFReactionError(ReplayKitError):
@@ -38,7 +38,7 @@ class LFReactionError(ReplayKitError):
         self.error = error
         detail = str(error).splitlines()[0] if str(error) else ""
         super().__init__(
-            f"{where}: error: reaction {reaction} at tag {tag} raised "
+            f"{where}: reaction {reaction} at tag {tag} raised "
             f"{type(error).__name__}" + (f": {detail}" if detail else "")
         )
 

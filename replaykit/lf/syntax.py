@@ -91,7 +91,7 @@ def parse(text: str, path: str) -> Model:
     except lark.exceptions.UnexpectedCharacters as e:
         raise LFError(Span(path, e.line, e.column), _unexpected_char(text, e)) from None
     except lark.exceptions.UnexpectedToken as e:
-        raise LFError(Span(path, e.line, e.column), _unexpected_token(e)) from None
+        raise LFError(Span(path, e.line, e.column), _unexpected_token(text, e)) from None
     except lark.exceptions.UnexpectedEOF:
         lines = text.splitlines() or [""]
         raise LFError(
@@ -114,16 +114,19 @@ def _unexpected_char(text: str, e: lark.exceptions.UnexpectedCharacters) -> str:
     return f"unexpected character {ch!r}"
 
 
-def _unexpected_token(e: lark.exceptions.UnexpectedToken) -> str:
+def _unexpected_token(text: str, e: lark.exceptions.UnexpectedToken) -> str:
     token = e.token
     if token.type == "$END":
         return "unexpected end of file"
+    pos = getattr(token, "start_pos", None)
+    if pos is not None and text.startswith("{=", pos):
+        return "code block '{=' is never closed by '=}'"
     shown = str(token)
     if token.type == "CODE":
         shown = "{= ... =}"
     elif len(shown) > 30:
         shown = shown[:27] + "..."
-    expected = sorted(e.expected or ())
+    expected = sorted(x for x in (e.expected or ()) if not x.startswith("__"))
     hint = ""
     if expected and len(expected) <= 6:
         hint = "; expected " + ", ".join(_PRETTY.get(x, x.lower()) for x in expected)

@@ -24,7 +24,9 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
-ROOT = os.path.join(os.path.dirname(__file__), "..", "data", "lf", "lingua-franca", "test", "Python", "src")
+ROOT = os.path.join(
+    os.path.dirname(__file__), "..", "data", "lf", "lingua-franca", "test", "Python", "src"
+)
 ROOT = os.path.normpath(ROOT)
 SKIPPED_DIRS = ("failing", "knownfailed", "failed", "fed-gen")
 OUT_OF_SCOPE_DIRS = ("federated", "docker")
@@ -94,7 +96,16 @@ def run_one(rel: str, workdir: str, verify: bool = True, root: str = ROOT) -> Re
     verified = None
     if verify and os.path.exists(trace) and os.path.getsize(trace) > 0:
         v = subprocess.run(
-            [sys.executable, "-m", "replaykit.cli.main", "verify", trace, "--source", path, "--json"],
+            [
+                sys.executable,
+                "-m",
+                "replaykit.cli.main",
+                "verify",
+                trace,
+                "--source",
+                path,
+                "--json",
+            ],
             capture_output=True,
             text=True,
             timeout=TIMEOUT_S,
@@ -122,7 +133,10 @@ def run_all(
             if progress:
                 mark = "pass" if r.passed else f"FAIL({r.exit_code})"
                 v = {True: "verified", False: "NOT VERIFIED", None: "-"}[r.verified]
-                print(f"[{i + 1}/{len(names)}] {mark:9} {v:12} {r.seconds:6.1f}s {r.name}  {r.message if not r.passed or not r.verified else ''}", flush=True)
+                print(
+                    f"[{i + 1}/{len(names)}] {mark:9} {v:12} {r.seconds:6.1f}s {r.name}  {r.message if not r.passed or not r.verified else ''}",
+                    flush=True,
+                )
         return results
 
 
@@ -143,8 +157,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps([r.__dict__ for r in results], indent=1))
     else:
-        print(f"\n{passed}/{len(results)} pass ({100 * passed / max(1, len(results)):.1f} %), "
-              f"{verified} traces verified, {len(excluded)} files not run, {wall:.0f} s")
+        print(
+            f"\n{passed}/{len(results)} pass ({100 * passed / max(1, len(results)):.1f} %), "
+            f"{verified} traces verified, {len(excluded)} files not run, {wall:.0f} s"
+        )
         for r in results:
             if not r.passed:
                 print(f"  FAIL {r.name}: exit {r.exit_code}: {r.message}")
