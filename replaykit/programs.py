@@ -67,6 +67,10 @@ class ProgramSpec:
     #: ``verdict(summary) -> str``: the outcome class a sweep bisects on.
     verdict: Callable[[dict[str, Any]], str] | None = None
 
+    def attachments(self) -> list[tuple[str, str, bytes]]:
+        """Files a trace of this program carries for inspection: (name, media type, bytes)."""
+        return []
+
     def source_digest(self) -> str:
         """SHA-256 over the source files of the program's modules."""
         h = hashlib.sha256()

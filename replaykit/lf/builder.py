@@ -118,9 +118,10 @@ class Instance:
 class Builder:
     """Builds one program for one run."""
 
-    def __init__(self, program: Program, ctx: Context) -> None:
+    def __init__(self, program: Program, ctx: Context, deadline: int | None = None) -> None:
         self.program = program
         self.ctx = ctx
+        self.deadline = deadline
         self.compiled: Compiled = compile_program(program, _classes_in_use(program), ctx)
         self.ns = self.compiled.namespace
 
@@ -465,6 +466,8 @@ class Builder:
         handler = None
         if r.deadline is not None and hname is not None:
             deadline = self._time(r.deadline.delay, obj, d.file)
+            if self.deadline is not None:
+                deadline = self.deadline
             if deadline < 0:
                 raise LFError(r.deadline.span, "a deadline must not be negative")
             handler_fn = cls.__dict__[hname]
@@ -566,9 +569,12 @@ def _classes_in_use(program: Program) -> list[ReactorDecl]:
     return order
 
 
-def build(program: Program, ctx: Context) -> LFReactor:
-    """Build ``program`` for one run; ``ctx`` links it to the run's journal."""
-    return Builder(program, ctx).build()
+def build(program: Program, ctx: Context, deadline: int | None = None) -> LFReactor:
+    """Build ``program`` for one run; ``ctx`` links it to the run's journal.
+
+    ``deadline`` (ns), if given, replaces every reaction's deadline (a what-if's edit).
+    """
+    return Builder(program, ctx, deadline).build()
 
 
 __all__ = ["Builder", "Instance", "LFReactor", "Output", "build"]

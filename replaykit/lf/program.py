@@ -49,6 +49,8 @@ class Program:
     digest: str
     #: Files beside the program it may import as Python modules (``files``), by path.
     extra_files: list[str] = field(default_factory=list)
+    #: The text of every ``.lf`` file as read (what the digest covers), by path.
+    texts: dict[str, str] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -128,7 +130,8 @@ def load(path: str) -> Program:
     path = os.path.abspath(path)
     models: dict[str, Model] = {}
     scopes: dict[str, dict[str, ReactorDecl]] = {}
-    _load_file(path, models, scopes, None)
+    texts: dict[str, str] = {}
+    _load_file(path, models, scopes, texts, None)
     main_model = models[path]
     mains = [r for r in main_model.reactors if r.main]
     if not mains:
@@ -154,14 +157,15 @@ def load(path: str) -> Program:
     if props.get("protobufs"):
         raise LFError(main_model.target_span, "target property 'protobufs' is not supported")
     extra = _files_property(props.get("files"), os.path.dirname(path))
-    digest = _digest(path, [*models, *extra])
-    return Program(path, main, models, scopes, props, digest, extra)
+    digest = _digest(path, texts, extra)
+    return Program(path, main, models, scopes, props, digest, extra, texts)
 
 
 def _load_file(
     path: str,
     models: dict[str, Model],
     scopes: dict[str, dict[str, ReactorDecl]],
+    texts: dict[str, str],
     span: Span | None,
 ) -> None:
     if path in models:
@@ -175,6 +179,7 @@ def _load_file(
         raise LFError(span, f"{path} is not UTF-8 text", file=path) from None
     model = parse(text, path)
     models[path] = model
+    texts[path] = text
     scope: dict[str, ReactorDecl] = {}
     for r in model.reactors:
         if not r.main:
@@ -182,7 +187,7 @@ def _load_file(
     scopes[path] = scope
     for imp in model.imports:
         target = _import_path(path, imp)
-        _load_file(target, models, scopes, imp.span)
+        _load_file(target, models, scopes, texts, imp.span)
         theirs = {r.name: r for r in models[target].reactors if not r.main}
         for cls, local in imp.names:
             decl = theirs.get(cls)
@@ -240,13 +245,17 @@ def _files_property(value: Any, base: str) -> list[str]:
     return out
 
 
-def _digest(main: str, files: list[str]) -> str:
-    """SHA-256 over each file's path relative to the main file's folder and its bytes."""
+def _digest(main: str, texts: dict[str, str], extra: list[str]) -> str:
+    """SHA-256 over each file's path relative to the main file's folder and its content
+    (the ``.lf`` files as parsed, the ``files`` as they are now)."""
     base = os.path.dirname(main)
-    h = hashlib.sha256(b"replaykit lf source v1\n")
-    for f in sorted(files, key=lambda p: os.path.relpath(p, base)):
+    contents: dict[str, bytes] = {p: t.encode() for p, t in texts.items()}
+    for f in extra:
         with open(f, "rb") as fh:
-            data = fh.read()
+            contents[f] = fh.read()
+    h = hashlib.sha256(b"replaykit lf source v1\n")
+    for f in sorted(contents, key=lambda p: os.path.relpath(p, base)):
+        data = contents[f]
         rel = os.path.relpath(f, base).replace(os.sep, "/")
         h.update(f"{rel}\n{len(data)}\n".encode())
         h.update(data)

@@ -24,6 +24,7 @@ from .builder import build
 from .codegen import MODULE_PREFIX
 from .program import Program, load
 from .runtime import Context
+from .interpose import CHAT_CALL, GENERATE_CALL
 from .world import LiveWorld
 
 #: Program ids of LF programs start with this.
@@ -49,6 +50,17 @@ class LFProgramSpec(ProgramSpec):
         """The digest of the LF sources (not of replaykit's modules)."""
         return self.digest
 
+    def attachments(self) -> list[tuple[str, str, bytes]]:
+        """The program's ``.lf`` files, to read (a replay runs only the user's file)."""
+        program = _SOURCES.get(self.id)
+        if program is None:
+            return []
+        base = os.path.dirname(program.path)
+        return [
+            (os.path.relpath(path, base), "text/x-lingua-franca", text.encode())
+            for path, text in program.texts.items()
+        ]
+
 
 def program_id(digest: str) -> str:
     return PREFIX + digest
@@ -73,7 +85,10 @@ def register_source(path: str) -> LFProgramSpec:
         pid,
         builder,
         (module,),
-        primary_call="ollama.chat",
+        primary_call=CHAT_CALL,
+        with_deadline=_with_deadline,
+        fill=_fill,
+        fill_name="policy (the built-in scenario's rules, at the recorded latency)",
         path=program.path,
         digest=program.digest,
         attachment_name=os.path.basename(program.path),
@@ -98,13 +113,47 @@ def build_program(program: Program, cfg: Mapping[str, Any], live: Any) -> Built:
     ctx = Context(
         program.path, program.package_dir, live, program.properties.get("tracing") is True
     )
-    main = build(program, ctx)
+    deadline = cfg.get("deadline_ns")
+    main = build(program, ctx, None if deadline is None else int(deadline))
     timeout = cfg.get("timeout_ns", program.timeout)
     return Built(
         main,
         timeout=None if timeout is None else int(timeout),
         keepalive=program.keepalive,
     )
+
+
+def _with_deadline(cfg: Mapping[str, Any], ns: int) -> dict[str, Any]:
+    """A what-if on the deadline: every reaction's deadline becomes ``ns``."""
+    return {**cfg, "deadline_ns": ns}
+
+
+def _fill(cfg: Mapping[str, Any]) -> Any:
+    """The declared model of a counterfactual run of an LF program.
+
+    A question to the LLM the trace cannot answer gets the policy model's answer (the rules
+    of the built-in scenario whose prompt it is), with the recorded latency of the call it
+    stands in for, or the median of the requested model's latency model. Other calls
+    (files, ``input()``, entropy) have no model: the trace must answer them.
+    """
+    from ..llm.latency import latency_model
+    from ..llm.policy import split_tokens, spread_tokens
+    from ..llm.protocol import Reply
+    from .world import chat_request, policy_rule
+
+    def fill(name: str, request: Any, recorded: int | None) -> tuple[Any, int]:
+        if name not in (CHAT_CALL, GENERATE_CALL):
+            raise SourceMismatch(f"a counterfactual run has no model for the call {name}")
+        req = chat_request(dict(request), {})
+        if recorded is not None:
+            latency = recorded
+        else:
+            latency = round(latency_model(req.model or "llama3-8b").quantile_ms(0.5) * 1e6)
+        text = policy_rule(req)
+        reply = Reply(text, spread_tokens(split_tokens(text), latency), latency)
+        return reply.to_json(), latency
+
+    return fill
 
 
 def missing_source(pid: str) -> SourceMismatch:

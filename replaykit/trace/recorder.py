@@ -42,6 +42,8 @@ from .format import (
 )
 
 Message = tuple[str, int, bytes]
+#: A file written into a trace as an MCAP attachment: (name, media type, content).
+Attachment = tuple[str, str, bytes]
 
 
 class RecordingError(ReplayKitError):
@@ -175,10 +177,17 @@ class TagEncoder:
 class TraceWriter:
     """An MCAP file of the replaykit format, written message by message."""
 
-    def __init__(self, stream: IO[bytes], manifest: Manifest) -> None:
+    def __init__(
+        self, stream: IO[bytes], manifest: Manifest, attachments: Iterable[Attachment] = ()
+    ) -> None:
         self.w = Writer(stream, chunk_size=8 * 1024 * 1024, compression=CompressionType.NONE)
         self.w.start(profile=PROFILE, library="replaykit")
         self.w.add_metadata(MANIFEST, {"manifest": manifest.model_dump_json()})
+        for name, media_type, data in attachments:
+            # For people and MCAP tools to inspect (an LF program's source); never read back.
+            self.w.add_attachment(
+                create_time=0, log_time=0, name=name, media_type=media_type, data=data
+            )
         self.schemas = {
             model: self.w.register_schema(schema_name(model), "jsonschema", schema_text(model))
             for model in MODELS
@@ -227,8 +236,10 @@ class Recorder(Observer):
         manifest: Manifest,
         flush_every: int = SEC,
         log_ports: frozenset[str] = frozenset(),
+        attachments: Iterable[Attachment] = (),
     ) -> None:
         self.path = path
+        self.attachments = list(attachments)
         self.log_ports = log_ports
         self.manifest = manifest
         self.flush_every = flush_every
@@ -295,7 +306,7 @@ class Recorder(Observer):
                     return
 
     def _write_all(self) -> None:
-        out = TraceWriter(self._stream, self.manifest)
+        out = TraceWriter(self._stream, self.manifest, self.attachments)
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
         out.flush()

@@ -13,9 +13,9 @@ import os
 import re
 from typing import Any
 
+from replaykit.coach.policy import policy_rule
 from replaykit.coach.program import PROGRAM_ID
 from replaykit.coach.registration import config as coach_config
-from replaykit.coach.policy import policy_rule
 from replaykit.coach.scenario import load_scenario
 from replaykit.journal.boundary import ModelSource
 from replaykit.lf.registration import config as lf_config

@@ -17,12 +17,11 @@ import argparse
 import json
 import os
 import re
-import subprocess
 import sys
 import tempfile
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 ROOT = os.path.join(
     os.path.dirname(__file__), "..", "data", "lf", "lingua-franca", "test", "Python", "src"
@@ -78,66 +77,118 @@ def programs(root: str = ROOT) -> tuple[list[str], dict[str, str]]:
     return eligible, excluded
 
 
-def run_one(rel: str, workdir: str, verify: bool = True, root: str = ROOT) -> Result:
-    """Record one program with ``replay run`` and verify its trace."""
-    path = os.path.join(root, rel)
-    trace = os.path.join(workdir, rel.replace(os.sep, "_") + ".mcap")
-    started = time.perf_counter()
-    cmd = [sys.executable, "-m", "replaykit.cli.main", "run", path, "--record", trace]
-    try:
-        proc = subprocess.run(
-            cmd, capture_output=True, text=True, timeout=TIMEOUT_S, stdin=subprocess.DEVNULL
-        )
-    except subprocess.TimeoutExpired:
-        return Result(rel, None, time.perf_counter() - started, None, "timed out after 300 s")
-    seconds = time.perf_counter() - started
-    err = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    message = err[-1] if err else ""
-    verified = None
+def _child(path: str, trace: str, log: str, result: str, realtime: bool, verify: bool) -> None:
+    """In a forked process: record one program, then verify its trace (results to files)."""
+    fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+    os.dup2(fd, 1)
+    os.dup2(fd, 2)
+    devnull = os.open(os.devnull, os.O_RDONLY)
+    os.dup2(devnull, 0)
+    from replaykit.cli.main import main as replay
+
+    args = ["run", path, "--record", trace, *(["--realtime"] if realtime else [])]
+    code = replay(args)
+    outcome: dict[str, object] = {"exit_code": code, "verified": None, "verify_message": ""}
     if verify and os.path.exists(trace) and os.path.getsize(trace) > 0:
-        v = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "replaykit.cli.main",
-                "verify",
-                trace,
-                "--source",
-                path,
-                "--json",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=TIMEOUT_S,
-        )
-        verified = v.returncode == 0
-        if not verified and proc.returncode == 0:
-            try:
-                report = json.loads(v.stdout)[0]
-                div = report.get("divergence") or {}
-                message = "verify: " + str(div.get("message") or report.get("error"))
-            except (ValueError, IndexError, KeyError):
-                message = "verify: " + (v.stderr.strip().splitlines() or ["failed"])[-1]
-    return Result(rel, proc.returncode, seconds, verified, message)
+        from replaykit.errors import ReplayKitError
+        from replaykit.replay.verify import verify as verify_trace
+
+        try:
+            report = verify_trace(trace)
+            outcome["verified"] = report.identical
+            if report.divergence is not None:
+                outcome["verify_message"] = report.divergence.message
+        except ReplayKitError as e:
+            outcome["verified"] = False
+            outcome["verify_message"] = str(e)
+    with open(result, "w", encoding="utf-8") as f:
+        json.dump(outcome, f)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
+
+def _last_error(log: str) -> str:
+    try:
+        with open(log, encoding="utf-8", errors="replace") as f:
+            lines = [ln.rstrip() for ln in f if ln.strip()]
+    except OSError:
+        return ""
+    errors = [ln for ln in lines if ln.startswith("replay:")]
+    said = [ln for ln in lines if not ln.startswith("recorded ") and ".mcap" not in ln]
+    return (errors or said or [""])[-1][:300]
 
 
 def run_all(
-    names: list[str], jobs: int = 2, verify: bool = True, progress: bool = False
+    names: list[str],
+    jobs: int = 2,
+    verify: bool = True,
+    realtime: bool = False,
+    progress: bool = False,
+    root: str = ROOT,
 ) -> list[Result]:
-    with tempfile.TemporaryDirectory() as workdir, ThreadPoolExecutor(jobs) as pool:
-        futures = [pool.submit(run_one, n, workdir, verify) for n in names]
-        results = []
-        for i, f in enumerate(futures):
-            r = f.result()
-            results.append(r)
-            if progress:
-                mark = "pass" if r.passed else f"FAIL({r.exit_code})"
-                v = {True: "verified", False: "NOT VERIFIED", None: "-"}[r.verified]
-                print(
-                    f"[{i + 1}/{len(names)}] {mark:9} {v:12} {r.seconds:6.1f}s {r.name}  {r.message if not r.passed or not r.verified else ''}",
-                    flush=True,
+    """Run ``names``, ``jobs`` at a time, each in a process forked from this one.
+
+    The parent imports replaykit (and loads the LF parser) once, so a program's run costs
+    what the program costs, not an interpreter start-up.
+    """
+    import multiprocessing
+
+    import replaykit.cli.main
+    import replaykit.replay.verify  # noqa: F401
+    from replaykit.lf.syntax import parser
+
+    parser()
+    fork = multiprocessing.get_context("fork")
+    results: dict[str, Result] = {}
+    with tempfile.TemporaryDirectory() as workdir:
+        pending = list(enumerate(names))
+        running: dict[str, tuple[Any, float, str, str]] = {}
+        done = 0
+        while pending or running:
+            while pending and len(running) < jobs:
+                i, rel = pending.pop(0)
+                base = os.path.join(workdir, str(i))
+                trace, log, result = base + ".mcap", base + ".log", base + ".json"
+                proc = fork.Process(
+                    target=_child,
+                    args=(os.path.join(root, rel), trace, log, result, realtime, verify),
                 )
-        return results
+                proc.start()
+                running[rel] = (proc, time.perf_counter(), log, result)
+            time.sleep(0.02)
+            for rel, (proc, started, log, result) in list(running.items()):
+                elapsed = time.perf_counter() - started
+                if proc.is_alive() and elapsed < TIMEOUT_S:
+                    continue
+                if proc.is_alive():
+                    proc.kill()
+                    proc.join()
+                    r = Result(rel, None, elapsed, None, "timed out after 300 s")
+                else:
+                    proc.join()
+                    outcome: dict[str, Any] = {}
+                    if os.path.exists(result):
+                        with open(result, encoding="utf-8") as f:
+                            outcome = json.load(f)
+                    code = proc.exitcode
+                    message = _last_error(log)
+                    if code == 0 and outcome.get("verified") is False:
+                        message = "verify: " + str(outcome.get("verify_message"))
+                    r = Result(rel, code, elapsed, outcome.get("verified"), message)
+                del running[rel]
+                results[rel] = r
+                done += 1
+                if progress:
+                    _show(done, len(names), r)
+    return [results[n] for n in names]
+
+
+def _show(i: int, n: int, r: Result) -> None:
+    mark = "pass" if r.passed else f"FAIL({r.exit_code})"
+    v = {True: "verified", False: "NOT VERIFIED", None: "-"}[r.verified]
+    note = r.message if not r.passed or r.verified is False else ""
+    print(f"[{i}/{n}] {mark:9} {v:12} {r.seconds:6.1f}s {r.name}  {note}", flush=True)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -145,12 +196,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("names", nargs="*", help="programs (paths under test/Python/src); default all")
     p.add_argument("--jobs", type=int, default=2, help="programs run at once (default 2)")
     p.add_argument("--no-verify", action="store_true", help="do not verify the traces")
+    p.add_argument(
+        "--realtime",
+        action="store_true",
+        help="the real clock (LF's own runs) instead of the simulated one",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable results")
     args = p.parse_args(argv)
     eligible, excluded = programs()
     names = args.names or eligible
     started = time.perf_counter()
-    results = run_all(names, args.jobs, not args.no_verify, progress=not args.json)
+    results = run_all(names, args.jobs, not args.no_verify, args.realtime, progress=not args.json)
     wall = time.perf_counter() - started
     passed = sum(r.passed for r in results)
     verified = sum(bool(r.verified) for r in results)
