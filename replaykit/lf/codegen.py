@@ -204,6 +204,58 @@ def make_module(program: Program, ctx: Context) -> types.ModuleType:
     return module
 
 
+@dataclass
+class _ClassPlan:
+    decl: ReactorDecl
+    name: str
+    code: types.CodeType
+    bases: list[int]
+    infos: list[tuple[str, str | None, list[str]]]
+
+
+@dataclass
+class Plan:
+    """A program's compiled code, made once per loaded program and run for every build."""
+
+    preambles: list[tuple[str, types.CodeType, Span]]
+    classes: list[_ClassPlan]
+
+
+_PLANS: dict[int, tuple[Program, Plan]] = {}
+
+
+def plan(program: Program, classes: list[ReactorDecl]) -> Plan:
+    """Compile ``program``'s preambles and reactor classes (cached per program)."""
+    cached = _PLANS.get(id(program))
+    if cached is not None and cached[0] is program:
+        return cached[1]
+    seen_files: list[str] = []
+    for decl in classes:
+        if decl.file not in seen_files:
+            seen_files.append(decl.file)
+    if program.path not in seen_files:
+        seen_files.append(program.path)
+    preambles = []
+    for file in seen_files:
+        for pre in program.models[file].preambles:
+            module = ast.Module(body=parse_code(pre.code, file), type_ignores=[])
+            preambles.append((file, compile(module, file, "exec"), pre.code.span))
+    out: list[_ClassPlan] = []
+    names: set[str] = set()
+    for decl in classes:
+        chain = program.linearize(decl)
+        bases = [id(program.resolve(decl.file, s, decl.span)) for s in decl.extends]
+        cls_name = "_" + decl.name
+        while cls_name in names:
+            cls_name += "_"
+        names.add(cls_name)
+        code, infos = _class_code(decl, cls_name, len(bases), Members.of(chain))
+        out.append(_ClassPlan(decl, cls_name, code, bases, infos))
+    result = Plan(preambles, out)
+    _PLANS[id(program)] = (program, result)
+    return result
+
+
 def compile_program(program: Program, classes: list[ReactorDecl], ctx: Context) -> Compiled:
     """Run the preambles and define a class per reactor class in ``classes``.
 
@@ -211,35 +263,31 @@ def compile_program(program: Program, classes: list[ReactorDecl], ctx: Context) 
     emits them (each after its superclasses); their files' preambles run first, in the
     order of the files' first appearance.
     """
+    code = plan(program, classes)
     module = make_module(program, ctx)
     ns = module.__dict__
     # lfc copies the `files` beside the generated module, whose folder is on sys.path.
     for folder in program.import_dirs():
         if folder not in sys.path:
             sys.path.insert(0, folder)
-    seen_files: list[str] = []
-    for decl in classes:
-        if decl.file not in seen_files:
-            seen_files.append(decl.file)
-    if program.path not in seen_files:
-        seen_files.append(program.path)
-    for file in seen_files:
-        for pre in program.models[file].preambles:
-            _run(pre.code, file, ns)
+    for file, preamble, span in code.preambles:
+        _exec(preamble, file, ns, span, "preamble")
     compiled = Compiled(module, {}, {})
-    names: set[str] = set()
-    for decl in classes:
-        chain = program.linearize(decl)
-        bases = [
-            compiled.classes[id(program.resolve(decl.file, s, decl.span))] for s in decl.extends
-        ]
-        cls_name = "_" + decl.name
-        while cls_name in names:
-            cls_name += "_"
-        names.add(cls_name)
-        compiled.classes[id(decl)] = _define_class(
-            decl, cls_name, bases, Members.of(chain), ns, compiled
-        )
+    for cp in code.classes:
+        bases = [compiled.classes[b] for b in cp.bases] or [runtime.ReactorBase]
+        scratch = {f"_lf_base_{j}": b for j, b in enumerate(bases)}
+        ns.update(scratch)
+        try:
+            _exec(cp.code, cp.decl.file, ns, cp.decl.span, f"body of reactor {cp.decl.name}")
+        finally:
+            for k in scratch:
+                ns.pop(k, None)
+        generated: type = ns[cp.name]
+        for p in cp.decl.parameters:
+            if p.name != "bank_index":
+                setattr(generated, p.name, property(_param_getter(p.name)))
+        compiled.classes[id(cp.decl)] = generated
+        compiled.reactions[id(cp.decl)] = cp.infos
     return compiled
 
 
@@ -258,15 +306,10 @@ def parse_code(code: Code, file: str) -> list[ast.stmt]:
     return tree.body
 
 
-def _run(code: Code, file: str, ns: dict[str, Any]) -> None:
-    module = ast.Module(body=parse_code(code, file), type_ignores=[])
-    _exec(module, file, ns, code.span, "preamble")
-
-
-def _exec(module: ast.Module, file: str, ns: dict[str, Any], span: Span, what: str) -> None:
+def _exec(code: types.CodeType, file: str, ns: dict[str, Any], span: Span, what: str) -> None:
     """Run generated code; what it raises is the program's error, at its line."""
     try:
-        exec(compile(module, file, "exec"), ns)
+        exec(code, ns)
     except SystemExit:
         raise LFError(span, f"the {what} called exit() while the program was built") from None
     except Exception as e:
@@ -345,14 +388,10 @@ def _catch_exit(body: list[ast.stmt]) -> list[ast.stmt]:
     return [ast.Try(body=body or [ast.Pass()], handlers=handlers, orelse=[], finalbody=[])]
 
 
-def _define_class(
-    decl: ReactorDecl,
-    cls_name: str,
-    bases: list[type],
-    members: Members,
-    ns: dict[str, Any],
-    compiled: Compiled,
-) -> type:
+def _class_code(
+    decl: ReactorDecl, cls_name: str, n_bases: int, members: Members
+) -> tuple[types.CodeType, list[tuple[str, str | None, list[str]]]]:
+    """The code defining a reactor class, and its reactions' (function, handler, params)."""
     body: list[ast.stmt] = []
     for pre in decl.preambles:
         body.extend(parse_code(pre.code, decl.file))
@@ -379,11 +418,9 @@ def _define_class(
                 )
             )
         infos.append((fname, hname, params))
-    base_names: list[ast.expr] = []
-    scratch = {}
-    for j, b in enumerate(bases or [runtime.ReactorBase]):
-        scratch[f"_lf_base_{j}"] = b
-        base_names.append(ast.Name(id=f"_lf_base_{j}", ctx=ast.Load()))
+    base_names: list[ast.expr] = [
+        ast.Name(id=f"_lf_base_{j}", ctx=ast.Load()) for j in range(max(1, n_bases))
+    ]
     cls = ast.ClassDef(
         name=cls_name,
         bases=base_names,
@@ -393,18 +430,7 @@ def _define_class(
     )
     module = ast.Module(body=[cls], type_ignores=[])
     _locate(cls, decl.span.line)
-    ns.update(scratch)
-    try:
-        _exec(module, decl.file, ns, decl.span, f"body of reactor {decl.name}")
-    finally:
-        for k in scratch:
-            ns.pop(k, None)
-    generated: type = ns[cls_name]
-    for p in decl.parameters:
-        if p.name != "bank_index":
-            setattr(generated, p.name, property(_param_getter(p.name)))
-    compiled.reactions[id(decl)] = infos
-    return generated
+    return compile(module, decl.file, "exec"), infos
 
 
 def _locate(node: ast.AST, line: int) -> tuple[int, int]:

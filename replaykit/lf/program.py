@@ -68,7 +68,17 @@ class Program:
 
     @property
     def keepalive(self) -> bool:
-        return self.properties.get("keepalive") is True
+        """The ``keepalive`` property; unset, true if the program has a physical action
+        (as ``lfc`` sets it, GeneratorUtils)."""
+        value = self.properties.get("keepalive")
+        if value is not None:
+            return value is True
+        return any(
+            a.origin == "physical"
+            for m in self.models.values()
+            for r in m.reactors
+            for a in r.actions
+        )
 
     @property
     def source_dir(self) -> str:

@@ -22,9 +22,9 @@ from ..errors import ReplayKitError
 from ..programs import Built, ProgramSpec
 from .builder import build
 from .codegen import MODULE_PREFIX
+from .interpose import CHAT_CALL, GENERATE_CALL
 from .program import Program, load
 from .runtime import Context
-from .interpose import CHAT_CALL, GENERATE_CALL
 from .world import LiveWorld
 
 #: Program ids of LF programs start with this.

@@ -364,7 +364,9 @@ class Environment:
                         if not self._inbox and self._stop_tag is None:
                             self._cond.wait()
                     continue
-                if self.keepalive and not self.clock.simulated and stop is not None:
+                if self.keepalive and stop is not None:
+                    # Kept alive, a run ends at its stop tag, on any clock: a replay (whose
+                    # physical actions are all queued) must end where the live run did.
                     nxt, final = stop, True
                 else:
                     # Starvation: the run ends one microstep after the last tag.
