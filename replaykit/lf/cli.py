@@ -59,7 +59,7 @@ def add_source_option(sub: Sub) -> None:
         parser.add_argument(
             "--source",
             action="append",
-            metavar="FILE.lf",
+            metavar="PROGRAM.lf",
             help="the LF program a trace was recorded from (run only if its digest matches)",
         )
 
