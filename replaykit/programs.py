@@ -226,6 +226,39 @@ def _load(program_id: str, eps: list[EntryPoint]) -> ProgramSpec:
     return spec
 
 
+#: Ids of programs identified by the digest of a source the user names (an LF file, in
+#: ``replaykit.lf``): such a program is allowed only in a process that was given its file.
+SOURCE_PREFIX = "lf:"
+#: Those given in this process: program id -> the file's name.
+_SUPPLIED: dict[str, str] = {}
+
+
+class SourceNotSupplied(ReplayKitError):
+    """A trace of a program identified by its source, whose file was not named (or another)."""
+
+
+def supply(spec: ProgramSpec, source: str) -> ProgramSpec:
+    """Register ``spec``, a program whose ``source`` file the user named in this process."""
+    _SUPPLIED[spec.id] = source
+    return register(spec)
+
+
+def _source_not_supplied(program_id: str) -> SourceNotSupplied:
+    digest = program_id[len(SOURCE_PREFIX) :]
+    if not _SUPPLIED:
+        return SourceNotSupplied(
+            f"the trace ran an LF program (source digest {digest[:16]}...); name its file "
+            "with --source FILE.lf"
+        )
+    given = ", ".join(
+        f"{name} has digest {pid[len(SOURCE_PREFIX) :][:16]}..." for pid, name in _SUPPLIED.items()
+    )
+    return SourceNotSupplied(
+        f"the trace ran an LF program with source digest {digest[:16]}..., but {given}: "
+        "not the source this trace was recorded from"
+    )
+
+
 def get(program_id: str) -> ProgramSpec:
     """The program ``program_id``: registered in process, else an installed plugin's.
 
@@ -237,11 +270,8 @@ def get(program_id: str) -> ProgramSpec:
         return spec
     eps = _installed().get(program_id)
     if eps is None:
-        if program_id.startswith("lf:"):
-            # An LF program is allowed only as the file the user names (replaykit.lf).
-            from .lf.registration import missing_source
-
-            raise missing_source(program_id)
+        if program_id.startswith(SOURCE_PREFIX):
+            raise _source_not_supplied(program_id)
         raise UnknownProgram(program_id, known())
     return _load(program_id, eps)
 

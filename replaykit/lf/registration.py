@@ -34,8 +34,8 @@ PREFIX = "lf:"
 _SOURCES: dict[str, Program] = {}
 
 
-class SourceMismatch(ReplayKitError):
-    """A trace of an LF program whose source the user did not supply (or supplied another)."""
+class NoModel(ReplayKitError):
+    """A counterfactual run asks a call the trace cannot answer and no model stands for."""
 
 
 @dataclass(frozen=True)
@@ -93,7 +93,7 @@ def register_source(path: str) -> LFProgramSpec:
         digest=program.digest,
         attachment_name=os.path.basename(program.path),
     )
-    programs.register(spec)
+    programs.supply(spec, os.path.basename(program.path))
     return spec
 
 
@@ -143,7 +143,7 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
 
     def fill(name: str, request: Any, recorded: int | None) -> tuple[Any, int]:
         if name not in (CHAT_CALL, GENERATE_CALL):
-            raise SourceMismatch(f"a counterfactual run has no model for the call {name}")
+            raise NoModel(f"a counterfactual run has no model for the call {name}")
         req = chat_request(dict(request), {})
         if recorded is not None:
             latency = recorded
@@ -154,23 +154,6 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
         return reply.to_json(), latency
 
     return fill
-
-
-def missing_source(pid: str) -> SourceMismatch:
-    """The error for a trace of an LF program that is not registered."""
-    digest = pid[len(PREFIX) :]
-    if not _SOURCES:
-        return SourceMismatch(
-            f"the trace ran an LF program (source digest {digest[:16]}...); name its file "
-            "with --source FILE.lf"
-        )
-    given = ", ".join(
-        f"{os.path.basename(p.path)} has digest {p.digest[:16]}..." for p in _SOURCES.values()
-    )
-    return SourceMismatch(
-        f"the trace ran an LF program with source digest {digest[:16]}..., but {given}: "
-        "not the source this trace was recorded from"
-    )
 
 
 def registered(pid: str) -> Program | None:
