@@ -22,6 +22,7 @@ from replaykit.lf.registration import config as lf_config
 from replaykit.lf.registration import register_source, registered
 from replaykit.lf.world import LiveWorld
 from replaykit.llm import make_backend
+from replaykit.reactor import Tag
 from replaykit.replay.session import RunResult, record
 from replaykit.trace.reader import Trace, read_trace
 
@@ -125,3 +126,33 @@ def series(trace: Trace, port: str) -> dict[tuple[int, int], Any]:
 
 def read(path: str) -> Trace:
     return read_trace(path)
+
+
+def feed_imported(scenario: str, coach: Trace, path: str) -> RunResult:
+    """Run the authors' program on the journal of an imported logged run (``replay import
+    lf-log``): the logged clock readings at their tags (the program's other readings are
+    inferred from them, as the importer infers the coach's), the logged replies and
+    latencies at their tags, the driver file the run read, and the run's deadline (the
+    authors changed the program's deadline with the model: a what-if edit here)."""
+    from replaykit.lf.interpose import CHAT_CALL, OPEN_CALL
+    from replaykit.lf.runtime import START_CALL
+    from replaykit.replay.script import Script
+
+    program_file = os.path.join(DATA, PROGRAMS[scenario][0])
+    spec = register_source(program_file)
+    program = registered(spec.id)
+    assert program is not None
+    script = Script(name="lf-log")
+    script.call(OPEN_CALL, {"text": driver_text(coach)})
+    script.call(START_CALL, 0)
+    for e in coach.entries:
+        if e.kind == "clock":
+            script.clock(Tag(e.time, e.microstep), e.value, reason=e.reason)
+        elif e.kind == "call" and e.name == "llm":
+            script.call(CHAT_CALL, e.reply, e.duration_ns, at=Tag(e.time, e.microstep))
+    sc = load_scenario(scenario)
+    model = coach.manifest.config["model"]
+    deadline = coach.manifest.config.get("deadline_ns") or sc.model(model).deadline
+    cfg = {**lf_config(program, coach.manifest.timeout_ns), "deadline_ns": deadline}
+    result, _source = script.record(spec.id, cfg, path)
+    return result
