@@ -297,12 +297,20 @@ def _identifier(name: str) -> str:
 
 def parse_code(code: Code, file: str) -> list[ast.stmt]:
     """Parse a code block's statements, moved to their lines in ``file``."""
+    text, shift = code.text, code.line - 1
+    if text[:1].isspace():
+        # Still indented after lfc's dedent (a line of a multi-line string sets the margin):
+        # lfc indents it all into the function; here it is parsed under an ``if``.
+        text, shift = "if 1:\n" + text, shift - 1
     try:
-        tree = ast.parse(code.text, filename=file)
+        tree = ast.parse(text, filename=file)
     except SyntaxError as e:
-        line = code.line + (e.lineno or 1) - 1
+        line = shift + (e.lineno or 1)
         raise LFError(Span(file, line, e.offset or 1), f"invalid Python: {e.msg}") from None
-    ast.increment_lineno(tree, code.line - 1)
+    ast.increment_lineno(tree, shift)
+    if text is not code.text:
+        body: list[ast.stmt] = tree.body[0].body  # type: ignore[attr-defined]
+        return body
     return tree.body
 
 
