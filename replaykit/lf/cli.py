@@ -15,6 +15,8 @@ the program cannot be built (``file:line:col: error: ...``) or an option is wron
 from __future__ import annotations
 
 import argparse
+import os
+import sys
 from collections.abc import Callable
 from typing import Any
 
@@ -106,7 +108,16 @@ def prepare(
     args.guard = True
     cfg = config(program, timeout)
     horizon = int(cfg["timeout_ns"] or 0)
-    return spec.id, cfg, LiveWorld(backend, path_map, model_map), identity, horizon, None
+    if cfg["timeout_ns"] is None and program.keepalive:
+        print(
+            f"replay: note: {os.path.basename(program.path)} is kept alive and has no timeout: "
+            "it runs until interrupted (Ctrl-C ends the recording cleanly); give --timeout",
+            file=sys.stderr,
+        )
+    # With --json, standard output is the summary's: the program prints to stderr.
+    stdout = sys.stderr if args.json else None
+    world = LiveWorld(backend, path_map, model_map, stdout)
+    return spec.id, cfg, world, identity, horizon, None
 
 
 def uses_ollama(program: Any) -> bool:

@@ -48,6 +48,9 @@ GENERATE_CALL = "ollama.generate"
 class Served(Protocol):
     """What a live run provides: files (with ``--map-path``) and an LLM backend."""
 
+    #: Where the program's ``print`` goes (None: standard output).
+    stdout: Any
+
     def map_path(self, path: str) -> str:
         """The path to read for ``path`` as the program wrote it."""
         ...
@@ -294,6 +297,9 @@ def print_function(ctx: Context) -> Callable[..., None]:
     def print(*args: Any, **kwargs: Any) -> None:
         if ctx.quiet:
             return
+        stream = getattr(ctx.live, "stdout", None)
+        if stream is not None and kwargs.get("file") is None:
+            kwargs["file"] = stream
         builtins.print(*args, **kwargs)
 
     return print

@@ -49,10 +49,13 @@ class LiveWorld:
         backend: Backend | None,
         path_map: Sequence[tuple[str, str]] = (),
         model_map: Sequence[tuple[str, str]] = (),
+        stdout: Any = None,
     ) -> None:
         self.backend = backend
         self.path_map = list(path_map)
         self.model_map = dict(model_map)
+        #: Where the program's ``print`` goes (None: standard output).
+        self.stdout = stdout
 
     def map_path(self, path: str) -> str:
         for old, new in self.path_map:

@@ -86,7 +86,7 @@ def _child(path: str, trace: str, log: str, result: str, realtime: bool, verify:
     os.dup2(devnull, 0)
     from replaykit.cli.main import main as replay
 
-    args = ["run", path, "--record", trace, *(["--realtime"] if realtime else [])]
+    args = ["run", path, "-o", trace, *(["--realtime"] if realtime else [])]
     code = replay(args)
     outcome: dict[str, object] = {"exit_code": code, "verified": None, "verify_message": ""}
     if verify and os.path.exists(trace) and os.path.getsize(trace) > 0:
