@@ -156,9 +156,14 @@ def _fail(error: BaseException, ctx: Context, files: set[str]) -> LFReactionErro
     return LFReactionError(where, reaction.fqn if reaction else "<none>", tag, error)
 
 
+def module_name(program: Program) -> str:
+    """The ``sys.modules`` name of the program's module (what the guard rebinds)."""
+    return MODULE_PREFIX + _identifier(program.name) + "_" + program.digest[:12]
+
+
 def make_module(program: Program, ctx: Context) -> types.ModuleType:
     """The program's module with the Python target's fixed names (before any preamble)."""
-    name = MODULE_PREFIX + _identifier(program.name) + "_" + program.digest[:12]
+    name = module_name(program)
     module = types.ModuleType(name, f"LF program {program.name} ({program.path})")
     builtins_ = program_builtins(ctx)
     proxy = builtins_["_lf_proxy"]

@@ -21,14 +21,14 @@ from .. import programs
 from ..errors import ReplayKitError
 from ..programs import Built, ProgramSpec
 from .builder import build
-from .codegen import MODULE_PREFIX
+from .codegen import module_name
 from .interpose import CHAT_CALL, GENERATE_CALL
 from .program import Program, load
 from .runtime import Context
 from .world import LiveWorld
 
 #: Program ids of LF programs start with this.
-PREFIX = "lf:"
+PREFIX = programs.SOURCE_PREFIX
 
 #: LF programs registered in this process, by id.
 _SOURCES: dict[str, Program] = {}
@@ -71,12 +71,7 @@ def register_source(path: str) -> LFProgramSpec:
     program = load(path)
     pid = program_id(program.digest)
     _SOURCES[pid] = program
-    module = (
-        MODULE_PREFIX
-        + "".join(c if c.isalnum() or c == "_" else "_" for c in program.name)
-        + "_"
-        + program.digest[:12]
-    )
+    module = module_name(program)
 
     def builder(config: Mapping[str, Any], live: Any) -> Built:
         return build_program(program, config, live)
