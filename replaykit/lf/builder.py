@@ -143,7 +143,7 @@ class Builder:
             return expr.ns
         if isinstance(expr, Literal):
             try:
-                value = ast.literal_eval(expr.text)
+                value = _literal(expr.text)
             except (ValueError, SyntaxError):
                 raise LFError(expr.span, f"invalid literal {expr.text}") from None
             if time and isinstance(value, int) and value != 0:
@@ -162,7 +162,7 @@ class Builder:
                 "bank_index": obj.bank_index if bank_index is None and obj else bank_index,
             }
             try:
-                return eval(compile(expr.text, file, "eval"), self.ns, local)
+                return eval(_expression(expr.text, file), self.ns, local)
             except SyntaxError as e:
                 raise LFError(expr.span, f"invalid Python expression: {e.msg}") from None
             except Exception as e:
@@ -530,6 +530,18 @@ class Builder:
             out.extend(m.ports[ref.name])
         capsules[f"{ref.container}_{ref.name}"] = flat if bank else flat[0]
         return out
+
+
+@functools.lru_cache(maxsize=4096)
+def _literal(text: str) -> Any:
+    """An LF literal's value (a str, int, float or bool: immutable, so shared)."""
+    return ast.literal_eval(text)
+
+
+@functools.lru_cache(maxsize=4096)
+def _expression(text: str, file: str) -> Any:
+    """A ``{= ... =}`` expression, compiled once."""
+    return compile(text, file, "eval")
 
 
 def _unique(items: list[Any]) -> list[Any]:

@@ -303,17 +303,18 @@ def _identifier(name: str) -> str:
 def parse_code(code: Code, file: str) -> list[ast.stmt]:
     """Parse a code block's statements, moved to their lines in ``file``."""
     text, shift = code.text, code.line - 1
-    if text[:1].isspace():
+    wrapped = text[:1].isspace()
+    if wrapped:
         # Still indented after lfc's dedent (a line of a multi-line string sets the margin):
         # lfc indents it all into the function; here it is parsed under an ``if``.
         text, shift = "if 1:\n" + text, shift - 1
     try:
-        tree = ast.parse(text, filename=file)
+        # Blank lines in front put every node at its line in the file (no AST walk).
+        tree = ast.parse("\n" * shift + text, filename=file)
     except SyntaxError as e:
-        line = shift + (e.lineno or 1)
+        line = e.lineno or 1
         raise LFError(Span(file, line, e.offset or 1), f"invalid Python: {e.msg}") from None
-    ast.increment_lineno(tree, shift)
-    if text is not code.text:
+    if wrapped:
         body: list[ast.stmt] = tree.body[0].body  # type: ignore[attr-defined]
         return body
     return tree.body
@@ -451,6 +452,8 @@ def _locate(node: ast.AST, line: int) -> tuple[int, int]:
 
     Returns the node's (first, last) line. Parsed code keeps its own positions.
     """
+    if getattr(node, "end_lineno", None) is not None:
+        return node.lineno, node.end_lineno  # type: ignore[attr-defined]  # parsed code
     first, last = line, line
     children = list(ast.iter_child_nodes(node))
     spans = [_locate(c, getattr(c, "lineno", None) or line) for c in children]

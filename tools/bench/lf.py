@@ -123,7 +123,7 @@ def main() -> None:
     lf_ms = statistics.median(lf_times) * 1e3
     coach_ms = statistics.median(coach_times) * 1e3
     rows = {
-        "LF parser tables loaded (first use in a process)": (parser_load * 1e3, None),
+        "imports and LF parser tables (first use in a process)": (parser_load * 1e3, None),
         "parse + build StopSign.lf, first in process": (first_build * 1e3, 50.0),
         "parse + build StopSign.lf, median": (statistics.median(builds) * 1e3, 50.0),
         "StopSign.lf build + run, policy, fast, in process": (lf_ms, None),
