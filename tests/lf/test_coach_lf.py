@@ -64,8 +64,9 @@ def test_policy_run_is_recorded_and_verifies(
     args = ["run", program, "--llm", "policy", "--timeout", "4 s", "--record", trace]
     args += ["--map-path", f"{AUTHORS_DIR}={DATA}", "--json"]
     assert main(args) == 0
-    out = capsys.readouterr().out
-    assert "Driver has been seated" in out
+    printed = capsys.readouterr()
+    # With --json the summary is standard output, and the program prints to stderr.
+    assert printed.out.startswith("{") and "Driver has been seated" in printed.err
     rec = read(trace)
     assert rec.summary is not None and rec.summary.complete
     calls = [e for e in rec.entries if getattr(e, "name", None) == "ollama.chat"]
