@@ -180,13 +180,15 @@ def _load_file(
 ) -> None:
     if path in models:
         return
+    # The main file's errors are prefixed with its path; an import's name the file.
+    what = "" if span is None else f" {path}"
     try:
         with open(path, encoding="utf-8") as f:
             text = f.read()
     except OSError as e:
-        raise LFError(span, f"cannot read {path}: {e.strerror}", file=path) from None
+        raise LFError(span, f"cannot read{what}: {e.strerror}", file=path) from None
     except UnicodeDecodeError:
-        raise LFError(span, f"{path} is not UTF-8 text", file=path) from None
+        raise LFError(span, f"cannot read{what}: not UTF-8 text", file=path) from None
     model = parse(text, path)
     models[path] = model
     texts[path] = text

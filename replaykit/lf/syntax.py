@@ -102,7 +102,11 @@ def parse(text: str, path: str) -> Model:
     except lark.exceptions.VisitError as e:
         if isinstance(e.orig_exc, LFError):
             raise e.orig_exc from None
+        if isinstance(e.orig_exc, RecursionError):
+            raise LFError(None, "the program nests too deeply", file=path) from None
         raise
+    except RecursionError:
+        raise LFError(None, "the program nests too deeply", file=path) from None
     return model
 
 

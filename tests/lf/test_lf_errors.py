@@ -179,3 +179,37 @@ def test_exit_status_is_the_programs(tmp_path: object, body: str, code: int) -> 
     assert proc.returncode == code, proc.stderr
     # exit() ends the run at once: no shutdown reactions, as in LF.
     assert "shutdown ran" not in proc.stdout
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"", ":1:1: unexpected end of file"),
+        (b"\xff\xfe\x00garbage", ": cannot read: not UTF-8 text"),
+        (
+            b"target C\nmain reactor {}\n",
+            ":1:8: target C is not supported; replaykit runs the Python target",
+        ),
+        (b"target Python\nreactor A {}\n", ": no main reactor"),
+        (
+            b"target Python\nmain reactor { state x = " + b"[" * 3000 + b"]" * 3000 + b" }\n",
+            ": the program nests too deeply",
+        ),
+        (b'target Python\nimport A from "nope.lf"\nmain reactor {}\n', ":2:1: cannot read "),
+        (
+            b"target Python\nreactor A { a = new A() }\nmain reactor { a = new A() }\n",
+            ":2:1: reactor 'A' contains itself",
+        ),
+    ],
+)
+def test_hostile_programs_are_one_line_errors(
+    tmp_path: object, content: bytes, message: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from replaykit.cli.main import main
+
+    path = os.path.join(str(tmp_path), "H.lf")
+    with open(path, "wb") as f:
+        f.write(content)
+    assert main(["run", path, "-o", os.path.join(str(tmp_path), "h.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith(f"replay: error: {path}{message}"), err
