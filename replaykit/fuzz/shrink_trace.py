@@ -212,7 +212,7 @@ def save_shrunk(
         m.program.id,
         m.config,
         backend={**m.backend, "shrunk": True},
-        simulated=True,
+        simulated=m.clock == "simulated",  # reused real-clock readings are measured ones
         fast=True,
         timeout=m.timeout_ns,
         keepalive=m.keepalive,
@@ -227,4 +227,4 @@ def save_shrunk(
         edits=[e.to_json() for e in result.edits],
         origin={"trace": trace.path, "final_digest": trace.final_digest, "fill": "policy"},
     )
-    result.recorder.save(path, manifest)
+    result.recorder.save(path, manifest, programs.get(m.program.id).attachments())

@@ -3,8 +3,8 @@
 A built-in program is registered by code; an LF program is registered for a process when
 the user names its file (``replay run FILE.lf``, ``--source FILE.lf``). Its program id is
 ``lf:<digest>``, the digest covering the main file, every file it imports and every file
-its ``files`` property names. A trace records that id and digest (and the main file's text
-as an attachment, for people to read); nothing in a trace is ever executed. A replay runs
+its ``files`` property names. A trace records that id and digest (and each ``.lf`` file's
+text as an attachment, for people to read); nothing in a trace is ever executed. A replay runs
 only the file the user named, and only if its digest is the trace's: a trace of another
 program, or of another version of this one, finds no registered program and is refused
 (exit 2) with both digests named.
@@ -30,6 +30,9 @@ from .world import LiveWorld
 #: Program ids of LF programs start with this.
 PREFIX = programs.SOURCE_PREFIX
 
+#: The media type of an LF source file attached to a trace.
+MEDIA_TYPE = "text/x-lingua-franca"
+
 #: LF programs registered in this process, by id.
 _SOURCES: dict[str, Program] = {}
 
@@ -44,20 +47,21 @@ class LFProgramSpec(ProgramSpec):
 
     path: str = ""
     digest: str = ""
-    attachment_name: str = ""
 
     def source_digest(self) -> str:
         """The digest of the LF sources (not of replaykit's modules)."""
         return self.digest
 
     def attachments(self) -> list[tuple[str, str, bytes]]:
-        """The program's ``.lf`` files, to read (a replay runs only the user's file)."""
+        """The program's ``.lf`` files as parsed (what the digest covers), the main file
+        first, each named by its path relative to the main file's folder, to read: a replay
+        runs only the file the user names."""
         program = _SOURCES.get(self.id)
         if program is None:
             return []
         base = os.path.dirname(program.path)
         return [
-            (os.path.relpath(path, base), "text/x-lingua-franca", text.encode())
+            (os.path.relpath(path, base).replace(os.sep, "/"), MEDIA_TYPE, text.encode())
             for path, text in program.texts.items()
         ]
 
@@ -86,7 +90,6 @@ def register_source(path: str) -> LFProgramSpec:
         fill_name="policy (the built-in scenario's rules, at the recorded latency)",
         path=program.path,
         digest=program.digest,
-        attachment_name=os.path.basename(program.path),
     )
     programs.supply(spec, os.path.basename(program.path))
     return spec

@@ -28,9 +28,9 @@ KNOWN_FAILURES = {
         "passes on the real clock)",
     ),
     "SendsPointerTest.lf": (
-        2,
+        1,
         "sends a ctypes pointer on a port: it has no canonical encoding, and replaykit "
-        "records every output value",
+        "records every output value (encoded as it is set, so the error names the line)",
     ),
     "serialization/PersonProtocolBuffers.lf": (
         2,
