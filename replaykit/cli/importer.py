@@ -10,7 +10,7 @@ from typing import Any
 from rich.text import Text
 
 from . import render
-from .commands import OptionError
+from .options import time_value
 
 
 def add_import(sub: Any) -> None:
@@ -39,7 +39,11 @@ def add_import(sub: Any) -> None:
         "--model",
         help="model of the run, a key of the scenario's deadline table (picks the deadline)",
     )
-    p.add_argument("--deadline", help="the run's deadline, e.g. 250ms (overrides --model's)")
+    p.add_argument(
+        "--deadline",
+        type=time_value(positive=True),
+        help="the run's deadline, e.g. 250ms (overrides --model's)",
+    )
     p.add_argument(
         "-o", "--output", metavar="OUT", help="trace to write (default: beside RUN, as .mcap)"
     )
@@ -49,14 +53,8 @@ def add_import(sub: Any) -> None:
 
 def cmd_import(args: argparse.Namespace) -> int:
     from ..importers.lflog import import_log
-    from ..reactor.tag import parse_time
 
-    deadline = None
-    if args.deadline is not None:
-        try:
-            deadline = parse_time(args.deadline)
-        except ValueError as e:
-            raise OptionError(f"--deadline: {e}") from None
+    deadline = args.deadline
     out = args.output or os.path.splitext(args.run)[0] + ".mcap"
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     c, _ = import_log(

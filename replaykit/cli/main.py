@@ -24,8 +24,8 @@ EXIT_OK, EXIT_INPUT, EXIT_INTERNAL, EXIT_INTERRUPT = 0, 2, 3, 130
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # type: ignore[override]
-        self.print_usage(sys.stderr)
-        print(f"replay: error: {message}", file=sys.stderr)
+        # One line, like every other unusable input; the usage is one --help away.
+        print(f"replay: error: {message} (see `{self.prog} --help`)", file=sys.stderr)
         raise SystemExit(EXIT_INPUT)
 
 
@@ -53,7 +53,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version, or a bad option (exit 2, already printed)
+        return e.code if isinstance(e.code, int) else EXIT_INPUT
     try:
         from ..lf.cli import register_sources
 

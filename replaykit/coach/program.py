@@ -29,6 +29,7 @@ from typing import Any
 from ..errors import ValidationError
 from ..llm.protocol import Backend, ChatRequest, Reply
 from ..reactor.reactor import Reactor
+from ..reactor.tag import Tag
 from .fallback import actuation_command, fallback_policy
 from .parsing import parse_reply
 from .plant import (
@@ -173,7 +174,8 @@ class LLMInference(Reactor):
     A reply with ``error`` set (refused connection, timeout, server error) is no usable
     reply: the body treats it as a missed reply and runs the deadline handler's fallback
     (which stays silent if it would repeat itself). ``latency`` (ns) reports each call's
-    measured latency, as the original programs print it.
+    latency, as the original programs print it: the duration the journal boundary accounted
+    for (measured live, recorded in the journal, edited by a what-if).
     """
 
     def __init__(
@@ -198,6 +200,8 @@ class LLMInference(Reactor):
         self.latency = self.output("latency")
         #: What the handler emitted last; it stays silent rather than repeat it.
         self.last_fallback: tuple[str, str] = ("", "")
+        #: (tag, error) of every call whose reply was an error (the run summary counts them).
+        self.failed: list[tuple[Tag, str]] = []
         self.reaction(
             self.infer,
             triggers=[self.s, self.v, self.st, self.h],
@@ -226,10 +230,14 @@ class LLMInference(Reactor):
             self.instruction.set("")
             return
         request = build_request(self.scenario, self.model, rd, v, head, steer)
-        reply = Reply.from_json(self.call(LLM_CALL, request.to_json(), self._perform(request)))
-        self.latency.set(reply.latency_ns)
+        answer, duration = self.timed_call(LLM_CALL, request.to_json(), self._perform(request))
+        reply = Reply.from_json(answer)
+        # The duration the boundary accounted for (and a what-if may have edited), not the
+        # reply's own field: one latency per call, everywhere.
+        self.latency.set(duration)
         missed = self.check_deadline()
         if reply.error is not None:
+            self.failed.append((self.tag, reply.error))
             if not missed:
                 # A failed call is a missed reply: the safe rules answer instead.
                 self.fallback()

@@ -182,7 +182,7 @@ def os_module(ctx: Context) -> types.ModuleType:
         env = ctx.journaled()
         if env is None:
             return os.urandom(n)
-        reply = env.boundary.call(URANDOM_CALL, {"n": int(n)}, lambda: (os.urandom(n).hex(), 0))
+        reply, _ = env.boundary.call(URANDOM_CALL, {"n": int(n)}, lambda: (os.urandom(n).hex(), 0))
         return bytes.fromhex(reply)
 
     m.urandom = urandom  # type: ignore[attr-defined]
@@ -252,7 +252,7 @@ def open_function(ctx: Context) -> Callable[..., Any]:
             assert live is not None  # a replay never performs
             return _file_reply(live.map_path(path), mode, encoding), 0
 
-        reply = env.boundary.call(
+        reply, _ = env.boundary.call(
             OPEN_CALL, {"path": path, "mode": mode, "encoding": encoding}, perform
         )
         if not isinstance(reply, dict):
@@ -283,7 +283,7 @@ def input_function(ctx: Context) -> Callable[..., str]:
             except EOFError:
                 return {"eof": True}, 0
 
-        reply = env.boundary.call(INPUT_CALL, {"prompt": str(prompt)}, perform)
+        reply, _ = env.boundary.call(INPUT_CALL, {"prompt": str(prompt)}, perform)
         if not isinstance(reply, dict) or reply.get("eof"):
             raise EOFError
         return str(reply.get("line", ""))
@@ -351,7 +351,9 @@ def ollama_module(ctx: Context) -> types.ModuleType:
             assert live is not None  # a replay never performs
             return live.llm(api, request)
 
-        reply = env.boundary.call(CHAT_CALL if api == "chat" else GENERATE_CALL, request, perform)
+        reply, _ = env.boundary.call(
+            CHAT_CALL if api == "chat" else GENERATE_CALL, request, perform
+        )
         if not isinstance(reply, dict):
             raise ResponseError("journaled reply is not an object")
         if reply.get("error"):

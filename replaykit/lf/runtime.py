@@ -163,7 +163,8 @@ class Context:
             wall = self._wall_at_build
             if env is None:
                 return wall
-            self._start_ns = int(env.boundary.call(START_CALL, None, lambda: (wall, 0)))
+            start, _ = env.boundary.call(START_CALL, None, lambda: (wall, 0))
+            self._start_ns = int(start)
         return self._start_ns
 
     def logical_elapsed(self) -> int:

@@ -97,11 +97,10 @@ def chat_request(request: dict[str, Any], model_map: dict[str, str]) -> ChatRequ
 @functools.cache
 def _templates() -> list[tuple[Any, re.Pattern[str]]]:
     """Each built-in scenario with a pattern matching its user message."""
-    from ..coach.registration import BUILTIN_SCENARIOS
-    from ..coach.scenario import load_scenario
+    from ..coach.scenario import BUILTIN, load_scenario
 
     out = []
-    for name in BUILTIN_SCENARIOS:
+    for name in BUILTIN:
         scenario = load_scenario(name)
         out.append((scenario, _pattern(scenario.prompt.user)))
     return out
