@@ -236,4 +236,4 @@ def save_shrunk(
         edits=[e.to_json() for e in result.edits],
         origin={"trace": trace.path, "final_digest": trace.final_digest, "fill": "policy"},
     )
-    result.recorder.save(path, manifest)
+    result.recorder.save(path, manifest, programs.get(m.program.id).attachments())

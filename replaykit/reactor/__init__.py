@@ -18,7 +18,7 @@ from .observer import Observer, Observers, SharedValueMutated, SharingCheck
 from .port import Input, MutableInput, Output, Port
 from .reaction import Reaction
 from .reactor import Reactor
-from .scheduler import Environment, ReactionError
+from .scheduler import Environment, ProgramExit, ReactionError
 from .tag import (
     FOREVER,
     HOUR,
@@ -62,6 +62,7 @@ __all__ = [
     "Output",
     "PhysicalAction",
     "Port",
+    "ProgramExit",
     "Reaction",
     "ReactionError",
     "Reactor",

@@ -49,6 +49,19 @@ class ReactionError(ReplayKitError):
         super().__init__(f"reaction {reaction} at tag {tag} raised {type(error).__name__}: {error}")
 
 
+class ProgramExit(Exception):
+    """Raised by a reaction to end the run at once with ``status`` (LF's ``exit(n)``).
+
+    The tag's other reactions and the shutdown reactions do not run; the tag itself ends
+    (its values are kept, as a process that exits keeps what it printed) and the run
+    returns normally with :attr:`Environment.exit_status` set.
+    """
+
+    def __init__(self, status: int) -> None:
+        self.status = status
+        super().__init__(f"the program exited with status {status}")
+
+
 class Environment:
     """Runs one program once.
 
@@ -99,6 +112,8 @@ class Environment:
         self.tags_processed = 0
         #: Reaction bodies and handlers executed so far.
         self.reactions_executed = 0
+        #: The status a reaction ended the run with (:class:`ProgramExit`), else None.
+        self.exit_status: int | None = None
 
     # --------------------------------------------------------------- public
 
@@ -283,7 +298,8 @@ class Environment:
                         deadline = reaction.deadline
                         if deadline is not None:
                             lag = self.boundary.read_clock("deadline") - time
-                            if lag > deadline:
+                            # reactor-c: a zero deadline is missed whatever the lag.
+                            if lag > deadline or deadline == 0:
                                 if obs is not None:
                                     obs.deadline_missed(tag, reaction, lag, "start")
                                     obs.reaction_started(tag, reaction, True)
@@ -294,6 +310,12 @@ class Environment:
                         reaction.body()
                 except ReplayKitError:
                     raise
+                except ProgramExit as e:
+                    self.exit_status = e.status
+                    for index in queue:
+                        reactions[index]._queued = False
+                    queue.clear()
+                    final = True
                 except Exception as e:
                     assert reaction is not None
                     raise ReactionError(reaction.fqn, tag, e) from e
@@ -342,7 +364,9 @@ class Environment:
                         if not self._inbox and self._stop_tag is None:
                             self._cond.wait()
                     continue
-                if self.keepalive and not self.clock.simulated and stop is not None:
+                if self.keepalive and stop is not None:
+                    # Kept alive, a run ends at its stop tag, on any clock: a replay (whose
+                    # physical actions are all queued) must end where the live run did.
                     nxt, final = stop, True
                 else:
                     # Starvation: the run ends one microstep after the last tag.
@@ -573,4 +597,4 @@ def _innermost_inactive(element: Trigger) -> Mode:
     raise AssertionError("element is active")
 
 
-__all__ = ["Environment", "ReactionError"]
+__all__ = ["Environment", "ProgramExit", "ReactionError"]

@@ -7,9 +7,11 @@ that violates its channel's schema (checked in pydantic's strict mode: no string
 number, no float for an integer). Nothing in a trace is executed, imported or used as a path.
 
 The reader walks the MCAP framing itself, so every bound holds for the whole file: its
-size, the number of records, chunk sizes; chunks are never decompressed (the format stores
-them uncompressed), so no record can inflate. What the reader accepts is still only what
-the trace *says*: :mod:`replaykit.replay.verify` proves it.
+size, the number of records, chunk sizes, attachments; chunks are never decompressed (the
+format stores them uncompressed), so no record can inflate. An attachment (an LF program's
+source, for people to read) is kept as bytes to show, never parsed, run or opened. What
+the reader accepts is still only what the trace *says*: :mod:`replaykit.replay.verify`
+proves it.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, Chunk, Header, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ReplayKitError
@@ -47,6 +49,9 @@ from .format import (
     DIGEST,
     FORMAT_VERSION,
     MANIFEST,
+    MAX_ATTACHMENT_BYTES,
+    MAX_ATTACHMENT_NAME,
+    MAX_ATTACHMENTS,
     PORT_PREFIX,
     PROFILE,
     SIGNATURE,
@@ -67,7 +72,7 @@ MAX_RECORDS = 300_000
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 _METADATA, _DATA_END, _ATTACHMENT, _ATTACHMENT_INDEX = 0x0C, 0x0F, 0x09, 0x0A
 #: Index and summary records: the reader passes over them (verify proves them byte for byte).
-_INDEXES = frozenset({0x07, 0x08, 0x0B, 0x0D, 0x0E})
+_INDEXES = frozenset({0x07, 0x08, _ATTACHMENT_INDEX, 0x0B, 0x0D, 0x0E})
 #: channel id (2), sequence (4), log time (8), publish time (8).
 _MESSAGE_HEADER = 22
 _message_header = struct.Struct("<HIQQ").unpack_from
@@ -95,6 +100,14 @@ class RawMessage(NamedTuple):
     data: bytes
 
 
+class TraceAttachment(NamedTuple):
+    """A file the trace carries for people to read: bytes to show, never to run or open."""
+
+    name: str
+    media_type: str
+    data: bytes
+
+
 @dataclass
 class Port:
     """One recorded output: the parsed record and its exact bytes."""
@@ -117,6 +130,8 @@ class Trace:
     modes: list[ModeEvent] = field(default_factory=list)
     logs: list[FoxgloveLog] = field(default_factory=list)
     signatures: list[Signature] = field(default_factory=list)
+    #: The program's files the trace carries (what verify's re-recording writes too).
+    attachments: list[TraceAttachment] = field(default_factory=list)
     counts: Counter[str] = field(default_factory=Counter)
     truncated: str | None = None
     #: Every message, in file order.
@@ -216,6 +231,8 @@ _NAMES = {
     _CHUNK: "chunk",
     _METADATA: "metadata",
     _DATA_END: "data end",
+    _ATTACHMENT: "attachment",
+    _ATTACHMENT_INDEX: "attachment index",
 }
 
 
@@ -245,6 +262,10 @@ class _Reader:
         self.summary: Summary | None = None
         self.header = False
         self.data_ended = False
+        #: A schema, channel or chunk has been read: no attachment may follow.
+        self.defined = False
+        self.attachments: list[TraceAttachment] = []
+        self.attachment_bytes = 0
         self.trace_lists: dict[str, list[Any]] = {
             "entries": [],
             "ports": [],
@@ -285,6 +306,7 @@ class _Reader:
             modes=lists["modes"],
             logs=lists["logs"],
             signatures=lists["signatures"],
+            attachments=self.attachments,
             counts=self.counts,
             truncated=truncated,
             messages=self.messages,
@@ -318,6 +340,8 @@ class _Reader:
             self._count()
             if not self.header and op != _HEADER:
                 raise _Refused("the file does not start with an MCAP header")
+            if op in (_CHUNK, _SCHEMA, _CHANNEL, _MESSAGE):
+                self.defined = True
             if op == _CHUNK:
                 self._chunk(body, end, pos)
             elif op == _FOOTER:
@@ -337,8 +361,8 @@ class _Reader:
                     self._definition(op, raw, body, end)
             elif op == _MESSAGE:
                 self._message(raw, body, end)
-            elif op in (_ATTACHMENT, _ATTACHMENT_INDEX):
-                raise _Refused("an attachment: the replaykit format has none")
+            elif op == _ATTACHMENT:
+                self._attachment(body, end)
             else:
                 raise _Refused(f"a record of unknown type {op:#04x} at byte {pos}")
             pos = end
@@ -464,6 +488,29 @@ class _Reader:
             lists["logs"].append(parsed)
         elif topic == SIGNATURE:
             lists["signatures"].append(parsed)
+
+    def _attachment(self, body: int, end: int) -> None:
+        """A program file the recorder writes right after the manifest: bounded, kept as
+        bytes (verify proves it is the named source's)."""
+        if self.manifest is None or self.defined or self.data_ended:
+            raise _Refused("an attachment outside its place (right after the manifest)")
+        if len(self.attachments) == MAX_ATTACHMENTS:
+            raise _Refused(f"more than {MAX_ATTACHMENTS} attachments (the limit a trace may have)")
+        record: Attachment = self._parse("attachment", body, end, Attachment.read)
+        (crc,) = struct.unpack_from("<I", self.raw, end - 4)
+        if crc != 0 and zlib.crc32(self.raw[body : end - 4]) != crc:
+            raise _Broken("an attachment fails its CRC check (corrupt data)")
+        self.attachment_bytes += len(record.data)
+        if self.attachment_bytes > MAX_ATTACHMENT_BYTES:
+            raise _Refused(
+                f"attachments over {MAX_ATTACHMENT_BYTES} bytes in all (the limit a trace may have)"
+            )
+        for what, text in (("name", record.name), ("media type", record.media_type)):
+            if not text or len(text) > MAX_ATTACHMENT_NAME:
+                raise _Refused(
+                    f"an attachment {what} that is empty or over {MAX_ATTACHMENT_NAME} characters"
+                )
+        self.attachments.append(TraceAttachment(record.name, record.media_type, bytes(record.data)))
 
     def _metadata(self, body: int, end: int) -> None:
         record: Metadata = self._parse("metadata", body, end, Metadata.read)

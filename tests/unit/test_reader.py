@@ -61,7 +61,7 @@ def test_framing_refusals(oracle_trace: RunResult, tmp_path: Path) -> None:
     header = _records(raw)[0]
     cases = {
         "a second MCAP header": _insert_after_header(raw, raw[header[0] : header[2]]),
-        "an attachment: the replaykit format has none": _insert_after_header(
+        "an attachment outside its place (right after the manifest)": _insert_after_header(
             raw, _record(0x09, b"\0" * 40)
         ),
         "a record of unknown type 0x42 at byte " + str(header[2]): _insert_after_header(
