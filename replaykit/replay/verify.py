@@ -134,6 +134,11 @@ def _what(topic: str) -> str:
     return _WHAT[topic]
 
 
+def _record(topic: str) -> str:
+    """A record of ``topic``, named as a message's subject."""
+    return f"output record of {topic[6:]}" if topic.startswith("/port/") else _WHAT[topic]
+
+
 def _kind(topic: str) -> str:
     if topic.startswith("/port/"):
         return "output"
@@ -155,6 +160,20 @@ def _fields(a: Any, b: Any) -> str:
 
 
 _ABSENT = object()
+
+
+def _duplicate_key(data: bytes) -> str | None:
+    """The first key a JSON object of ``data`` has twice, if any."""
+    found: list[str] = []
+
+    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+        keys = [k for k, _ in items]
+        if not found and len(set(keys)) != len(keys):
+            found.append(next(k for i, k in enumerate(keys) if k in keys[:i]))
+        return dict(items)
+
+    json.loads(data, object_pairs_hook=pairs)
+    return found[0] if found else None
 
 
 class _Rerecorder(MemoryRecorder):
@@ -234,6 +253,17 @@ class _Rerecorder(MemoryRecorder):
                 reaction=reaction,
                 expected=w[1],
                 actual=g[1],
+            )
+        if w is not None and w[0] == g[0] and (dup := _duplicate_key(w[2])) is not None:
+            # Which copy a JSON parser keeps differs between parsers (and releases): say what
+            # the bytes are, not what one parser made of them.
+            return Divergence(
+                kind=_kind(g[0]),
+                tag=key,
+                message=f"{_record(g[0])} is not canonical JSON (key {dup!r} twice)",
+                reaction=reaction,
+                expected=exp,
+                actual=act,
             )
         if g[0].startswith("/port/") and (w is None or w[0].startswith("/port/")):
             port = act["port"]

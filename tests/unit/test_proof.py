@@ -179,9 +179,7 @@ def test_duplicate_json_key_is_not_canonical(oracle_trace: RunResult, tmp_path: 
 
     d = verify(forge(oracle_trace.path, tmp_path / "dupkey.mcap", edit, rechained=True)).divergence
     assert d is not None and d.kind == "journal" and d.tag == (100_000_000, 0)
-    assert d.message == (
-        "call differs from the replay's in encoding (same content, other bytes: not canonical JSON)"
-    )
+    assert d.message == "call is not canonical JSON (key 'duration_ns' twice)"
 
 
 # ------------------------------------------------------------ outputs, events, layout
@@ -705,6 +703,12 @@ def _dup_key(data: bytes) -> bytes:
     return ("{" + pair + "," + canon(body).decode()[1:]).encode()
 
 
+def _spaced(data: bytes) -> bytes:
+    """The same record with a space after its opening brace: not canonical JSON."""
+    return b"{ " + data[1:]
+
+
+@pytest.mark.parametrize("mangle", ["duplicate", "space"])
 @pytest.mark.parametrize(
     "program,topic,what",
     [
@@ -720,7 +724,7 @@ def _dup_key(data: bytes) -> bytes:
     ],
 )
 def test_a_record_that_is_not_canonical_is_named(
-    tmp_path: Path, oracle_trace: RunResult, program: str, topic: str, what: str
+    tmp_path: Path, oracle_trace: RunResult, program: str, topic: str, what: str, mangle: str
 ) -> None:
     if program == "sampler":
         src = record("tests.unit.sampler", {}, str(tmp_path / "s.mcap"), seed=7).path
@@ -730,27 +734,37 @@ def test_a_record_that_is_not_canonical_is_named(
         from tests.forensics.conftest import record_coach
 
         src = record_coach(tmp_path / "coach.mcap").path
+    first: list[str] = []
 
     def edit(layout: retrace.Layout) -> None:
         it, k, m = messages(layout, topic)[1]
-        it.records[k] = dataclasses.replace(m, data=_dup_key(m.data))
+        first.append(sorted(json.loads(m.data))[0])
+        data = _dup_key(m.data) if mangle == "duplicate" else _spaced(m.data)
+        it.records[k] = dataclasses.replace(m, data=data)
 
     # Re-chained (but for the digest record itself, which re-chaining writes anew).
     d = verify(forge(src, tmp_path / "dup.mcap", edit, rechained=topic != "/digest")).divergence
     assert d is not None
+    kind = (
+        "output"
+        if topic.startswith("/port/")
+        else "journal"
+        if topic.startswith("/journal/")
+        else "digest"
+        if topic == "/digest"
+        else "event"
+    )
+    assert d.kind == kind
+    if mangle == "duplicate":
+        # Named from the bytes, whichever copy a JSON parser keeps.
+        assert d.message == f"{what} is not canonical JSON (key {first[0]!r} twice)"
+        return
     tail = "(same content, other bytes: not canonical JSON)"
     if topic.startswith("/port/"):
-        assert d.message == f"{what} differs in encoding {tail}" and d.kind == "output"
+        assert d.message == f"{what} differs in encoding {tail}"
     else:
         assert d.message == f"{what} differs from the replay's in encoding {tail}"
-        kind = (
-            "journal"
-            if topic.startswith("/journal/")
-            else "digest"
-            if topic == "/digest"
-            else "event"
-        )
-        assert d.kind == kind and d.expected == d.actual
+        assert d.expected == d.actual
 
 
 def test_a_physical_action_the_program_lacks(tmp_path: Path) -> None:
