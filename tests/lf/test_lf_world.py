@@ -178,8 +178,15 @@ def test_commands_work_on_lf_traces(tmp_path: Any, capsys: pytest.CaptureFixture
     assert main(["timeline", a, "--around", "1s", *source]) == 0
     assert "StopSign.adc.llm.reaction_1" in capsys.readouterr().out
     out = os.path.join(str(tmp_path), "w.mcap")
-    assert main(["whatif", a, "--set", "latency@0.5s=10ms", "-o", out, *source]) == 0
-    assert "filled in by the declared model" in capsys.readouterr().out
+    edit = ["whatif", a, "--set", "latency@0.5s=10ms", *source]
+    assert main([*edit, "-o", out]) == 0
+    assert "every answer came from the trace or an edit" in capsys.readouterr().out
+    assert main(["verify", out, *source]) == 0
+    # By request, the questions the edit changed are new: the LF program's declared model
+    # (the policy backend) answers them.
+    out = os.path.join(str(tmp_path), "w2.mcap")
+    assert main([*edit, "-o", out, "--reuse", "request"]) == 0
+    assert "answers filled in by the declared model policy" in capsys.readouterr().out
     assert main(["verify", out, *source]) == 0
 
 
