@@ -2,8 +2,8 @@
 
 Every backend takes a :class:`ChatRequest` and returns a :class:`Reply` (text, tokens with
 arrival offsets, latency, error) and never raises for a failed call. :func:`make_backend`
-builds one by kind. The embedded backend and the Ollama-compatible test server import
-llama.cpp lazily, so importing this package needs neither.
+builds one by kind. The embedded backend imports llama.cpp lazily, so importing this
+package does not need it. (The Ollama-compatible test server is in :mod:`replaykit.testing`.)
 """
 
 from __future__ import annotations
@@ -37,8 +37,6 @@ _LAZY = {
     "deadline_ns": ".latency",
     "latency_model": ".latency",
     "OllamaBackend": ".ollama",
-    "Fault": ".ollama_server",
-    "OllamaServer": ".ollama_server",
     "PolicyBackend": ".policy",
     "Rule": ".policy",
 }
@@ -129,10 +127,8 @@ __all__ = [
     "ChatRequest",
     "EmbeddedBackend",
     "FailureKind",
-    "Fault",
     "LatencyModel",
     "OllamaBackend",
-    "OllamaServer",
     "PolicyBackend",
     "Reply",
     "Rule",

@@ -6,7 +6,8 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from replaykit.llm import BackendUnavailableError, ChatRequest, EmbeddedBackend, OllamaServer, Reply
+from replaykit.llm import BackendUnavailableError, ChatRequest, EmbeddedBackend, Reply
+from replaykit.testing.ollama_server import OllamaServer
 
 #: A stop-sign coach prompt in the shape of REFERENCE.md section 4.
 COACH_SYSTEM = (

@@ -11,13 +11,12 @@ import pytest
 from replaykit.llm import (
     ChatRequest,
     FailureKind,
-    Fault,
     LatencyModel,
     OllamaBackend,
-    OllamaServer,
     PolicyBackend,
     failure_kind,
 )
+from replaykit.testing.ollama_server import Fault, OllamaServer
 
 TEXT = "ACTUATE|Brake now, the stop sign is 20 m ahead."
 TIMEOUT_S = 0.3

@@ -18,12 +18,12 @@ from replaykit.llm import (
     FailureKind,
     LatencyModel,
     OllamaBackend,
-    OllamaServer,
     PolicyBackend,
     Reply,
     failure_kind,
 )
 from replaykit.llm.ollama import DEFAULT_HOST, classify, client_version
+from replaykit.testing.ollama_server import OllamaServer
 
 MODEL = "smollm2:135m"
 

@@ -17,16 +17,9 @@ import httpx
 import ollama
 import pytest
 
-from replaykit.llm import (
-    ChatRequest,
-    EmbeddedBackend,
-    LatencyModel,
-    OllamaBackend,
-    OllamaServer,
-    PolicyBackend,
-)
-from replaykit.llm.ollama_server import SERVER_VERSION, keep_alive_seconds
+from replaykit.llm import ChatRequest, EmbeddedBackend, LatencyModel, OllamaBackend, PolicyBackend
 from replaykit.replay.attribution import COLD_START_NS, server_notes
+from replaykit.testing.ollama_server import SERVER_VERSION, OllamaServer, keep_alive_seconds
 
 MODEL = "smollm2:135m"
 

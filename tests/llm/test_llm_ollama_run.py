@@ -12,11 +12,11 @@ from pathlib import Path
 import pytest
 
 from replaykit.cli.main import main
-from replaykit.llm import EmbeddedBackend, Fault, LatencyModel, OllamaServer, PolicyBackend
-from replaykit.llm.ollama_server import SERVER_VERSION
+from replaykit.llm import EmbeddedBackend, LatencyModel, PolicyBackend
 from replaykit.llm.protocol import STAT_FIELDS, Reply
 from replaykit.replay.explain import explain
 from replaykit.replay.verify import verify
+from replaykit.testing.ollama_server import SERVER_VERSION, Fault, OllamaServer
 from replaykit.trace.reader import read_trace
 
 MODEL = "smollm2:135m"

@@ -34,16 +34,15 @@ from replaykit.coach.scenario import Scenario
 from replaykit.llm import (
     ChatRequest,
     FailureKind,
-    Fault,
     LatencyModel,
     OllamaBackend,
-    OllamaServer,
     PolicyBackend,
     failure_kind,
 )
 from replaykit.reactor import msec
 from replaykit.replay.session import record
 from replaykit.replay.verify import verify
+from replaykit.testing.ollama_server import Fault, OllamaServer
 from replaykit.trace.reader import Trace, read_trace
 
 #: The stop sign, approached slowly (6 m/s: the fallback warns while 99 m or more are

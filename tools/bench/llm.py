@@ -1,4 +1,4 @@
-"""Measure the embedded backend's latency per reply: ``python -m replaykit.llm.bench``.
+"""Measure the embedded backend's latency per reply: ``python tools/bench/llm.py``.
 
 Prints each call's latency and the median, for the embedded model called directly and
 through the Ollama-compatible server with the official client (streamed), on a stop-sign
@@ -11,10 +11,10 @@ import argparse
 import statistics
 import time
 
-from .embedded import EmbeddedBackend
-from .ollama import OllamaBackend
-from .ollama_server import DEFAULT_MODEL, OllamaServer
-from .protocol import Backend, ChatRequest
+from replaykit.llm.embedded import EmbeddedBackend
+from replaykit.llm.ollama import OllamaBackend
+from replaykit.llm.protocol import Backend, ChatRequest
+from replaykit.testing.ollama_server import DEFAULT_MODEL, OllamaServer
 
 #: A stop-sign prompt in the shape of REFERENCE.md section 4.
 SYSTEM = (

@@ -51,7 +51,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from types import TracebackType
 from typing import Any
 
-from .protocol import Backend, ChatRequest, ServerStats
+from ..llm.protocol import Backend, ChatRequest, ServerStats
 
 #: The model name the server offers by default.
 DEFAULT_MODEL = "smollm2:135m"
@@ -463,7 +463,7 @@ class OllamaServer:
     ) -> None:
         self._owns_backend = backend is None
         if backend is None:
-            from .embedded import EmbeddedBackend
+            from ..llm.embedded import EmbeddedBackend
 
             backend = EmbeddedBackend()
         self.backend: Backend = backend
