@@ -435,7 +435,7 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     _lazy(".forensics", "add_sweep"),
     _lazy(".forensics", "add_timeline"),
     _lazy(".plot", "add_plot"),
-    _lazy(".plot", "add_calibrate"),
+    _lazy(".calibrate", "add_calibrate"),
     _lazy(".fuzz", "add_fuzz"),
     _lazy(".fuzz", "add_shrink"),
     _lazy(".programs", "add_programs"),

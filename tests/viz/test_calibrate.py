@@ -12,8 +12,8 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 
-from replaykit.calibrate import PROGRAM_ID, latency_stats, states, velocity_range
 from replaykit.cli.main import main
+from replaykit.coach.calibrate import PROGRAM_ID, latency_stats, states, velocity_range
 from replaykit.coach.scenario import load_scenario
 from replaykit.replay.verify import verify
 

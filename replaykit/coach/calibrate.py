@@ -27,10 +27,6 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from .. import stats
-from ..coach.parsing import parse_reply
-from ..coach.plant import HEAD, STEER
-from ..coach.prompt import build_request
-from ..coach.scenario import Scenario, scenario_from_config
 from ..errors import ReplayKitError, ValidationError
 from ..journal.entries import CallEntry
 from ..llm import warm
@@ -38,8 +34,13 @@ from ..llm.protocol import Backend, Reply
 from ..programs import Built, ProgramSpec
 from ..reactor import Reactor
 from ..trace.reader import Trace
+from .parsing import parse_reply
+from .plant import HEAD, STEER
+from .prompt import build_request
+from .scenario import Scenario, scenario_from_config
 
-#: The allow-listed id of the calibration program, recorded in its traces' manifests.
+#: The allow-listed id of the calibration program, recorded in its traces' manifests. It
+#: names the module the program lived in first; traces name it, so it stays.
 PROGRAM_ID = "replaykit.calibrate"
 #: Name of the external call, as the coach's.
 LLM_CALL = "llm"
@@ -64,7 +65,7 @@ State = tuple[float, float, str, str]
 def velocity_range(scenario: Scenario) -> tuple[float, float]:
     """The plausible velocities of ``scenario``, m/s: 4 below the lowest safe velocity
     (at least 0) to 2 above the highest of the safe band and the initial velocity."""
-    from ..coach.envelope import bounds
+    from .envelope import bounds
 
     d = scenario.plant.distance
     band = [bounds(scenario.envelope, d * k / 100) for k in range(101)]
@@ -204,7 +205,7 @@ SPEC = ProgramSpec(
     PROGRAM_ID,
     build,
     (
-        "replaykit.calibrate",
+        "replaykit.coach.calibrate",
         "replaykit.coach.prompt",
         "replaykit.coach.parsing",
         "replaykit.coach.scenario",
