@@ -107,7 +107,8 @@ _HOMES: dict[str, tuple[str, ...]] = {
     ),
     "replaykit.errors": ("ReplayKitError", "ValidationError"),
     "replaykit.programs": ("ProgramSpec", "Built", "register", "ProgramError"),
-    "replaykit.replay.session": ("record", "replay", "RunResult"),
+    "replaykit.trace.recording": ("record", "RunResult"),
+    "replaykit.replay.session": ("replay",),
     "replaykit.replay.verify": ("verify", "VerifyReport"),
     "replaykit.replay.diff": ("diff",),
     "replaykit.replay.explain": ("explain",),
@@ -181,7 +182,8 @@ if TYPE_CHECKING:
     from .replay.diff import diff
     from .replay.explain import explain
     from .replay.script import Script, ScriptedSource, ScriptMismatch
-    from .replay.session import RunResult, record, replay
+    from .replay.session import replay
     from .replay.verify import VerifyReport, verify
     from .trace.reader import Trace, TraceError, read_trace
+    from .trace.recording import RunResult, record
     from .trace.rewrite import tamper

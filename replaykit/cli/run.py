@@ -144,7 +144,7 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..replay.session import record
+    from ..trace.recording import record
 
     _check_options(args)
     name = os.path.splitext(os.path.basename(args.scenario))[0]

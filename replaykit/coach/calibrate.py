@@ -339,8 +339,8 @@ def calibrate(
     ``progress(n)`` is told after each recorded call.
     """
     from ..reactor import Observer, Tag
-    from ..replay.session import record
     from ..trace.reader import read_trace
+    from ..trace.recording import record
 
     if not 1 <= runs <= MAX_RUNS:
         raise CalibrationError(f"--runs must be in 1..{MAX_RUNS}, got {runs}")

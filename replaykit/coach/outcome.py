@@ -157,7 +157,7 @@ class CoachOutcome(Observer):
 
     def started(self, env: Environment) -> None:
         # Without a program at construction (e.g. when the run is built elsewhere, as
-        # replaykit.replay.session.record does), bind to the one being run.
+        # replaykit.trace.recording.record does), bind to the one being run.
         if not hasattr(self, "program"):
             from .program import CoachProgram
 

@@ -214,7 +214,7 @@ def save_shrunk(
     trace: Trace, name: str, result: ShrinkResult, path: str, command: str = ""
 ) -> None:
     """Write the minimal run with its edits, origin and property in the manifest."""
-    from ..replay.session import make_manifest
+    from ..trace.recording import make_manifest
 
     m = trace.manifest
     manifest = make_manifest(

@@ -206,7 +206,7 @@ def run_case(target: FuzzTarget, case: FuzzCase, observers: Sequence[Observer] =
 
 def save_run(run: FuzzRun, path: str, fuzz: dict[str, Any], command: str = "") -> None:
     """Write a run as an MCAP trace whose manifest carries ``fuzz`` (seed, property, case)."""
-    from ..replay.session import make_manifest
+    from ..trace.recording import make_manifest
 
     prep = prepare(run.target)
     manifest = make_manifest(

@@ -54,7 +54,7 @@ from ..reactor import Observer, Port, Tag
 from ..reactor import Reaction as ExecReaction
 from ..reactor.tag import MSEC, format_time
 from ..replay.script import Script, ScriptedSource, ScriptMismatch
-from ..replay.session import RunResult
+from ..trace.recording import RunResult
 
 #: Largest log the importer reads (the authors' logs are 5-23 kB).
 MAX_LOG_BYTES = 16 * 1024 * 1024

@@ -23,8 +23,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..journal.boundary import JournalDivergence
+from ..journal.guard import DeterminismLeak
 from ..reactor import ProgramExit
-from ..replay.guard import DeterminismLeak
 from . import runtime
 from .errors import LFError, LFReactionError, source_location
 from .interpose import program_builtins

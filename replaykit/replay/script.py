@@ -39,7 +39,7 @@ from ..journal.boundary import (
 )
 from ..journal.canonical import roundtrip
 from ..reactor import Environment, Observer, SimulatedClock, Tag
-from .session import RunResult, record
+from ..trace.recording import RunResult, record
 
 #: A tag, or a logical time in ns (microstep 0).
 At = Tag | int
@@ -201,7 +201,7 @@ class Script:
     ) -> tuple[RunResult, ScriptedSource]:
         """Run ``program_id`` with ``config`` against this script; write the trace to ``path``.
 
-        Returns the run's :class:`~replaykit.replay.session.RunResult` and the source (its
+        Returns the run's :class:`~replaykit.trace.recording.RunResult` and the source (its
         :attr:`~ScriptedSource.inferred` readings). The manifest's clock is ``real`` when the
         script gives clock readings (they are some physical clock's), else ``simulated``.
         """

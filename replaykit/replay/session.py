@@ -1,145 +1,22 @@
-"""Live recording and replay of an allow-listed program.
+"""Replay of an allow-listed program from its trace.
 
-:func:`record` runs a program live (or against a model source) through the journal
-boundary and writes everything to a trace. :func:`replay` rebuilds the program from a
-trace's manifest and runs it again from the recorded inputs, never touching a backend.
+:func:`replay` rebuilds the program from a trace's manifest and runs it again from the
+recorded inputs, never touching a backend. Recording is :mod:`replaykit.trace.recording`.
 """
 
 from __future__ import annotations
 
-import datetime
-import platform
-import sys
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
-from typing import Any, Literal, TypeVar
+from typing import Any, TypeVar
 
-from .. import __version__, programs
+from .. import programs
 from ..errors import ReplayKitError
-from ..journal.boundary import JournalBoundary, LiveSource, ReplaySource, Sink, Source
-from ..journal.entries import Manifest, Program, Summary
-from ..reactor import Environment, Observer, Observers, RealClock, SimulatedClock, Tag
-from ..trace.format import FORMAT_VERSION
+from ..journal.boundary import JournalBoundary, ReplaySource, Sink, Source
+from ..journal.guard import guarded
+from ..reactor import Environment, Observer, SimulatedClock, Tag
 from ..trace.reader import Trace, TraceError
-from ..trace.recorder import Recorder
-from .guard import guarded
 
 T = TypeVar("T")
-
-
-def versions() -> dict[str, str]:
-    """Versions recorded in every manifest."""
-    import mcap
-    import pydantic
-
-    return {
-        "replaykit": __version__,
-        "python": platform.python_version(),
-        "platform": platform.platform(),
-        "mcap": getattr(mcap, "__version__", "?"),
-        "pydantic": pydantic.VERSION,
-    }
-
-
-@dataclass
-class RunResult:
-    """What a recorded run produced."""
-
-    path: str
-    summary: Summary
-    env: Environment
-    manifest: Manifest
-
-
-def make_manifest(
-    program_id: str,
-    config: Mapping[str, Any],
-    *,
-    backend: Mapping[str, Any] | None = None,
-    simulated: bool = True,
-    fast: bool = True,
-    timeout: int | None = None,
-    keepalive: bool = False,
-    command: str = "",
-    fuzz: Mapping[str, Any] | None = None,
-    edits: list[dict[str, Any]] | None = None,
-    origin: Mapping[str, Any] | None = None,
-) -> Manifest:
-    """A manifest for a new trace of ``program_id``."""
-    spec = programs.get(program_id)
-    return Manifest(
-        format_version=FORMAT_VERSION,
-        program=Program(id=program_id, source_digest=spec.source_digest()),
-        config=dict(config),
-        backend=dict(backend or {}),
-        clock="simulated" if simulated else "real",
-        fast=fast,
-        timeout_ns=timeout,
-        keepalive=keepalive,
-        versions=versions(),
-        wall_clock_start=datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
-        command=command or " ".join(["replay", *sys.argv[1:]]),
-        fuzz=dict(fuzz) if fuzz is not None else None,
-        edits=edits,
-        origin=dict(origin) if origin is not None else None,
-    )
-
-
-def record(
-    program_id: str,
-    config: Mapping[str, Any],
-    path: str,
-    *,
-    live: Any = True,
-    source: Source | None = None,
-    simulated: bool = True,
-    backend: Mapping[str, Any] | None = None,
-    observer: Observer | None = None,
-    seed: int | None = None,
-    guard: bool = False,
-    manifest_clock: Literal["real", "simulated"] | None = None,
-    **manifest_extra: Any,
-) -> RunResult:
-    """Run ``program_id`` with ``config`` and record it to ``path``.
-
-    ``live`` is handed to the program's builder (its backend). ``source`` answers the
-    boundary (default: live). ``simulated`` picks the simulated clock (virtual time, the
-    CLI's ``--fast``) over the real one (waits for physical time, LF's default).
-    ``guard`` runs the reactions under the determinism guard (``replay run --guard``).
-    ``manifest_clock`` overrides what the manifest says produced the clock readings (a
-    scripted source's readings come from some physical clock though the run is simulated).
-    """
-    spec = programs.get(program_id)
-    built = spec.build(config, live)
-    manifest = make_manifest(
-        program_id,
-        config,
-        backend=backend,
-        simulated=simulated if manifest_clock is None else manifest_clock == "simulated",
-        fast=False,
-        timeout=built.timeout,
-        keepalive=built.keepalive,
-        **manifest_extra,
-    )
-    recorder = Recorder(path, manifest, log_ports=spec.log_ports, attachments=spec.attachments())
-    boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
-    obs: Observer = recorder if observer is None else Observers(recorder, observer)
-    clock = SimulatedClock() if simulated else RealClock()
-    env = Environment(
-        built.main,
-        timeout=built.timeout,
-        keepalive=built.keepalive,
-        clock=clock,
-        boundary=boundary,
-        observer=obs,
-    )
-    try:
-        with guarded(env, guard, spec.modules):
-            env.run()
-    finally:
-        summary = recorder.finish()
-    assert summary is not None
-    return RunResult(path, summary, env, manifest)
 
 
 #: What a program's builder raises on a config of the wrong shape (``int("x")``, a list
@@ -223,7 +100,7 @@ def replay(
 
     It runs to where the recording ended (:func:`replay_end`), or to ``until``. With
     ``guard`` (the default) a reaction that reads the world outside the journal boundary
-    raises :class:`~replaykit.replay.guard.DeterminismLeak`.
+    raises :class:`~replaykit.journal.guard.DeterminismLeak`.
     """
     env, spec = replay_environment(
         trace, observer=observer, source=source, config=config, sink=sink

@@ -16,12 +16,12 @@ from typing import Any
 from ..errors import ReplayKitError
 from ..journal.boundary import JournalDivergence, ReplaySource
 from ..journal.canonical import encode, string
+from ..journal.guard import guarded
 from ..journal.records import port_record
 from ..reactor import Observer, Observers, Port, Reaction, Tag
 from ..trace.format import FORMAT_VERSION, genesis
 from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder, save_atomically, write_trace
-from .guard import guarded
 from .session import replay_end, replay_environment
 
 #: Where format 1's chain started.

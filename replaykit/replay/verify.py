@@ -29,11 +29,11 @@ from typing import Any
 from .. import programs
 from ..errors import ReplayKitError
 from ..journal.boundary import JournalDivergence, ReplaySource
+from ..journal.guard import DeterminismLeak, guarded
 from ..reactor import Environment, Observer, Observers, Tag
 from ..trace.format import Attachment, genesis
 from ..trace.reader import MAGIC, Trace, TraceError, read_trace
 from ..trace.recorder import MemoryRecorder, Message, split_tags, write_trace
-from .guard import DeterminismLeak, guarded
 from .session import replay_end, replay_environment
 
 
@@ -560,7 +560,7 @@ def verify(
 
     With ``guard`` (the default) the replay runs under the determinism guard: a reaction
     that reads the clock, randomness, the environment or the network outside the journal
-    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak` (exit code 1).
+    boundary raises :class:`~replaykit.journal.guard.DeterminismLeak` (exit code 1).
     """
     trace = trace if trace is not None else read_trace(path)
     spec = programs.get(trace.manifest.program.id)

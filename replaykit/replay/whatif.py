@@ -36,9 +36,10 @@ from ..reactor import Environment, Observers, SimulatedClock, Tag
 from ..reactor.tag import parse_time
 from ..trace.reader import Trace, read_trace
 from ..trace.recorder import MemoryRecorder
+from ..trace.recording import make_manifest
 from .counterfactual import CounterfactualSource, Edit, Filled, check_ended, run_limit
 from .diff import DiffReport, diff
-from .session import build_from_trace, make_manifest, on_trace_data
+from .session import build_from_trace, on_trace_data
 from .verify import proven
 
 #: How ``whatif`` and ``sweep`` reuse recorded answers unless told otherwise: the k-th

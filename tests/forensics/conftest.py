@@ -11,7 +11,7 @@ from replaykit.coach.program import PROGRAM_ID
 from replaykit.coach.registration import config
 from replaykit.coach.scenario import load_scenario
 from replaykit.llm import make_backend
-from replaykit.replay.session import RunResult, record
+from replaykit.trace.recording import RunResult, record
 
 
 def record_coach(

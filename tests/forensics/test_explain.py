@@ -7,8 +7,8 @@ from typing import Any
 
 from replaykit.reactor import Tag
 from replaykit.replay.explain import explain
-from replaykit.replay.session import RunResult
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 from tests.support.mcaptools import raw_messages
 
 LLM = "main.coach.llm.infer"

@@ -14,9 +14,9 @@ import pytest
 
 from replaykit.cli.main import main
 from replaykit.replay.explain import explain
-from replaykit.replay.session import RunResult
 from replaykit.replay.verify import Unverified, verify
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 from tools.campaigns import retrace
 from tools.campaigns.tamper import canon, rechain
 

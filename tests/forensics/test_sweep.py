@@ -11,10 +11,10 @@ import pytest
 
 from replaykit.cli.main import build_parser, main
 from replaykit.replay.diff import diff
-from replaykit.replay.session import RunResult
 from replaykit.replay.verify import verify
 from replaykit.replay.whatif import DEFAULT_REUSE, sweep
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 
 ROOT = Path(__file__).resolve().parents[2]
 #: A saved fuzz failure: the car runs the sign at the recorded latencies, but stops when

@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from replaykit.replay.session import RunResult
 from replaykit.replay.verify import verify
+from replaykit.trace.recording import RunResult
 from tests.support.mcaptools import rewrite
 
 AT = 1_000_000_000  # the beginner accelerates (code 3) at 1 s

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 
 from replaykit.cli.main import main
-from replaykit.replay.session import RunResult
 from replaykit.replay.timeline import timeline
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 
 
 def test_window_and_segments(stop_trace: RunResult) -> None:

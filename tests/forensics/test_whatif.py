@@ -9,10 +9,10 @@ import pytest
 from replaykit import stats
 from replaykit.cli.main import main
 from replaykit.replay.explain import explain
-from replaykit.replay.session import RunResult
 from replaykit.replay.verify import verify
 from replaykit.replay.whatif import EditError, whatif
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 
 
 def test_no_edits_is_bit_for_bit(stop_trace: RunResult, tmp_path: Path) -> None:

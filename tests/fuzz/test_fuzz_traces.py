@@ -20,10 +20,10 @@ from replaykit.fuzz.target import coach_target, run_case, save_run
 from replaykit.journal.boundary import JournalBoundary, ModelSource, ReplaySource
 from replaykit.llm.protocol import ChatRequest, Reply
 from replaykit.reactor import MSEC, Environment, Reactor, SimulatedClock
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
 from replaykit.trace.recorder import MemoryRecorder
+from replaykit.trace.recording import record
 
 pytestmark = pytest.mark.fast
 MS = 1_000_000

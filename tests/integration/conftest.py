@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from replaykit.replay.session import RunResult, record
+from replaykit.trace.recording import RunResult, record
 
 ORACLE = "replaykit.examples.oracle"
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-from replaykit.replay.session import RunResult
 from replaykit.trace.reader import MAX_RECORDS
+from replaykit.trace.recording import RunResult
 
 MiB = 2**20
 MAGIC = b"\x89MCAP0\r\n"

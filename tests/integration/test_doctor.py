@@ -10,9 +10,9 @@ from typing import Any
 import pytest
 
 from replaykit.cli.main import main
-from replaykit.replay.session import RunResult
 from replaykit.trace.doctor import doctor
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 from tests.support.mcaptools import rewrite, ros2_bag
 
 ROOT = Path(__file__).resolve().parents[2]

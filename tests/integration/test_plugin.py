@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from replaykit.replay.session import RunResult
+from replaykit.trace.recording import RunResult
 from tests.support.mcaptools import rewrite, ros2_bag
 
 

@@ -12,8 +12,8 @@ from typing import Any
 import pytest
 
 from replaykit.cli.main import main
-from replaykit.replay.session import RunResult
 from replaykit.replay.verify import verify
+from replaykit.trace.recording import RunResult
 from replaykit.trace.recover import recover
 
 

@@ -20,7 +20,7 @@ from replaykit.cli.main import main
 from replaykit.journal.boundary import ModelSource
 from replaykit.programs import Built, ProgramSpec, register
 from replaykit.reactor import Reactor, msec
-from replaykit.replay.session import RunResult, record
+from replaykit.trace.recording import RunResult, record
 from tools.campaigns import retrace
 
 NASTY = (

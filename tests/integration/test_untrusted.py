@@ -11,7 +11,7 @@ from typing import Any
 import pytest
 
 from replaykit.cli.main import main
-from replaykit.replay.session import RunResult
+from replaykit.trace.recording import RunResult
 from tests.support.mcaptools import rewrite
 
 from .conftest import replay_cli

@@ -23,8 +23,8 @@ from replaykit.lf.registration import register_source, registered
 from replaykit.lf.world import LiveWorld
 from replaykit.llm import make_backend
 from replaykit.reactor import Tag
-from replaykit.replay.session import RunResult, record
 from replaykit.trace.reader import Trace, read_trace
+from replaykit.trace.recording import RunResult, record
 
 DATA = os.path.join(os.path.dirname(__file__), "..", "data", "lf", "agentic-driving-coach", "src")
 DATA = os.path.normpath(DATA)

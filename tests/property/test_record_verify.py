@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 
 from replaykit.programs import Built, ProgramSpec, register
 from replaykit.reactor import Reactor, msec
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
+from replaykit.trace.recording import record
 
 from .test_determinism import TIMEOUT, ReactorSpec, build, programs
 

@@ -40,10 +40,10 @@ from replaykit.llm import (
     failure_kind,
 )
 from replaykit.reactor import msec
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 from replaykit.testing.ollama_server import Fault, OllamaServer
 from replaykit.trace.reader import Trace, read_trace
+from replaykit.trace.recording import record
 
 #: The stop sign, approached slowly (6 m/s: the fallback warns while 99 m or more are
 #: left), with a six-tick driver and a short settle: six car states, six LLM questions.

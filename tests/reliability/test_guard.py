@@ -30,13 +30,13 @@ from replaykit.coach import PROGRAM_ID as COACH
 from replaykit.coach import load_scenario
 from replaykit.coach.policy import policy_rule
 from replaykit.coach.registration import config as coach_config
+from replaykit.journal.guard import DeterminismGuard, DeterminismLeak
 from replaykit.llm import LatencyModel, OllamaBackend, PolicyBackend
 from replaykit.programs import Built, ProgramSpec
 from replaykit.reactor import Environment, Reactor, Tag, msec
-from replaykit.replay.guard import DeterminismGuard, DeterminismLeak
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 from replaykit.testing.ollama_server import OllamaServer
+from replaykit.trace.recording import record
 
 ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = sorted((ROOT / "traces").glob("*.mcap"))

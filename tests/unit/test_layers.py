@@ -19,7 +19,7 @@ PACKAGE = ROOT / "replaykit"
 CHAIN = {
     "reactor": {"errors"},
     "journal": {"errors", "reactor"},
-    "trace": {"errors", "reactor", "journal"},
+    "trace": {"errors", "reactor", "journal", "programs", "__version__"},
     "replay": {"errors", "reactor", "journal", "trace", "programs", "stats", "__version__"},
 }
 #: Imports that break the rule today, each with the reason and where it is to go.
@@ -90,10 +90,10 @@ def test_the_known_exceptions_still_exist() -> None:
 
 def test_the_checker_sees_lazy_and_relative_imports() -> None:
     # Planted: what a violation looks like to the checker.
-    source = "def f():\n    from ..replay.verify import verify\n    from .. import programs\n"
+    source = "def f():\n    from ..replay.verify import verify\n    from .. import fuzz\n"
     found = _imports("replaykit.trace.planted", source)
-    assert found == {"replaykit.replay.verify", "replaykit.programs"}
-    assert {_layer(t) for t in found} - CHAIN["trace"] == {"replay", "programs"}
+    assert found == {"replaykit.replay.verify", "replaykit.fuzz"}
+    assert {_layer(t) for t in found} - CHAIN["trace"] == {"replay", "fuzz"}
 
 
 def test_the_readme_lists_every_package() -> None:

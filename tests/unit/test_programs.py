@@ -171,7 +171,7 @@ def test_replay_programs_exits_0_when_every_plugin_loads(
 def test_verify_of_a_trace_of_a_broken_plugin_says_so(
     plugin: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from replaykit.replay.session import record
+    from replaykit.trace.recording import record
 
     path = str(tmp_path / "ping.mcap")
     record("fake.ping", {}, path)

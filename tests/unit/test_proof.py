@@ -19,9 +19,9 @@ from mcap.records import Message, Metadata
 from replaykit.cli.main import main
 from replaykit.programs import Built, ProgramSpec, register
 from replaykit.reactor import Reactor, msec
-from replaykit.replay.session import RunResult, record
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult, record
 from tools.campaigns import retrace
 from tools.campaigns.tamper import canon, rechain
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 from mcap.records import Header, Metadata
 
-from replaykit.replay.session import RunResult
 from replaykit.trace.reader import TraceError, read_trace
+from replaykit.trace.recording import RunResult
 from tools.campaigns import retrace
 
 MAGIC = b"\x89MCAP0\r\n"

@@ -9,9 +9,9 @@ from typing import Any
 import pytest
 
 from replaykit.cli.main import main
-from replaykit.replay.session import RunResult
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult
 from tests.support.mcaptools import metadata, raw_messages, rewrite
 
 

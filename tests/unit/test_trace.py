@@ -9,10 +9,10 @@ from pathlib import Path
 import jsonschema
 
 from replaykit.journal.canonical import GENESIS, chain
-from replaykit.replay.session import RunResult, record
 from replaykit.replay.verify import verify
 from replaykit.trace.format import FORMAT_VERSION
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import RunResult, record
 from tests.support.mcaptools import metadata, raw_messages
 
 ORACLE = "replaykit.examples.oracle"

@@ -198,7 +198,7 @@ def test_cli_writes_png_and_json(
 
 
 def test_not_a_coach_trace(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from replaykit.replay.session import record
+    from replaykit.trace.recording import record
 
     path = tmp_path / "oracle.mcap"
     record("replaykit.examples.oracle", {"ticks": 5, "deadline_ms": 150, "seed": 1}, str(path))

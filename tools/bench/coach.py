@@ -26,8 +26,8 @@ from replaykit.coach.registration import config
 from replaykit.coach.scenario import load_scenario
 from replaykit.llm import make_backend
 from replaykit.reactor import Environment, SimulatedClock
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
+from replaykit.trace.recording import record
 
 ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = ROOT / "traces" / "stop_sign-policy-beginner.mcap"

@@ -60,8 +60,8 @@ def main() -> None:
     from replaykit.lf.world import LiveWorld, make_backend
     from replaykit.llm import make_backend as make_coach_backend
     from replaykit.reactor import Environment, SimulatedClock
-    from replaykit.replay.session import record
     from replaykit.replay.verify import verify
+    from replaykit.trace.recording import record
 
     sc = load_scenario("stop_sign")
     horizon = sc.timeout("beginner")

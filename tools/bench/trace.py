@@ -31,9 +31,9 @@ from mcap.writer import CompressionType, Writer
 
 from replaykit.examples.oracle import build
 from replaykit.reactor import Environment, SimulatedClock
-from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
+from replaykit.trace.recording import record
 
 ORACLE = "replaykit.examples.oracle"
 

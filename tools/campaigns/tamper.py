@@ -662,7 +662,7 @@ class Report:
 
 def make_real_oracle(directory: Path) -> Path:
     """A short oracle run on the real clock (its readings are physical time)."""
-    from replaykit.replay.session import record
+    from replaykit.trace.recording import record
 
     path = directory / "oracle-real.mcap"
     record(
