@@ -23,7 +23,7 @@ import hashlib
 import importlib.util
 import keyword
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any
@@ -105,6 +105,13 @@ class ProgramSpec:
     outcome: Callable[[], Any] | None = None
     #: ``verdict(summary) -> str``: the outcome class a sweep bisects on.
     verdict: Callable[[dict[str, Any]], str] | None = None
+    #: The program's own what-if edits, by call name: ``NAME@T=VALUE`` (short for
+    #: ``NAME.reply@T``) replaces the reply of the recorded ``NAME`` call at ``T`` with
+    #: ``parse(VALUE)``, which also parses a ``NAME.reply@T`` edit's value.
+    reply_edits: Mapping[str, Callable[[str], Any]] = field(default_factory=dict, compare=False)
+    #: ``latency_model(name)``: a latency profile with ``sample_ns(rng)``, for the what-if
+    #: edit ``latency-model=NAME`` (None: the program has no latency profiles).
+    latency_model: Callable[[str], Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not _printable_id(self.id):

@@ -155,8 +155,8 @@ def add_whatif(sub: Sub) -> None:
         "and compares it with the original.",
         epilog="Edits (repeat --set): deadline=300ms | latency-scale=1.5 | "
         "latency-model=llama3-70b[:seed] | [CALL.]latency@T=DUR | [CALL.]reply@T=TEXT | "
-        "driver@T=CODES. T is the logical time of a recorded call (e.g. 2.4s); CALL defaults "
-        "to the program's LLM call.",
+        "NAME@T=VALUE, an edit the program declares (the coach's driver@T=CODES). T is the "
+        "logical time of a recorded call (e.g. 2.4s); CALL defaults to the program's LLM call.",
     )
     p.add_argument("trace", metavar="TRACE")
     p.add_argument(

@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from ..llm.latency import latency_model
 from ..programs import Built, ProgramSpec
 from .program import PROGRAM_ID, build_program
 from .scenario import Scenario, scenario_from_config
@@ -60,7 +61,6 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
     with the recorded latency of the call it stands in for, or the model's median. A driver
     tick the trace has not recorded gets the profile's scripted action.
     """
-    from ..llm.latency import latency_model
     from ..llm.protocol import ChatRequest, Reply
     from .policy import policy_rule
 
@@ -79,6 +79,11 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
         return Reply(rule(req), latency_ns=latency).to_json(), latency
 
     return fill
+
+
+def _driver_reply(value: str) -> list[int]:
+    """``driver@T=CODES``: the driver's action codes at T, comma-separated (``1`` or ``0,2``)."""
+    return [int(x) for x in value.split(",")]
 
 
 def _outcome() -> Any:
@@ -110,4 +115,6 @@ SPEC = ProgramSpec(
     fill_name="policy (the scenario's rules, at the recorded latency)",
     outcome=_outcome,
     verdict=_verdict,
+    reply_edits={"driver": _driver_reply},
+    latency_model=latency_model,
 )

@@ -19,6 +19,7 @@ from typing import Any
 
 from .. import programs
 from ..errors import ReplayKitError
+from ..llm.latency import latency_model
 from ..programs import Built, ProgramSpec
 from .builder import build
 from .codegen import module_name
@@ -88,6 +89,7 @@ def register_source(path: str) -> LFProgramSpec:
         with_deadline=_with_deadline,
         fill=_fill,
         fill_name="policy (the built-in scenario's rules, at the recorded latency)",
+        latency_model=latency_model,
         path=program.path,
         digest=program.digest,
     )
@@ -134,7 +136,6 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
     stands in for, or the median of the requested model's latency model. Other calls
     (files, ``input()``, entropy) have no model: the trace must answer them.
     """
-    from ..llm.latency import latency_model
     from ..llm.policy import split_tokens, spread_tokens
     from ..llm.protocol import Reply
     from .world import chat_request, policy_rule

@@ -152,10 +152,11 @@ def parse_edit(
         if key == "latency-scale":
             return [Edit(spec.primary_call, None, scale=float(value), label=text)], config
         if key == "latency-model":
-            from ..llm.latency import latency_model
-
+            profiles = spec.latency_model
+            if profiles is None:
+                raise EditError(f"program {spec.id} has no latency models")
             name, _, seed = value.partition(":")
-            model = on_trace_data(lambda: latency_model(name), trace.path, "latency-model")
+            model = on_trace_data(lambda: profiles(name), trace.path, "latency-model")
             rng = random.Random(int(seed) if seed else 0)
             n = 4 * max(1, len(_calls_of(trace, spec.primary_call)))
             return [
@@ -164,13 +165,14 @@ def parse_edit(
             ], config
         field_name, _, at = key.partition("@")
         if not at:
+            own = "".join(f", {name}@T" for name in spec.reply_edits)
             raise EditError(
                 f"edit {text!r}: unknown key {key!r} (deadline, latency-scale, "
-                "latency-model, [CALL.]latency@T, [CALL.]reply@T, driver@T)"
+                f"latency-model, [CALL.]latency@T, [CALL.]reply@T{own})"
             )
         call, _, what = field_name.rpartition(".")
-        if field_name == "driver":
-            call, what = "driver", "reply"
+        if field_name in spec.reply_edits:
+            call, what = field_name, "reply"
         call = call or spec.primary_call
         t = _time(at, "a call's time")
         recorded = _calls_of(trace, call)
@@ -188,9 +190,8 @@ def parse_edit(
         if what == "latency":
             return [Edit(call, index, latency_ns=_time(value, "a latency"), label=text)], config
         if what == "reply":
-            reply: Any = value
-            if call == "driver":
-                reply = [int(x) for x in value.split(",")]
+            parse = spec.reply_edits.get(call)
+            reply: Any = value if parse is None else parse(value)
             return [Edit(call, index, reply=reply, label=text)], config
         raise EditError(f"edit {text!r}: {what!r} is not latency or reply")
     except ValueError as e:

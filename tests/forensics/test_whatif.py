@@ -218,3 +218,43 @@ def test_an_unwritable_output_exits_2_with_one_line(
         assert main(["whatif", stop_trace.path, "-o", str(out)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "cannot" in err[0]
+
+
+def test_the_program_declares_its_own_edits(stop_trace: RunResult, tmp_path: Path) -> None:
+    # driver@T is the coach's edit (its spec's reply_edits), not a word of the generic layer.
+    trace = read_trace(stop_trace.path)
+    drives = sorted(
+        (e.time, e.microstep) for e in trace.entries if e.kind == "call" and e.name == "driver"
+    )
+    t = drives[3][0]
+    out = str(tmp_path / "driver.mcap")
+    whatif(trace, [f"driver@{t}ns=0,2"], out)
+    edited = [
+        e
+        for e in read_trace(out).entries
+        if e.kind == "call" and e.name == "driver" and e.time == t
+    ]
+    assert [(e.reply, e.source) for e in edited] == [([0, 2], "edit")]
+    with pytest.raises(EditError, match=r"\[CALL\.\]reply@T, driver@T\)$"):
+        whatif(trace, ["bogus=1"], str(tmp_path / "x.mcap"))
+
+
+def test_latency_model_draws_from_the_programs_profiles(
+    stop_trace: RunResult, tmp_path: Path
+) -> None:
+    import random
+
+    from replaykit.llm.latency import latency_model
+
+    trace = read_trace(stop_trace.path)
+    out = str(tmp_path / "model.mcap")
+    whatif(trace, ["latency-model=llama3-70b:7"], out)
+    rng = random.Random(7)
+    model = latency_model("llama3-70b")
+    calls = sorted(
+        (e for e in read_trace(out).entries if e.kind == "call" and e.name == "llm"),
+        key=lambda e: (e.time, e.microstep, e.reaction, e.index),
+    )
+    first = [model.sample_ns(rng) for _ in range(2)]
+    assert [c.duration_ns for c in calls[:2]] == first
+    assert {c.source for c in calls[:2]} == {"edit"}

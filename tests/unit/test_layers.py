@@ -23,10 +23,7 @@ CHAIN = {
     "replay": {"errors", "reactor", "journal", "trace", "programs", "stats", "__version__"},
 }
 #: Imports that break the rule today, each with the reason and where it is to go.
-KNOWN = {
-    ("replaykit.replay.whatif", "llm"): "the latency-model edit; the program spec is to "
-    "declare its edit vocabulary (issue 12, the room moves)",
-}
+KNOWN: dict[tuple[str, str], str] = {}
 
 
 def _modules() -> dict[str, Path]:
