@@ -5,7 +5,7 @@ Environment and Coach reactors for one scenario, driver profile and LLM backend;
 :class:`CoachOutcome` observer collects what a run did and summarises it.
 """
 
-from .outcome import CoachOutcome, Summary
+from .outcome import CoachOutcome, CoachSummary
 from .parsing import parse_reply
 from .program import PROGRAM_ID, CoachProgram, build_program
 from .rle import parse_script
@@ -16,9 +16,9 @@ __all__ = [
     "PROGRAM_ID",
     "CoachOutcome",
     "CoachProgram",
+    "CoachSummary",
     "Scenario",
     "ScenarioError",
-    "Summary",
     "build_program",
     "load_scenario",
     "parse_reply",

@@ -74,7 +74,7 @@ class ModeChange:
 
 
 @dataclass(frozen=True, slots=True)
-class Summary:
+class CoachSummary:
     """One run judged. Distances in m, velocities in m/s, times in s, latencies in ms.
 
     ``stop_offset`` is the distance from the sign when the run ended, computed from the
@@ -206,8 +206,8 @@ class CoachOutcome(Observer):
 
     # -------------------------------------------------------------- summary
 
-    def summary(self) -> Summary:
-        """Judge the run (see :class:`Summary`)."""
+    def summary(self) -> CoachSummary:
+        """Judge the run (see :class:`CoachSummary`)."""
         program = self.program
         scenario = program.scenario
         dt = scenario.plant.dt
@@ -222,7 +222,7 @@ class CoachOutcome(Observer):
         failed = program.coach.llm.failed
         failed_tags = {t for t, _ in failed}
         answered = sorted(ns for t, ns in self.latencies if t not in failed_tags)
-        return Summary(
+        return CoachSummary(
             scenario=scenario.name,
             driver=program.driver_name,
             model=program.model,

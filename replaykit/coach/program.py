@@ -1,4 +1,4 @@
-"""The driving-coach program: Driver, Car, Environment and Coach (LLMInference + Planner).
+"""The driving-coach program: Driver, Car, Roadway (the paper's Environment) and Coach.
 
 Wired and timed as REFERENCE.md section 1, and as the authors' LF programs run:
 
@@ -7,7 +7,7 @@ Wired and timed as REFERENCE.md section 1, and as the authors' LF programs run:
 - the Car reacts to accelerator, brake and actuate using the *latest* value of each input,
   present or not (LF inputs keep their last value: ``.value``, never ``is_present``, except
   for the actuation command, which only counts at the tag it arrives);
-- the Environment subtracts the new velocity times Δt from the distance left, clamps at 0
+- the Roadway subtracts the new velocity times Δt from the distance left, clamps at 0
   and latches "passed";
 - the Coach runs LLMInference on every new car state; its deadline handler is the fallback
   policy; the modal Planner throttles warnings to one per second of logical time and sends
@@ -147,8 +147,12 @@ class Car(Reactor):
             self.steer_pos.set(steer)
 
 
-class Environment(Reactor):
-    """The road: distance left to the sign or manoeuvre point (``displacement``)."""
+class Roadway(Reactor):
+    """The road: distance left to the sign or manoeuvre point (``displacement``).
+
+    The paper's Environment reactor; renamed so that ``Environment`` means only the
+    executor. Its instance keeps the name ``environment``: traces name its ports.
+    """
 
     def __init__(self, name: str, parent: Reactor, distance: float, dt: float) -> None:
         super().__init__(name, parent)
@@ -442,7 +446,7 @@ class CoachProgram(Reactor):
         profile = scenario.driver(driver)
         self.driver = Driver("driver", self, profile.actions, plant.period)
         self.car = Car("car", self, plant.initial_velocity, plant.dt, scenario.lane)
-        self.environment = Environment("environment", self, plant.distance, plant.dt)
+        self.environment = Roadway("environment", self, plant.distance, plant.dt)
         self.coach = Coach("coach", self, scenario, backend, model_tag, deadline)
         d, c, e, k = self.driver, self.car, self.environment, self.coach
         self.connect(d.accelerator, c.accelerator, after=timing.driver_delay)

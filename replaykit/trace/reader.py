@@ -109,7 +109,7 @@ class TraceAttachment(NamedTuple):
 
 
 @dataclass
-class Port:
+class RecordedOutput:
     """One recorded output: the parsed record and its exact bytes."""
 
     record: PortRecord
@@ -124,7 +124,7 @@ class Trace:
     manifest: Manifest
     summary: Summary | None
     entries: list[Entry] = field(default_factory=list)
-    ports: list[Port] = field(default_factory=list)
+    ports: list[RecordedOutput] = field(default_factory=list)
     digests: list[TagDigest] = field(default_factory=list)
     deadlines: list[DeadlineEvent] = field(default_factory=list)
     modes: list[ModeEvent] = field(default_factory=list)
@@ -154,9 +154,9 @@ class Trace:
         """Digest of the last complete tag."""
         return self.digests[-1].digest if self.digests else ""
 
-    def ports_by_tag(self) -> dict[tuple[int, int], list[Port]]:
+    def ports_by_tag(self) -> dict[tuple[int, int], list[RecordedOutput]]:
         """Output records grouped by tag, in recorded order."""
-        out: dict[tuple[int, int], list[Port]] = {}
+        out: dict[tuple[int, int], list[RecordedOutput]] = {}
         for p in self.ports:
             out.setdefault((p.record.time, p.record.microstep), []).append(p)
         return out
@@ -475,7 +475,7 @@ class _Reader:
         self.messages.append(RawMessage(topic, log_time, publish_time, sequence, payload))
         lists = self.trace_lists
         if topic.startswith(PORT_PREFIX):
-            lists["ports"].append(Port(parsed, payload))  # type: ignore[arg-type]
+            lists["ports"].append(RecordedOutput(parsed, payload))  # type: ignore[arg-type]
         elif topic.startswith("/journal/"):
             lists["entries"].append(parsed)
         elif topic == DIGEST:
