@@ -70,7 +70,7 @@ class Built:
     keepalive: bool = False
 
 
-#: ``build(config, live)``: ``live`` is the backend for a live run, None in replay.
+#: ``build(config, backend)``: ``backend`` is the backend of a live run, None in replay.
 Builder = Callable[[Mapping[str, Any], Any], Built]
 
 
@@ -78,11 +78,11 @@ Builder = Callable[[Mapping[str, Any], Any], Built]
 class ProgramSpec:
     """A program a trace may name: its id, its builder, the modules its source digest covers.
 
-    ``build(config, live)`` makes the program from a trace's config; ``live`` is whatever
-    the recording passed (a backend) and None in a replay, which answers every external
-    call from the journal. ``modules`` are importable module names (a package covers its
-    folder's ``*.py``); their source is digested into every manifest so that ``verify``
-    can say when the program changed since a trace was recorded.
+    ``build(config, backend)`` makes the program from a trace's config; ``backend`` is
+    whatever the recording passed (``record(..., live=...)``) and None in a replay, which
+    answers every external call from the journal. ``modules`` are importable module names
+    (a package covers its folder's ``*.py``); their source is digested into every manifest
+    so that ``verify`` can say when the program changed since a trace was recorded.
     """
 
     id: str

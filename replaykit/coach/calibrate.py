@@ -187,8 +187,8 @@ def config(scenario: Scenario, model: str, model_tag: str, runs: int) -> dict[st
     }
 
 
-def build(cfg: Mapping[str, Any], live: Any) -> Built:
-    """Build from :func:`config` output; ``live`` is the backend (None in replay)."""
+def build(cfg: Mapping[str, Any], backend: Any) -> Built:
+    """Build from :func:`config` output; ``backend`` is the LLM backend (None in replay)."""
     scenario = scenario_from_config(cfg.get("scenario"))
     runs = int(cfg.get("runs", 0))
     if not 1 <= runs <= MAX_RUNS:
@@ -196,7 +196,7 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     period = int(cfg.get("period_ns", PERIOD_NS))
     if period <= 0:
         raise ValidationError(f"period_ns must be positive, got {period}")
-    main = Calibration(scenario, str(cfg.get("model_tag", "")), runs, live, period)
+    main = Calibration(scenario, str(cfg.get("model_tag", "")), runs, backend, period)
     return Built(main, timeout=None)
 
 

@@ -2,7 +2,7 @@
 
 A trace's manifest carries :func:`config` of the run: the *full* scenario (so a replay does
 not depend on the TOML file still saying the same thing), the driver profile, the model and
-the deadline. :func:`build` rebuilds the program from it; in a replay ``live`` is None and
+the deadline. :func:`build` rebuilds the program from it; in a replay ``backend`` is None and
 no backend exists, which is fine because a replaying boundary never performs a call.
 """
 
@@ -32,7 +32,7 @@ def config(
     }
 
 
-def build(cfg: Mapping[str, Any], live: Any) -> Built:
+def build(cfg: Mapping[str, Any], backend: Any) -> Built:
     """Build from :func:`config` output (``scenario`` may also be a built-in name).
 
     The config comes from a trace, which is untrusted: a scenario is the embedded table or
@@ -43,7 +43,7 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     program = build_program(
         scenario,
         str(cfg.get("driver")),
-        live,
+        backend,
         deadline_ns=int(deadline) if deadline is not None else None,
         model=cfg.get("model"),
     )

@@ -101,10 +101,11 @@ class Main(Reactor):
         self.connect(self.sensor.reading, self.controller.reading)
 
 
-def build(config: Mapping[str, Any], live: Any) -> Built:
-    """Build from ``{"ticks", "deadline_ms", "seed", "median_ms"}``; ``live`` unused."""
+def build(config: Mapping[str, Any], backend: Any) -> Built:
+    """Build from ``{"ticks", "deadline_ms", "seed", "median_ms"}``; ``backend`` is only
+    tested for None (a replay): the oracle is built from the config."""
     oracle = None
-    if live is not None:
+    if backend is not None:
         oracle = Oracle(int(config.get("seed", 1)), float(config.get("median_ms", 120.0)))
     ticks = int(config.get("ticks", 20))
     deadline = msec(float(config.get("deadline_ms", 150)))

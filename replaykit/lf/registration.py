@@ -78,8 +78,8 @@ def register_source(path: str) -> LFProgramSpec:
     _SOURCES[pid] = program
     module = module_name(program)
 
-    def builder(config: Mapping[str, Any], live: Any) -> Built:
-        return build_program(program, config, live)
+    def builder(config: Mapping[str, Any], backend: Any) -> Built:
+        return build_program(program, config, backend)
 
     spec = LFProgramSpec(
         pid,

@@ -83,7 +83,9 @@ class Environment:
     ) -> None:
         self.main = main
         self.timeout = timeout
-        self.fast = fast
+        # LF's ``fast`` target property; named apart from the CLI's --fast (the simulated
+        # clock) and the manifest's field.
+        self.skip_waits = fast
         self.keepalive = keepalive
         self.clock: Clock = clock if clock is not None else RealClock()
         self.boundary: Boundary = boundary if boundary is not None else Boundary()
@@ -246,12 +248,12 @@ class Environment:
         touched = self._touched
         reactions = self._reactions
         delayed = self._assembly.delayed
-        fast = self.fast
+        skip_waits = self.skip_waits
         next_tag = self._next_tag
         while True:
             # 1. The next tag. In fast mode with no physical action to tag, it is the head
             # event's, or the stop tag if that comes first; anything else asks _next_tag.
-            if fast and events and not self._inbox:
+            if skip_waits and events and not self._inbox:
                 head = events[0]
                 # Tag.__new__ without the Python-level NamedTuple constructor (same value).
                 tag = _new_tag(Tag, (head[0], head[1]))
@@ -379,7 +381,7 @@ class Environment:
                 nxt, final = Tag(head[0], head[1]), False
                 if stop is not None and nxt >= stop:
                     nxt, final = stop, True
-            if self.fast:
+            if self.skip_waits:
                 return nxt, final
 
             def interrupted(stop: Tag | None = stop) -> bool:

@@ -99,7 +99,7 @@ def record(
 ) -> RunResult:
     """Run ``program_id`` with ``config`` and record it to ``path``.
 
-    ``live`` is handed to the program's builder (its backend). ``source`` answers the
+    ``live`` is handed to the program's builder as its ``backend``. ``source`` answers the
     boundary (default: live). ``simulated`` picks the simulated clock (virtual time, the
     CLI's ``--fast``) over the real one (waits for physical time, LF's default).
     ``guard`` runs the reactions under the determinism guard (``replay run --guard``).
