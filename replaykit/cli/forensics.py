@@ -331,7 +331,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             run.save(trace, tmp)
 
     con = render.console(stderr=True)
-    with con.status(f"sweeping {param} over {lo:g}..{hi:g}") as status:
+    with render.status(con, f"sweeping {param} over {lo:g}..{hi:g}") as status:
         res = sweep(
             trace,
             param,

@@ -236,7 +236,7 @@ def cmd_fuzz(args: argparse.Namespace) -> int:
         transient=True,
     )
     started = time.perf_counter()
-    with bar:
+    with render.shown(bar):
         task = bar.add_task(f"fuzz {args.scenario}", total=spec.runs, rate="-", failing=0)
 
         def progress(done: int, failing: int) -> None:

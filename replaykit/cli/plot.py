@@ -246,7 +246,7 @@ def cmd_calibrate(args: argparse.Namespace) -> int:
         transient=True,
     )
     try:
-        with bar:
+        with render.shown(bar):
             task = bar.add_task(f"calibrate {args.llm}", total=args.runs)
             result = calibrate(
                 scenario,

@@ -9,9 +9,11 @@ Consoles print no emoji codes and highlight nothing.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 from rich.console import Console
@@ -35,6 +37,29 @@ _ESCAPES = re.compile(
 _CONTROLS = re.compile(r"[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f\u202a-\u202e\u2066-\u2069]")
 _SPACES = re.compile(r"[\t\n\r]")
 _SURROGATES = re.compile(r"[\ud800-\udfff]")
+
+
+def shown(bar: Any) -> contextlib.AbstractContextManager[Any]:
+    """A rich progress bar as a context, or nothing when it is disabled (not a terminal,
+    ``--json``): rich 13 writes a newline when a disabled bar stops, which would be a
+    second line of a one-line error."""
+    return contextlib.nullcontext() if bar.disable else bar
+
+
+@contextlib.contextmanager
+def status(con: Console, message: str) -> Iterator[Any]:
+    """``con.status(message)`` on a terminal; elsewhere an object whose ``update`` does
+    nothing (for the same reason as :func:`shown`)."""
+    if con.is_terminal:
+        with con.status(message) as live:
+            yield live
+    else:
+        yield _Silent()
+
+
+class _Silent:
+    def update(self, *args: Any, **kwargs: Any) -> None:
+        pass
 
 
 def clean(value: Any) -> str:

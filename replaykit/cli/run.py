@@ -183,7 +183,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         disable=not show_bar,
         transient=True,
     )
-    with bar:
+    with render.shown(bar):
         task = bar.add_task(f"{args.scenario}", total=horizon or None, logical="0 s")
 
         def update(t: int) -> None:
