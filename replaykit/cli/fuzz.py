@@ -3,7 +3,10 @@
 ``replay fuzz SCENARIO`` draws fuzz cases (LLM latencies and replies, driver actions) by
 (seed, run index), runs each against the scenario's program in memory, checks the declared
 properties, shrinks every failing property's first failure with the domain shrinker and
-saves it as an MCAP trace. ``replay fuzz --reproduce FILE`` reruns a saved failure.
+saves it as an MCAP trace. ``replay fuzz TRACE`` fuzzes the program of a verified trace
+(an LF program's with ``--source FILE.lf``): its LLM latencies and replies and, where the
+trace's clock model allows, its clock readings; its other calls keep their recorded
+answers. ``replay fuzz --reproduce FILE`` reruns a saved failure.
 ``replay shrink`` minimises a recorded failing trace (e.g. a live run) with counterfactual
 edits.
 
@@ -50,7 +53,11 @@ CAMPAIGN_DEFAULTS: dict[str, Any] = {
     "no_driver": False,
     "shrink_limit": 1,
     "shrink_runs": 200,
+    "clock_overhead": None,
 }
+
+#: Options that describe a scenario's coach program, not a recorded run's.
+SCENARIO_ONLY = ("driver", "model", "no_driver")
 
 
 def _property_names() -> str:
@@ -66,6 +73,10 @@ def add_fuzz(sub: Sub) -> None:
         help="fuzz LLM latency, replies and driver actions against properties",
         description="Run SCENARIO many times with fuzzed LLM latencies and replies and "
         "perturbed driver actions, check its properties, shrink and save every failure. "
+        "Given a TRACE instead (that verifies; an LF program's with --source FILE.lf), fuzz "
+        "its program: LLM latencies and replies, clock readings where its clock model "
+        "allows (--clock-overhead), every other call answered as recorded; properties "
+        "robustness and determinism-memory (determinism writes and verifies each run). "
         "Deterministic for a given --seed, whatever --workers or --ray. Exit 0 all held, "
         "1 a property failed in some run (shrunk or not), 2 unusable input.",
     )
@@ -73,7 +84,8 @@ def add_fuzz(sub: Sub) -> None:
         "scenario",
         metavar="SCENARIO",
         nargs="?",
-        help="scenario name or TOML file (not with --reproduce)",
+        help="scenario name or TOML file, or a TRACE.mcap whose program to fuzz (not with "
+        "--reproduce)",
     )
     p.add_argument("--runs", type=count(0), help="runs (default 100)")
     p.add_argument("--seed", type=int, help="campaign seed (default 0)")
@@ -118,6 +130,14 @@ def add_fuzz(sub: Sub) -> None:
         "--min-calls",
         type=count(0, 10_000),
         help="LLM answers a case scripts at least (default 0; reach late calls more often)",
+    )
+    p.add_argument(
+        "--clock-overhead",
+        type=time_value(),
+        metavar="T",
+        help="TRACE: physical time up to T may pass before each clock reading (the runtime's "
+        "time between calls; default 2 ms on a real-clock trace, 0 on a simulated one, "
+        "whose readings are determined; more than 0 makes the runs real-clock traces)",
     )
     p.add_argument("--no-replies", action="store_true", help="fuzz timing only")
     p.add_argument("--no-driver", action="store_true", help="keep the driver's script")
@@ -167,12 +187,82 @@ def _probe_ray(address: str) -> None:
         refuse("--ray", f"{address}: no Ray cluster answers there ({e.strerror or e})")
 
 
+def is_trace(name: str) -> bool:
+    """Whether ``replay fuzz``'s argument names a trace (a replaykit MCAP file)."""
+    from ..trace.mcapscan import read_profile
+
+    return name.endswith(".mcap") or read_profile(name) == "replaykit"
+
+
+def _trace_spec(args: argparse.Namespace) -> Any:
+    """A campaign on the program of a verified trace."""
+    from dataclasses import replace
+
+    from .. import programs
+    from ..fuzz import properties as props
+    from ..fuzz.campaign import CampaignSpec
+    from ..fuzz.target import prepare, trace_target
+    from ..journal.canonical import encode
+    from ..replay.verify import Unverified, proven
+    from ..trace.reader import read_trace
+
+    trace = read_trace(args.scenario)
+    try:
+        proven(trace, what="fuzz")
+    except Unverified as e:
+        raise FuzzOptionError(f"{e}; fuzzing starts only from a proven run") from None
+    sources = tuple(os.path.abspath(f) for f in getattr(args, "source", None) or ())
+    target = trace_target(trace, sources, args.clock_overhead)
+    if args.deadline is not None:
+        spec = programs.get(target.program_id)
+        if spec.with_deadline is None:
+            refuse("--deadline", f"program {spec.id} declares no deadline edit")
+        target = replace(
+            target, config_json=encode(spec.with_deadline(target.config, args.deadline)).decode()
+        )
+    prep = prepare(target)
+    coach = prep.scenario is not None
+    kind = prep.kind
+    try:
+        if args.properties:
+            names = list(args.properties)
+        elif coach:
+            names = [p.name for p in props.for_scenario(prep.scenario.name, kind)]
+        else:
+            names = ["robustness", "determinism-memory"]
+        for n in names:
+            if not props.applicable(props.get(n), kind, coach):
+                raise FuzzOptionError(f"property {n} does not apply to the program of this trace")
+    except props.UnknownProperty as e:
+        raise FuzzOptionError(str(e.args[0])) from None
+    return CampaignSpec(
+        target,
+        tuple(names),
+        args.seed,
+        args.runs,
+        args.max_calls,
+        not args.no_replies,
+        coach,
+        min_calls=args.min_calls,
+    )
+
+
 def _spec(args: argparse.Namespace) -> Any:
     from ..coach.scenario import load_scenario
     from ..fuzz import properties as props
     from ..fuzz.campaign import CampaignSpec
     from ..fuzz.target import coach_target
 
+    if args.scenario.endswith(".lf"):
+        raise FuzzOptionError(
+            f"{args.scenario}: fuzz an LF program from a trace of it: `replay run "
+            f"{args.scenario} -o BASE.mcap`, then `replay fuzz BASE.mcap --source "
+            f"{args.scenario}`"
+        )
+    if is_trace(args.scenario):
+        return _trace_spec(args)
+    if args.clock_overhead is not None:
+        refuse("--clock-overhead", "applies to fuzzing a trace (a scenario's clock is simulated)")
     scenario = load_scenario(args.scenario)
     deadline = args.deadline
     if args.model and args.model not in scenario.models and deadline is None:
@@ -205,6 +295,11 @@ def _spec(args: argparse.Namespace) -> Any:
 
 def cmd_fuzz(args: argparse.Namespace) -> int:
     """Handler of ``replay fuzz``."""
+    if args.scenario and not args.reproduce and is_trace(args.scenario):
+        # Checked before the defaults fill them in: only what the user gave is refused.
+        for name in SCENARIO_ONLY:
+            if getattr(args, name) not in (None, False):
+                refuse(_option(name), "describes a scenario's coach; a trace's program is fuzzed")
     _campaign_options(args)
     if args.reproduce:
         if args.scenario:
@@ -313,11 +408,21 @@ def _reproduce(args: argparse.Namespace) -> int:
     if "case" not in fz or "target" not in fz or "property" not in fz:
         raise FuzzOptionError(f"{args.reproduce}: not a saved fuzz failure (no fuzz case)")
     try:
-        # Modules named in a trace are never imported: the program must be allow-listed.
-        target = FuzzTarget.from_json({**fz["target"], "modules": []})
+        # Modules and files named in a trace are never imported or opened: the program must
+        # be allow-listed (an LF program's file named with --source); the answers of its
+        # other calls are the trace's own journal.
+        target = FuzzTarget.from_json({**fz["target"], "modules": [], "sources": [], "world": []})
         case = FuzzCase.from_json(fz["case"])
     except (KeyError, TypeError, ValueError) as e:
         raise FuzzOptionError(f"{args.reproduce}: malformed fuzz case: {e}") from None
+    from dataclasses import replace
+
+    from .. import programs
+    from ..fuzz.world import recorded_answers
+    from ..journal.canonical import encode
+
+    llm = programs.get(target.program_id).primary_call or "llm"
+    target = replace(target, world_json=encode(recorded_answers(trace.entries, llm)).decode())
     name = str(fz["property"])
     from ..replay.session import on_trace_data
 

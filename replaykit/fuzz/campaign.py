@@ -100,6 +100,8 @@ def generator(spec: CampaignSpec) -> Gen[FuzzCase]:
         lane=prep.lane,
         recorded=spec.recorded,
         min_calls=spec.min_calls,
+        clock_ns=spec.target.clock_overhead_ns,
+        clock_readings=spec.target.clock_readings,
     )
 
 
@@ -365,7 +367,7 @@ def fuzz_manifest(
         "property": name,
         "message": message,
         "case": case.to_json(),
-        "target": spec.target.to_json(),
+        "target": spec.target.public_json(),
         "shrunk": True,
         "shrink_runs": shrink_runs,
         "campaign": spec.to_json() | {"target": None},
@@ -376,7 +378,11 @@ def trace_name(spec: CampaignSpec, name: str, index: int) -> str:
     """File name of a saved failure."""
     cfg = spec.target.config
     sc = cfg.get("scenario")
-    scen = sc.get("name", "program") if isinstance(sc, dict) else str(sc or "program")
+    if isinstance(sc, dict):
+        scen = str(sc.get("name", "program"))
+    else:  # a built-in name, or another program's own name for itself (an LF main reactor)
+        scen = str(sc or cfg.get("main") or "program")
+    scen = "".join(c if c.isalnum() or c in "-_" else "_" for c in scen)[:60]
     return f"{scen}-{name}-seed{spec.seed}-run{index}.mcap"
 
 

@@ -13,7 +13,8 @@ for a reactor run with an LLM in the loop, each kept only while the property sti
    the unremarkable answer (the policy's reply at the tail latency); trailing unremarkable
    answers are dropped, since calls past the script get exactly that answer;
 2. *fewer driver changes*: the profile's own script, else chunks of ticks reverted to it;
-3. *less jitter*: none, else chunks of physical actions undelayed;
+3. *less jitter*: none, else chunks of physical actions undelayed; then no clock overhead,
+   else chunks of readings taken without it;
 4. *plainer replies*: each remaining answer becomes the policy's, else the text ``NONE|``,
    else a shorter text (characters deleted in chunks);
 5. *plainer latencies*: each remaining answer takes the tail latency, else moves towards
@@ -87,7 +88,10 @@ def _trim(case: FuzzCase) -> FuzzCase:
     jitter = list(case.jitter_ns)
     while jitter and jitter[-1] == 0:
         jitter.pop()
-    return replace(case, llm=tuple(llm), jitter_ns=tuple(jitter))
+    clock = list(case.clock_ns)
+    while clock and clock[-1] == 0:
+        clock.pop()
+    return replace(case, llm=tuple(llm), jitter_ns=tuple(jitter), clock_ns=tuple(clock))
 
 
 def _ddmin(
@@ -159,6 +163,19 @@ class _Shrinker:
             lambda trial: self.ok(replace(case, jitter_ns=tuple(trial))),
         )
         return _trim(replace(case, jitter_ns=tuple(delays)))
+
+    def clock(self, case: FuzzCase) -> FuzzCase:
+        if not case.clock_ns:
+            return case
+        if self.ok(replace(case, clock_ns=())):
+            return replace(case, clock_ns=())
+        overheads = _ddmin(
+            list(case.clock_ns),
+            lambda i: case.clock_ns[i] != 0,
+            lambda i: 0,
+            lambda trial: self.ok(replace(case, clock_ns=tuple(trial))),
+        )
+        return _trim(replace(case, clock_ns=tuple(overheads)))
 
     def _set(self, case: FuzzCase, i: int, a: Answer) -> FuzzCase:
         llm = list(case.llm)
@@ -244,7 +261,7 @@ def shrink(
     current = _trim(case) if budget(_trim(case)) else case
     for _ in range(MAX_PASSES):
         before = current
-        for move in (s.calls, s.driver, s.jitter, s.replies, s.latencies):
+        for move in (s.calls, s.driver, s.jitter, s.clock, s.replies, s.latencies):
             current = move(current)
         if current == before or budget.runs >= max_runs:
             break

@@ -14,7 +14,8 @@ Built-ins:
     The same, replayed in memory from :meth:`MemoryRecorder.journal` (every tag digest
     compared); what the 10,000-run benchmark uses.
 ``robustness``
-    No reply, however malformed, and no timing makes the program raise.
+    No reply, however malformed, and no timing makes the program raise or end with a failing
+    exit status.
 ``liveness``
     Whenever the lag at the LLM reaction exceeds its deadline (the deadline handler runs),
     the fallback's answer reaches the planner at that tag: the planner's ``ctrl``/``instr``
@@ -92,12 +93,16 @@ class _CoachChecker(Checker):
 
 
 class Robustness(Checker):
-    """No exception escapes the run."""
+    """No exception escapes the run, and the program does not end it with a failing exit
+    status (an LF program's ``exit(n)``, n != 0)."""
 
     def verdict(self, run: FuzzRun) -> str | None:
-        if run.error is None:
-            return None
-        return f"the run raised {type(run.error).__name__}: {run.error}"
+        if run.error is not None:
+            return f"the run raised {type(run.error).__name__}: {run.error}"
+        status = getattr(getattr(run, "env", None), "exit_status", None)
+        if status:
+            return f"the program ended the run with exit status {status} at tag {run.env.tag}"
+        return None
 
 
 class MemoryDeterminism(Checker):
@@ -395,7 +400,12 @@ for _p in (
         MemoryDeterminism,
         coach=False,
     ),
-    Property("robustness", "no reply or timing makes the program raise", Robustness, coach=False),
+    Property(
+        "robustness",
+        "no reply or timing makes the program raise or exit with a failing status",
+        Robustness,
+        coach=False,
+    ),
     Property(
         "liveness", "when the LLM misses its deadline the fallback reaches the planner", Liveness
     ),

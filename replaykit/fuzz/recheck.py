@@ -30,8 +30,9 @@ from . import properties as props
 class _Replayed:
     """Stands in for a fuzz run when a checker judges a replay."""
 
-    def __init__(self, error: BaseException | None) -> None:
+    def __init__(self, error: BaseException | None, env: Any = None) -> None:
         self.error = error
+        self.env = env
 
 
 def current_verdict(trace: Trace, name: str) -> str | None:
@@ -46,11 +47,12 @@ def current_verdict(trace: Trace, name: str) -> str | None:
         return None if report.identical else f"replay verify diverges: {d.message if d else ''}"
     checker = props.get(name).checker()
     error: BaseException | None = None
+    env: Any = None
     try:
-        replay(trace, observer=Observers(checker))
+        env = replay(trace, observer=Observers(checker))
     except Exception as e:
         error = e
-    run: Any = _Replayed(error)
+    run: Any = _Replayed(error, env)
     return checker.verdict(run)
 
 

@@ -34,7 +34,8 @@ actions), :func:`lane_sequence` (head and steer sequences for a lane change).
 
 Physical-action timing: :func:`physical_jitter`, for programs that have physical actions
 (the driving coach has none: its human acts through the ``driver`` call) and that run
-through :class:`~.jitter.JitterBoundary`.
+through :class:`~.jitter.JitterBoundary`; clock readings: :func:`clock_overhead`, the
+runtime's time between calls, for runs whose clock model is a real clock.
 
 :func:`fuzz_case` composes them into a :class:`~.case.FuzzCase`.
 """
@@ -338,6 +339,19 @@ def physical_jitter(max_ns: int = 50 * MS, max_size: int = 32) -> Gen[list[int]]
     return lambda rng: [rng.randint(0, max_ns) for _ in range(rng.randint(0, max_size))]
 
 
+def clock_overhead(max_ns: int, readings: int) -> Gen[list[int]]:
+    """Physical time (ns) that passes before each of up to ``readings`` clock readings, the
+    runtime's overhead between calls: none at all, or each reading up to ``max_ns`` later
+    (simplest: none)."""
+
+    def gen(rng: random.Random) -> list[int]:
+        if not chance(rng, 0.75):
+            return []
+        return [rng.randint(0, max_ns) for _ in range(readings)]
+
+    return gen
+
+
 # ---------------------------------------------------------------------------- cases
 
 
@@ -352,13 +366,16 @@ def fuzz_case(
     recorded: Sequence[str] = (),
     jitter: bool = False,
     min_calls: int = 0,
+    clock_ns: int = 0,
+    clock_readings: int = 0,
 ) -> Gen[FuzzCase]:
     """A whole :class:`FuzzCase`: latency schedule, replies, driver actions (and jitter).
 
     The LLM script holds up to ``max_calls`` answers (at least ``min_calls``); later calls
     get the policy's reply at the model's median latency. With ``driver`` the profile
     ``script`` may be perturbed (or replaced by random actions or lane sequences of the
-    same length).
+    same length). With ``clock_ns`` each of ``clock_readings`` clock readings may come up
+    to that much later (:func:`clock_overhead`).
     """
     schedule = latency_schedule(model, deadline_ns, max_calls, min(min_calls, max_calls))
     text = reply_text(recorded)
@@ -368,6 +385,7 @@ def fuzz_case(
     rand = random_actions(lane, n)
     hows = ("perturb", "random", "lane") if lane else ("perturb", "random")
     jit = physical_jitter()
+    overhead = clock_overhead(clock_ns, clock_readings)
     median = median_latency(model)
 
     def gen(rng: random.Random) -> FuzzCase:
@@ -381,6 +399,8 @@ def fuzz_case(
                 new = lane_sequence(rng) if how == "lane" else rand(rng)
             actions = tuple((new + [NO_ACTION] * n)[:n])
         jitter_ns = tuple(jit(rng)) if jitter else ()
-        return FuzzCase(tuple(llm), median, actions, jitter_ns)
+        # Drawn last, and only when asked for, so the other inputs of a case stay the same.
+        clock = tuple(overhead(rng)) if clock_ns and clock_readings else ()
+        return FuzzCase(tuple(llm), median, actions, jitter_ns, clock)
 
     return gen

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import Any
 
 from ..reactor.tag import parse_time
@@ -68,9 +68,15 @@ def add_source_option(sub: Sub) -> None:
 
 def register_sources(args: argparse.Namespace) -> None:
     """Allow the LF programs named with ``--source``."""
+    register_files(getattr(args, "source", None) or ())
+
+
+def register_files(paths: Iterable[str]) -> None:
+    """Allow the LF programs of ``paths`` (files the user named), in this process: the
+    command line's, and a fuzz campaign's worker process for the files its parent got."""
     from .registration import register_source
 
-    for path in getattr(args, "source", None) or ():
+    for path in paths:
         register_source(path)
 
 
