@@ -210,7 +210,7 @@ def _trace_spec(args: argparse.Namespace) -> Any:
     try:
         proven(trace, what="fuzz")
     except Unverified as e:
-        raise FuzzOptionError(f"{e}; fuzzing starts only from a proven run") from None
+        raise FuzzOptionError(str(e)) from None
     sources = tuple(os.path.abspath(f) for f in getattr(args, "source", None) or ())
     target = trace_target(trace, sources, args.clock_overhead)
     if args.deadline is not None:
