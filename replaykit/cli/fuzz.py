@@ -76,7 +76,8 @@ def add_fuzz(sub: Sub) -> None:
         "Given a TRACE instead (that verifies; an LF program's with --source FILE.lf), fuzz "
         "its program: LLM latencies and replies, clock readings where its clock model "
         "allows (--clock-overhead), every other call answered as recorded; properties "
-        "robustness and determinism-memory (determinism writes and verifies each run). "
+        "robustness and determinism-memory (a coach program's: its scenario's; --driver, "
+        "--model and --no-driver are SCENARIO's only). "
         "Deterministic for a given --seed, whatever --workers or --ray. Exit 0 all held, "
         "1 a property failed in some run (shrunk or not), 2 unusable input.",
     )

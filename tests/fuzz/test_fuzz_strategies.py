@@ -85,6 +85,7 @@ PINNED_CASE = {
     "tail_latency_ns": 198600000,
     "driver": [[0]] * 10,
     "jitter_ns": [],
+    "clock_ns": [],
 }
 
 
