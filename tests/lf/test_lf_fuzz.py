@@ -38,6 +38,9 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> str:
 
 
 def _fuzz(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, dict[str, Any]]:
+    """A campaign in this process; its failures go where ``-o`` says (the tests give a
+    temporary folder: the default, traces/runs/fuzz, is the user's)."""
+    assert "-o" in args
     capsys.readouterr()
     code = main(["fuzz", *args, "--json"])
     return code, json.loads(capsys.readouterr().out)
@@ -98,26 +101,28 @@ def test_fuzz_an_lf_trace_shrinks_saves_and_reproduces(
     assert bare.stderr.endswith("name its file with --source FILE.lf\n")
 
     # The same seed, the same campaign (every verdict and digest).
-    again, report2 = _fuzz(capsys, *args, "--shrink-limit", "1")
+    again, report2 = _fuzz(capsys, *args, "-o", str(tmp_path / "again"))
     assert again == 1 and _stable(report2) == _stable(report)
-    _, report3 = _fuzz(capsys, base, *SOURCE, "--runs", "6", "--seed", "4")
+    _, report3 = _fuzz(capsys, base, *SOURCE, "--runs", "6", "--seed", "4", "-o", out + "4")
     assert report3["digests"] != report["digests"]
 
     # Worker processes load the program from the same --source file (spawned, they inherit
     # nothing), and the campaign is the same whatever the workers.
-    two = _replay("fuzz", *args, "--shrink-limit", "0", "--workers", "2", "--json")
+    two = _replay("fuzz", *args, "-o", out + "2", "--workers", "2", "--json")
     assert two.returncode == 1
     parallel = json.loads(two.stdout)
-    assert parallel["digests"] == report["digests"] and parallel["counts"] == report["counts"]
-    bare = _replay("fuzz", base, "--runs", "2")
+    assert parallel["workers"] == "2"
+    assert {**_stable(parallel), "workers": "1"} == _stable(report)
+    bare = _replay("fuzz", base, "--runs", "2", "-o", out)
     assert bare.returncode == 2
     assert bare.stderr.endswith("name its file with --source FILE.lf\n")
 
 
 def test_clock_overhead_changes_the_runs_and_they_still_replay(
-    base: str, capsys: pytest.CaptureFixture[str]
+    base: str, tmp_path: Any, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = [base, *SOURCE, "--runs", "4", "--seed", "5", "--property", "determinism-memory"]
+    args += ["-o", str(tmp_path)]
     code, plain = _fuzz(capsys, *args)
     assert code == 0 and plain["counts"] == {"determinism-memory": 0}
     code, late = _fuzz(capsys, *args, "--clock-overhead", "5 ms")
@@ -126,7 +131,7 @@ def test_clock_overhead_changes_the_runs_and_they_still_replay(
     assert late["digests"] != plain["digests"]
 
 
-def test_fuzz_a_builtin_coach_trace(capsys: pytest.CaptureFixture[str]) -> None:
+def test_fuzz_a_builtin_coach_trace(tmp_path: Any, capsys: pytest.CaptureFixture[str]) -> None:
     code, report = _fuzz(
         capsys,
         COACH,
@@ -138,6 +143,8 @@ def test_fuzz_a_builtin_coach_trace(capsys: pytest.CaptureFixture[str]) -> None:
         "robustness",
         "--property",
         "safety",
+        "-o",
+        str(tmp_path),
     )
     assert code == 0
     assert report["runs"] == 2 and report["counts"] == {"robustness": 0, "safety": 0}
