@@ -122,10 +122,10 @@ class Sweep(Reactor):
         #: Index of the next state.
         self.n = 0
         self.tick = self.timer("tick", 0, period)
-        self.index = self.output("index")
-        self.latency = self.output("latency")
-        self.token = self.output("token")
-        self.error = self.output("error")
+        self.index = self.output("index", type=int)
+        self.latency = self.output("latency", type=int)
+        self.token = self.output("token", type=str)
+        self.error = self.output("error", type=str)
         self.reaction(
             self.step,
             triggers=[self.tick],

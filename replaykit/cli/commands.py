@@ -395,6 +395,7 @@ def add_upgrade(sub: Sub) -> None:
 
 def cmd_upgrade(args: argparse.Namespace) -> int:
     from ..replay.upgrade import upgrade
+    from ..trace.format import FORMAT_VERSION
     from ..trace.reader import TraceError
 
     if os.path.abspath(args.trace) == os.path.abspath(args.output):
@@ -406,7 +407,9 @@ def cmd_upgrade(args: argparse.Namespace) -> int:
         render.print_json(data)
     else:
         render.console().print(
-            render.text(f"upgraded {len(t.digests)} tags to format 2 -> {args.output}")
+            render.text(
+                f"upgraded {len(t.digests)} tags to format {FORMAT_VERSION} -> {args.output}"
+            )
         )
     return 0
 

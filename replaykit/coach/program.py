@@ -63,11 +63,11 @@ class Driver(Reactor):
     def __init__(self, name: str, parent: Reactor, script: Sequence[Action], period: int):
         super().__init__(name, parent)
         self.script = list(script)
-        self.instr = self.input("instr")
-        self.accelerator = self.output("accelerator")
-        self.brake = self.output("brake")
-        self.steer = self.output("steer")
-        self.head = self.output("head")
+        self.instr = self.input("instr", type=str)
+        self.accelerator = self.output("accelerator", type=str)
+        self.brake = self.output("brake", type=str)
+        self.steer = self.output("steer", type=str)
+        self.head = self.output("head", type=str)
         self.tick = self.timer("tick", offset=0, period=period)
         #: Index of the next scripted action.
         self.index = 0
@@ -117,15 +117,15 @@ class Car(Reactor):
         self.reports_pose = reports_pose
         #: Current velocity, m/s.
         self.v = initial_velocity
-        self.accelerator = self.input("accelerator")
-        self.brake = self.input("brake")
-        self.steer = self.input("steer")
-        self.head = self.input("head")
-        self.actuate = self.input("actuate")
-        self.velocity = self.output("velocity")
+        self.accelerator = self.input("accelerator", type=str)
+        self.brake = self.input("brake", type=str)
+        self.steer = self.input("steer", type=str)
+        self.head = self.input("head", type=str)
+        self.actuate = self.input("actuate", type=str)
+        self.velocity = self.output("velocity", type=float)
         # Named *_pos because the inputs already use steer and head.
-        self.steer_pos = self.output("steer_pos")
-        self.head_pos = self.output("head_pos")
+        self.steer_pos = self.output("steer_pos", type=str)
+        self.head_pos = self.output("head_pos", type=str)
         self.reaction(
             self.update,
             triggers=[self.accelerator, self.brake, self.actuate],
@@ -154,8 +154,8 @@ class Environment(Reactor):
         super().__init__(name, parent)
         self.dt = dt
         self.road = Road(distance)
-        self.v = self.input("v")
-        self.displacement = self.output("displacement")
+        self.v = self.input("v", type=float)
+        self.displacement = self.output("displacement", type=float)
         self.reaction(self.update, triggers=[self.v], effects=[self.displacement])
 
     def update(self) -> None:
@@ -191,13 +191,13 @@ class LLMInference(Reactor):
         self.scenario = scenario
         self.backend = backend
         self.model = model
-        self.s = self.input("s")
-        self.v = self.input("v")
-        self.st = self.input("st")
-        self.h = self.input("h")
-        self.control = self.output("control")
-        self.instruction = self.output("instruction")
-        self.latency = self.output("latency")
+        self.s = self.input("s", type=float)
+        self.v = self.input("v", type=float)
+        self.st = self.input("st", type=str)
+        self.h = self.input("h", type=str)
+        self.control = self.output("control", type=str)
+        self.instruction = self.output("instruction", type=str)
+        self.latency = self.output("latency", type=int)
         #: What the handler emitted last; it stays silent rather than repeat it.
         self.last_fallback: tuple[str, str] = ("", "")
         #: (tag, error) of every call whose reply was an error (the run summary counts them).
@@ -293,12 +293,12 @@ class Planner(Reactor):
         super().__init__(name, parent)
         self.scenario = scenario
         self.throttle = scenario.timing.warning_throttle
-        self.ctrl = self.input("ctrl")
-        self.instr = self.input("instr")
-        self.s = self.input("s")
-        self.v = self.input("v")
-        self.act = self.output("act")
-        self.planned_instr = self.output("planned_instr")
+        self.ctrl = self.input("ctrl", type=str)
+        self.instr = self.input("instr", type=str)
+        self.s = self.input("s", type=float)
+        self.v = self.input("v", type=float)
+        self.act = self.output("act", type=str)
+        self.planned_instr = self.output("planned_instr", type=str)
         #: Logical time of the last warning (ns); far in the past initially, as the original.
         self.last_warn_ns = -1_000_000_000_000
         #: The last instruction spoken, so the same text is never repeated back to back.
@@ -399,12 +399,12 @@ class Coach(Reactor):
         deadline: int,
     ) -> None:
         super().__init__(name, parent)
-        self.s = self.input("s")
-        self.v = self.input("v")
-        self.st = self.input("st")
-        self.h = self.input("h")
-        self.act = self.output("act")
-        self.instr = self.output("instr")
+        self.s = self.input("s", type=float)
+        self.v = self.input("v", type=float)
+        self.st = self.input("st", type=str)
+        self.h = self.input("h", type=str)
+        self.act = self.output("act", type=str)
+        self.instr = self.output("instr", type=str)
         self.llm = LLMInference("llm", self, scenario, backend, model, deadline)
         self.planner = Planner("planner", self, scenario)
         self.connect(self.s, self.llm.s)

@@ -46,7 +46,7 @@ class Sensor(Reactor):
         super().__init__(name, parent)
         self.ticks = ticks
         self.n = 0
-        self.reading = self.output("reading")
+        self.reading = self.output("reading", type=int)
         self.tick = self.timer("tick", 0, msec(100))
         self.reaction(self.on_tick, triggers=[self.tick], effects=[self.reading])
 
@@ -63,9 +63,9 @@ class Controller(Reactor):
     def __init__(self, name: str, parent: Reactor, oracle: Oracle | None, deadline: int) -> None:
         super().__init__(name, parent)
         self.oracle = oracle
-        self.reading = self.input("reading")
-        self.command = self.output("command")
-        self.late = self.output("late")
+        self.reading = self.input("reading", type=int)
+        self.command = self.output("command", type=str)
+        self.late = self.output("late", type=int)
         self.reaction(
             self.decide,
             triggers=[self.reading],

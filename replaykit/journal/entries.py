@@ -146,7 +146,7 @@ class ModeEvent(Record):
     """A mode transition that took effect after this tag."""
 
     reactor: str
-    previous: str | None
+    previous: str = Field(description="the mode it left ('' if the reactor was in none)")
     mode: str
     history: bool
 

@@ -26,12 +26,19 @@ if TYPE_CHECKING:
 
 
 class Port(Trigger):
-    """A port; see :class:`Input` and :class:`Output`."""
+    """A port; see :class:`Input` and :class:`Output`.
 
-    __slots__ = ("_fan1", "_fanout", "_feeders")
+    ``type`` is the type of the values the program sets on it (``float``, ``str``, an enum,
+    ``list[float]``...), or None for an untyped port, as every port of LF's Python target is.
+    The executor does not check it: it is what a trace's schema says about the port's values
+    (see ``replaykit.trace.format.port_schema``), so viewers such as Foxglove know them.
+    """
 
-    def __init__(self, name: str, container: Any, claim: bool = True) -> None:
+    __slots__ = ("_fan1", "_fanout", "_feeders", "type")
+
+    def __init__(self, name: str, container: Any, claim: bool = True, type: Any = None) -> None:
         Trigger.__init__(self, name, container, claim)  # not super(): a port is made often
+        self.type = type
         # Every port reached from this one through zero-delay connections (assembly).
         self._fanout: list[Port] = []
         # The only element of _fanout when it has exactly one, else None (assembly).
@@ -102,10 +109,10 @@ class MutableInput(Input):
 
     __slots__ = ("_copy", "_copy_for")
 
-    def __init__(self, name: str, container: Any, claim: bool = True) -> None:
+    def __init__(self, name: str, container: Any, claim: bool = True, type: Any = None) -> None:
         self._copy_for: tuple[Any, int] | None = None
         self._copy: Any = None
-        super().__init__(name, container, claim)
+        super().__init__(name, container, claim, type)
 
     def _invocation(self) -> tuple[Any, int] | None:
         """The running invocation of one of this port's reactor's reactions, if any."""

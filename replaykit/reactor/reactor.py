@@ -216,38 +216,47 @@ class Reactor:
     # ------------------------------------------------------------- declaration
 
     @overload
-    def input(self, name: str, width: None = None, *, mutable: bool = False) -> Input: ...
-    @overload
-    def input(self, name: str, width: int, *, mutable: bool = False) -> Multiport[Input]: ...
     def input(
-        self, name: str, width: int | None = None, *, mutable: bool = False
+        self, name: str, width: None = None, *, mutable: bool = False, type: Any = None
+    ) -> Input: ...
+    @overload
+    def input(
+        self, name: str, width: int, *, mutable: bool = False, type: Any = None
+    ) -> Multiport[Input]: ...
+    def input(
+        self, name: str, width: int | None = None, *, mutable: bool = False, type: Any = None
     ) -> Input | Multiport[Input]:
         """Declare an input port, or with ``width`` a multiport of that many channels.
 
         ``mutable`` is LF's ``mutable input``: each reaction invocation of this reactor gets
         its own deep copy of the value, to change or assign. Without it the value is the
         object the sender set, shared with every other reader: read it, never change it.
+        ``type`` (optional, as in LF's typed targets) is the type of its values: see
+        :class:`~replaykit.reactor.port.Port`.
         """
         cls = MutableInput if mutable else Input
         if width is None:
-            return cls(name, self)
-        return self._multiport(name, width, cls)
+            return cls(name, self, True, type)
+        return self._multiport(name, width, cls, type)
 
     @overload
-    def output(self, name: str, width: None = None) -> Output: ...
+    def output(self, name: str, width: None = None, *, type: Any = None) -> Output: ...
     @overload
-    def output(self, name: str, width: int) -> Multiport[Output]: ...
-    def output(self, name: str, width: int | None = None) -> Output | Multiport[Output]:
-        """Declare an output port, or with ``width`` a multiport of that many channels."""
+    def output(self, name: str, width: int, *, type: Any = None) -> Multiport[Output]: ...
+    def output(
+        self, name: str, width: int | None = None, *, type: Any = None
+    ) -> Output | Multiport[Output]:
+        """Declare an output port, or with ``width`` a multiport of that many channels;
+        ``type`` (optional) is the type of its values, as for :meth:`input`."""
         if width is None:
-            return Output(name, self)
-        return self._multiport(name, width, Output)
+            return Output(name, self, True, type)
+        return self._multiport(name, width, Output, type)
 
-    def _multiport(self, name: str, width: int, cls: type[Port]) -> Multiport[Any]:
+    def _multiport(self, name: str, width: int, cls: type[Port], value_type: Any) -> Multiport[Any]:
         if isinstance(width, bool) or not isinstance(width, int) or width < 0:
             raise ValidationError(f"{self.fqn}.{name}: width must be an int >= 0, not {width!r}")
         self._check_phase(f"declare {name}")
-        chans = [cls(f"{name}[{i}]", self, False) for i in range(width)]
+        chans = [cls(f"{name}[{i}]", self, False, value_type) for i in range(width)]
         multiport: Multiport[Any] = Multiport(name, self, chans)
         self._claim(name, multiport)
         return multiport

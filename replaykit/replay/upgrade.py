@@ -1,11 +1,18 @@
-"""``replay upgrade``: prove a format-1 trace by its own rules, then re-record it as format 2.
+"""``replay upgrade``: prove a trace of an older format by its own rules, then re-record it
+in the current one.
 
-Format 1 chained only the output records into its digests, so a changed input could not be
-told from a recorded one. An old trace is still worth keeping (a regression found by
-fuzzing, say): this replays its journal, checks it as format-1 verify did (every output
-record byte for byte, every digest of the old chain, every entry consumed) and, while doing
-so, re-records the replay with the current recorder. Only if the old trace proves is the
-new one written: the same run, with its inputs now under the digest chain.
+An old trace is still worth keeping (a regression found by fuzzing, say). This replays its
+journal with the current recorder and checks the old trace by its format's rules; only if
+it proves is the new one written: the same run, in the current format.
+
+- Format 1 chained only the output records into its digests, so a changed input could not
+  be told from a recorded one. It is checked as format-1 verify did: every output record
+  byte for byte, every digest of the old chain, every entry consumed.
+- Format 2 wrote pydantic's JSON Schemas, which Foxglove's parser refuses, and no port
+  value types. It is checked as format-2 verify did, record for record: every message the
+  replay records (journal entries, outputs, events, digests of the old chain) byte for
+  byte, in order, and the summary; only the schema records, which changed, are not
+  compared. The new file's digests are chained from the new format's identity.
 """
 
 from __future__ import annotations
@@ -18,8 +25,8 @@ from ..journal.boundary import JournalDivergence, ReplaySource
 from ..journal.canonical import encode, string
 from ..journal.records import port_record
 from ..reactor import Observer, Observers, Port, Reaction, Tag
-from ..trace.format import FORMAT_VERSION, genesis
-from ..trace.reader import Trace, read_trace
+from ..trace.format import FORMAT_VERSION, SIGNATURE, genesis
+from ..trace.reader import OLDER, Trace, read_trace
 from ..trace.recorder import MemoryRecorder, save_atomically, write_trace
 from .guard import guarded
 from .session import replay_end, replay_environment
@@ -84,8 +91,50 @@ class _OldRules(Observer):
 
 
 def upgrade(src: str, dst: str) -> Trace:
-    """Prove the format-1 trace ``src`` and write it as a current trace to ``dst``."""
-    old = read_trace(src, version=1)
+    """Prove the trace ``src`` of an older format and write it as a current trace to ``dst``."""
+    old = read_trace(src, version=OLDER)
+    if old.manifest.format_version == 1:
+        return _from_format_1(src, dst, old)
+    return _from_format_2(src, dst, old)
+
+
+def _from_format_2(src: str, dst: str, old: Trace) -> Trace:
+    manifest = old.manifest.model_copy(update={"format_version": FORMAT_VERSION})
+    rec = MemoryRecorder(genesis=genesis(old.manifest))
+    env, spec = replay_environment(
+        old,
+        observer=rec,
+        source=ReplaySource(old.entries, clock=old.manifest.clock),
+        sink=rec.entry,
+    )
+    rec.enc.log_ports = spec.log_ports
+    try:
+        with guarded(env, True, spec.modules):
+            env.run(until=replay_end(old))
+    except JournalDivergence as e:
+        raise UpgradeError(f"{src}: does not prove as a format-2 trace: {e}") from None
+    want = [(m.topic, m.log_time, m.data) for m in old.messages if m.topic != SIGNATURE]
+    got = rec.messages
+    for k, (g, w) in enumerate(zip(got, want, strict=False)):
+        if g != w:
+            raise UpgradeError(
+                f"{src}: does not prove as a format-2 trace: its record #{k} ({w[0]} at "
+                f"{w[1]} ns) is not the one the replay records"
+            )
+    if len(got) != len(want):
+        raise UpgradeError(
+            f"{src}: does not prove as a format-2 trace: the replay records {len(got)} "
+            f"messages, the trace has {len(want)}"
+        )
+    stopped = old.summary.stopped_by if old.summary is not None else "recovered"
+    if old.summary is not None and rec.enc.summary(stopped) != old.summary:
+        raise UpgradeError(f"{src}: does not prove as a format-2 trace: its summary differs")
+    rec.summary = rec.enc.summary(stopped)
+    rec.save(dst, manifest, spec.attachments())
+    return read_trace(dst)
+
+
+def _from_format_1(src: str, dst: str, old: Trace) -> Trace:
     manifest = old.manifest.model_copy(update={"format_version": FORMAT_VERSION})
     rules = _OldRules(old)
     rec = MemoryRecorder(genesis=genesis(manifest))

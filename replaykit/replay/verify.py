@@ -464,7 +464,7 @@ def _signatures_and_file(
 
     out = io.BytesIO()
     summary = rec.enc.summary(trace.summary.stopped_by)  # type: ignore[union-attr]
-    write_trace(out, trace.manifest, rec.tags, summary, sign, attachments)
+    write_trace(out, trace.manifest, rec.tags, summary, sign, attachments, rec.enc.schemas)
     if bad:
         return bad[0]
     if left:

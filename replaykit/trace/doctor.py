@@ -48,6 +48,7 @@ from .format import (
     model_for,
     schema_name,
     schema_text,
+    typed_port,
 )
 from .mcapscan import ChannelInfo, Issue, Scan, read_profile, scan
 from .reader import (
@@ -150,6 +151,8 @@ class _Checker:
         schema = scan_.schemas.get(ch.schema_id)
         if schema is None:
             self.error("schema", f"channel {ch.topic} has no schema")
+        elif typed_port(ch.topic, schema.name) and schema.encoding == "jsonschema":
+            pass  # its value's type is the program's: verify re-records and compares it
         elif schema.name != schema_name(model) or schema.encoding != "jsonschema":
             self.error(
                 "schema",

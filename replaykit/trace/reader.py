@@ -138,6 +138,8 @@ class Trace:
     messages: list[RawMessage] = field(default_factory=list)
     #: The file's bytes, mapped (verify compares them with a re-recording).
     raw: bytes | mmap.mmap = b""
+    #: Port topic -> its channel's schema (name, text), as the file has them.
+    port_schemas: dict[str, tuple[str, bytes]] = field(default_factory=dict)
 
     @property
     def end_tag(self) -> Tag:
@@ -169,8 +171,8 @@ def read_trace(
 
     With ``tolerate_truncation`` (used by recovery), a file cut short or damaged part way
     yields what its complete records before the damage hold, with :attr:`Trace.truncated`
-    saying where it broke. ``version=1`` reads a format-1 trace (only ``replay upgrade``
-    does, to prove and convert it).
+    saying where it broke. ``version=1`` reads a format-1 trace, and ``version=OLDER``
+    one of any older format (only ``replay upgrade`` does, to prove and convert it).
     """
     _check_file(path)
     try:
@@ -258,6 +260,7 @@ class _Reader:
         self.records = 0
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, tuple[str, type[BaseModel]]] = {}
+        self.port_schemas: dict[str, tuple[str, bytes]] = {}
         self.manifest: Manifest | None = None
         self.summary: Summary | None = None
         self.header = False
@@ -311,6 +314,7 @@ class _Reader:
             truncated=truncated,
             messages=self.messages,
             raw=self.raw,
+            port_schemas=self.port_schemas,
         )
 
     def _count(self, n: int = 1) -> None:
@@ -448,6 +452,9 @@ class _Reader:
         if record.message_encoding != "json":
             raise _Refused(f"channel {record.topic[:80]!r} is not JSON-encoded")
         self.channels[record.id] = (record.topic, model)
+        schema = self.schemas.get(record.schema_id)
+        if schema is not None and record.topic.startswith(PORT_PREFIX):
+            self.port_schemas[record.topic] = (schema.name, bytes(schema.data))
 
     def _message(self, data: bytes | mmap.mmap, body: int, end: int) -> None:
         if end - body < _MESSAGE_HEADER:
@@ -522,6 +529,7 @@ class _Reader:
             if self.records != 2:  # the header, then this
                 raise _Refused("the manifest is not the first record after the header")
             self.manifest = _parse_manifest(self.path, record.metadata, self.version)
+            self.version = self.manifest.format_version
         elif record.name == SUMMARY:
             if self.summary is not None:
                 raise _Refused("a second summary")
@@ -582,16 +590,29 @@ def _parse_manifest(path: str, metadata: dict[str, str], expected: int) -> Manif
                 f"trace format version {version} is newer than this replaykit "
                 f"reads (up to {FORMAT_VERSION}); upgrade replaykit",
             )
-        if version != expected and expected != FORMAT_VERSION:
+        if expected == OLDER:
+            if version >= FORMAT_VERSION:
+                raise TraceError(path, f"trace format version {version} is current: no upgrade")
+        elif version != expected and expected != FORMAT_VERSION:
             raise TraceError(path, f"trace format version {version}, not {expected}")
-        if version < expected:
+        elif version < expected:
+            why = _OLD.get(version, "it is older than this replaykit reads")
             raise TraceError(
                 path,
-                f"trace format version {version}: its digests do not cover the inputs, so "
-                f"it cannot be proven; convert it with `replay upgrade {os.path.basename(path)}"
-                " -o NEW.mcap` (which replays and re-records it)",
+                f"trace format version {version}: {why}, so it cannot be proven; convert it "
+                f"with `replay upgrade {os.path.basename(path)} -o NEW.mcap` (which replays "
+                "and re-records it)",
             )
     return _validate(path, raw, "manifest", Manifest)
+
+
+#: ``read_trace(version=OLDER)``: a trace of any format older than this one (for upgrade).
+OLDER = 0
+#: Why a trace of an older format cannot be proven as it is.
+_OLD = {
+    1: "its digests do not cover the inputs",
+    2: "its schemas are not the ones this replaykit writes (Foxglove could not read them)",
+}
 
 
 def _parse_json_model(path: str, metadata: dict[str, str], key: str, model: type[Any]) -> Any:

@@ -25,7 +25,7 @@ import os
 import queue
 import tempfile
 import threading
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import IO, Any, NamedTuple
 
 from mcap.writer import CompressionType, Writer
@@ -49,12 +49,15 @@ from .format import (
     Attachment,
     genesis,
     index_types,
+    port_schema,
     schema_name,
     schema_text,
 )
 
 #: (topic, logical time, canonical data): one message of a trace.
 Message = tuple[str, int, bytes]
+#: A channel's schema: (name, JSON Schema text).
+SchemaText = tuple[str, bytes]
 #: ``sign(tag, chain digest, manifest digest)`` -> Signature message data, or None.
 Signer = Callable[[Tag, str, str], bytes | None]
 
@@ -121,6 +124,8 @@ class TagEncoder:
         self.last_end: Tag | None = None
         self.counts = [0, 0, 0]
         self._literals: dict[str, str] = {}
+        #: Port topic -> the schema of its channel, from the port's declared value type.
+        self.schemas: dict[str, SchemaText] = {}
 
     def _literal(self, name: str) -> str:
         lit = self._literals.get(name)
@@ -128,13 +133,19 @@ class TagEncoder:
             lit = self._literals[name] = string(name)
         return lit
 
-    def port(self, tag: Tag, reaction: str, port: str, value: bytes) -> None:
-        """A value (already canonical bytes) a reaction set on ``port``."""
+    def port(
+        self, tag: Tag, reaction: str, port: str, value: bytes, value_type: Any = None
+    ) -> None:
+        """A value (already canonical bytes) a reaction set on ``port``, whose values are
+        declared to be ``value_type`` (see :attr:`Port.type <replaykit.reactor.Port>`)."""
         data = port_record(
             tag.time, tag.microstep, self.seq, self._literal(reaction), self._literal(port), value
         )
         self.seq += 1
-        self.pending.append((PORT_PREFIX + port, tag.time, data))
+        topic = PORT_PREFIX + port
+        if topic not in self.schemas:
+            self.schemas[topic] = port_schema(value_type)
+        self.pending.append((topic, tag.time, data))
         if port in self.log_ports and value[:1] == b'"':
             text = json.loads(value)
             if text:
@@ -166,7 +177,7 @@ class TagEncoder:
             )
         )
 
-    def mode(self, tag: Tag, reactor: str, old: str | None, new: str, history: bool) -> None:
+    def mode(self, tag: Tag, reactor: str, old: str, new: str, history: bool) -> None:
         self.pending.append(
             (
                 "/events/mode",
@@ -280,7 +291,11 @@ class TraceWriter:
         manifest: Manifest,
         sign: Signer | None = None,
         attachments: Sequence[Attachment] = (),
+        ports: Mapping[str, SchemaText] | None = None,
     ) -> None:
+        """``ports`` maps a port's topic to its channel's schema (an :class:`TagEncoder`'s
+        ``schemas``: it may still grow while the writer writes); a port it does not name has
+        the untyped ``PortRecord`` schema."""
         self.w = Writer(
             stream,
             chunk_size=CHUNK_BYTES,
@@ -295,10 +310,12 @@ class TraceWriter:
             self.w.add_attachment(
                 create_time=0, log_time=0, name=name, media_type=media_type, data=data
             )
+        self.ports = ports if ports is not None else {}
         self.schemas = {
             model: self.w.register_schema(schema_name(model), "jsonschema", schema_text(model))
             for model in MODELS
         }
+        self.schema_ids = {(schema_name(m), schema_text(m)): i for m, i in self.schemas.items()}
         self.channels = {
             topic: self.w.register_channel(topic, "json", self.schemas[model])
             for topic, model in CHANNELS.items()
@@ -317,9 +334,7 @@ class TraceWriter:
         for topic, time, data in records.messages:
             ch = channels.get(topic)
             if ch is None:
-                ch = channels[topic] = self.w.register_channel(
-                    topic, "json", self.schemas[PortRecord]
-                )
+                ch = channels[topic] = self._port_channel(topic)
             add(ch, time, data, time, self.seq)
             self.seq += 1
         self.last = records
@@ -328,6 +343,16 @@ class TraceWriter:
             self._checkpoint(records)
             return True
         return False
+
+    def _port_channel(self, topic: str) -> int:
+        """Register a port's channel, and its schema the first time a port has it."""
+        schema = self.ports.get(topic, (schema_name(PortRecord), schema_text(PortRecord)))
+        sid = self.schema_ids.get(schema)
+        if sid is None:
+            sid = self.schema_ids[schema] = self.w.register_schema(
+                schema[0], "jsonschema", schema[1]
+            )
+        return self.w.register_channel(topic, "json", sid)
 
     def _checkpoint(self, records: TagRecords) -> None:
         tag = records.tag
@@ -360,9 +385,11 @@ def write_trace(
     summary: Summary,
     sign: Signer | None = None,
     attachments: Sequence[Attachment] = (),
+    ports: Mapping[str, SchemaText] | None = None,
 ) -> None:
-    """A whole trace from its ended tags (what every recorder writes for them)."""
-    out = TraceWriter(stream, manifest, sign, attachments)
+    """A whole trace from its ended tags (what every recorder writes for them); ``ports``
+    as for :class:`TraceWriter`."""
+    out = TraceWriter(stream, manifest, sign, attachments, ports)
     for records in tags:
         out.write_tag(records)
     out.finish(summary)
@@ -436,7 +463,7 @@ class Recorder(Observer):
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         # Encoded now: the program may change a mutable value after setting it.
-        self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value)))
+        self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value), port.type))
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
         self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
@@ -444,7 +471,7 @@ class Recorder(Observer):
     def mode_changed(
         self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
     ) -> None:
-        self._q.put(("mode", tag, reactor.fqn, old.name if old else None, new.name, history))
+        self._q.put(("mode", tag, reactor.fqn, old.name if old else "", new.name, history))
 
     def tag_ended(self, tag: Tag) -> None:
         self._q.put(("end", tag))
@@ -481,14 +508,14 @@ class Recorder(Observer):
     def _write_all(self) -> None:
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
-        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments)
         enc = TagEncoder(self.log_ports, genesis(self.manifest))
+        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments, enc.schemas)
         get = self._q.get
         while True:
             item = get()
             kind = item[0]
             if kind == "port":
-                enc.port(item[1], item[2], item[3], item[4])
+                enc.port(item[1], item[2], item[3], item[4], item[5])
             elif kind == "entry":
                 enc.entry(item[1], item[2], item[3])
             elif kind == "end":
@@ -521,7 +548,7 @@ class MemoryRecorder(Observer):
         self.enc.entry(topic, time, data)
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
-        self.enc.port(tag, reaction.fqn, port.fqn, encode(value))
+        self.enc.port(tag, reaction.fqn, port.fqn, encode(value), port.type)
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
         self.enc.deadline(tag, reaction.fqn, reaction.deadline, lag, where)
@@ -529,7 +556,7 @@ class MemoryRecorder(Observer):
     def mode_changed(
         self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
     ) -> None:
-        self.enc.mode(tag, reactor.fqn, old.name if old else None, new.name, history)
+        self.enc.mode(tag, reactor.fqn, old.name if old else "", new.name, history)
 
     def tag_ended(self, tag: Tag) -> None:
         self.tags.append(self.enc.end(tag))
@@ -564,6 +591,8 @@ class MemoryRecorder(Observer):
             summary = summary.model_copy(
                 update={"final_digest": tags[-1].digest if tags else start}
             )
+        ports = self.enc.schemas
         save_atomically(
-            path, lambda f: write_trace(f, manifest, tags, summary, attachments=attachments)
+            path,
+            lambda f: write_trace(f, manifest, tags, summary, attachments=attachments, ports=ports),
         )

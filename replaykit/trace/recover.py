@@ -54,6 +54,7 @@ def recover(src: str, dst: str) -> Trace:
                 summary,
                 sign=lambda tag, _d, _m: signatures.get(tag),
                 attachments=files,
+                ports=trace.port_schemas,
             ),
         )
     except RecordingError as e:

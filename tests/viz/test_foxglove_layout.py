@@ -20,8 +20,10 @@ PANELS = {
     "RosOut": "topicToRender",
     "RawMessages": "topicPath",
 }
-#: FoxQL functions the layout may apply to a number.
-FUNCTIONS = {"div", "mul", "add", "sub", "abs", "negative"}
+#: Functions the layout may apply to a value: none. Foxglove Studio 1.48's message path
+#: grammar (checked with Studio's own parser in tests/golden/test_foxglove.py) has only
+#: argument-less modifiers; ``.@div(1000000)`` is a later Foxglove's.
+FUNCTIONS: set[str] = set()
 
 _TOPIC = re.compile(r'"((?:[^"\\]|\\.)*)"|(/[A-Za-z0-9_/-]+)')
 _FILTER = re.compile(r'\{([A-Za-z0-9_]+)==(?:"([^"]*)"|(-?[0-9.]+))\}')
