@@ -17,5 +17,12 @@ if [[ "${1:-}" == "--dev" ]]; then
   # Ray (the `ray` extra) lets the tests run a fuzzing campaign on a local cluster; it is
   # large, so a failed install only skips that test.
   python3 -m pip install -q "ray>=2.9" || echo "ray not installed: the Ray campaign test will skip"
+  # Foxglove Studio's own parsers, for tests/golden/test_foxglove.py (which skips without
+  # node; CI requires it). Pinned in tools/foxglove/package-lock.json.
+  if command -v npm >/dev/null; then
+    npm ci --prefix tools/foxglove --no-audit --no-fund --loglevel=error
+  else
+    echo "npm not found: the Foxglove parser test will skip"
+  fi
 fi
 echo "replaykit installed: $(command -v replay)"

@@ -186,7 +186,8 @@ def json_schema(model: type[BaseModel]) -> dict[str, Any]:
 def schema_text(model: type[BaseModel]) -> bytes:
     """The JSON Schema registered with a model's channel (every channel but a typed port's:
     see :func:`port_schema`)."""
-    return json.dumps(json_schema(model), sort_keys=True).encode()
+    # Foxglove's in its own key order (its field order is the order panels show fields in).
+    return json.dumps(json_schema(model), sort_keys=model is not FoxgloveLog).encode()
 
 
 _SCALARS: dict[Any, str] = {bool: "boolean", int: "integer", float: "number", str: "string"}

@@ -15,6 +15,7 @@ import subprocess
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 import pytest
 from mcap.reader import make_reader
 
@@ -138,7 +139,9 @@ def test_studio_accepts_every_schema_of_every_golden_trace(studio: dict[str, Any
     assert sum(t.startswith(PORT_PREFIX) for t in topics) >= 13
     for request, answer in pairs:
         root = answer["datatypes"][request["schemaName"]]["definitions"]
-        assert {f["name"] for f in root if not f.get("isConstant")} >= {"time"}
+        # Every declared field is a field of Studio's datatype (what panels can show).
+        declared = set(json.loads(request["schema"])["properties"])
+        assert {f["name"] for f in root if not f.get("isConstant")} == declared
         # Studio's deserializer leaves a replaykit message as it is.
         assert answer["messages"] == [json.loads(m) for m in request["messages"]]
 
@@ -201,7 +204,7 @@ def test_studio_refuses_pydantic_schemas_as_they_were(studio: dict[str, Any]) ->
     assert errors == {
         "pydantic:foxglove.Log": "Unsupported type undefined for timestamp",
         "pydantic:ModeEvent": "Unsupported type undefined for previous",
-        "pydantic:CallEntry": "Unsupported type undefined for reply",
+        "pydantic:CallEntry": "Unsupported type undefined for request",
     }
 
 
@@ -221,32 +224,23 @@ def test_foxglove_log_is_the_official_schema(studio: dict[str, Any]) -> None:
     ]
 
 
-def _conforms(value: Any, schema: dict[str, Any]) -> bool:
-    t = schema["type"]
-    if t == "array":
-        return isinstance(value, list) and all(_conforms(v, schema["items"]) for v in value)
-    kinds = {"boolean": bool, "integer": int, "number": int | float, "string": str}
-    ok = isinstance(value, kinds[t]) and (t == "boolean" or not isinstance(value, bool))
-    return ok and value in schema.get("enum", [value])
-
-
-def test_typed_port_values_are_what_their_schema_says() -> None:
-    """A typed port's schema is the program's claim; every recorded value bears it out."""
-    checked = 0
+def test_every_golden_message_is_what_its_schema_says() -> None:
+    """A schema is a claim (a typed port's is the program's): every recorded message of
+    every golden trace bears it out, checked by an independent JSON Schema validator."""
+    validators: dict[bytes, jsonschema.Draft202012Validator] = {}
+    typed = 0
     for path in GOLDEN:
         with path.open("rb") as f:
-            for schema, channel, message in make_reader(f).iter_messages():
+            for schema, _, message in make_reader(f).iter_messages():
                 assert schema is not None
-                if (
-                    not channel.topic.startswith(PORT_PREFIX)
-                    or schema.name == "replaykit.PortRecord"
-                ):
-                    continue
-                value_schema = json.loads(schema.data)["properties"]["value"]
-                value = json.loads(message.data)["value"]
-                assert _conforms(value, value_schema), (path.name, channel.topic, value)
-                checked += 1
-    assert checked > 1000
+                v = validators.get(schema.data)
+                if v is None:
+                    body = json.loads(schema.data)
+                    jsonschema.Draft202012Validator.check_schema(body)
+                    v = validators[schema.data] = jsonschema.Draft202012Validator(body)
+                v.validate(json.loads(message.data))
+                typed += schema.name.startswith("replaykit.PortRecord.")
+    assert typed > 1000
 
 
 def _fields(datatypes: dict[str, Any], type_name: str) -> dict[str, Any]:
