@@ -157,5 +157,8 @@ def _from_format_1(src: str, dst: str, old: Trace) -> Trace:
     stopped = old.summary.stopped_by if old.summary is not None else "recovered"
     summary = rec.enc.summary(stopped)
     files = spec.attachments()
-    save_atomically(dst, lambda f: write_trace(f, manifest, rec.tags, summary, attachments=files))
+    ports = rec.enc.schemas
+    save_atomically(
+        dst, lambda f: write_trace(f, manifest, rec.tags, summary, attachments=files, ports=ports)
+    )
     return read_trace(dst)

@@ -406,7 +406,7 @@ def _signed(run: RunResult, path: Path, at: Callable[[Any], bool], bad: bool = F
 
     assert t.summary is not None
     with open(path, "wb") as f:
-        write_trace(f, t.manifest, tags, t.summary, sign)
+        write_trace(f, t.manifest, tags, t.summary, sign, ports=t.port_schemas)
     return str(path)
 
 

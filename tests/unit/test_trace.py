@@ -59,7 +59,7 @@ def test_digest_chain_recomputed_from_raw_records(oracle_trace: RunResult) -> No
     # The chain starts from a digest of the manifest's identity (program, config, clock).
     m = json.loads(metadata(oracle_trace.path)["replaykit.manifest"]["manifest"])
     identity = {
-        "format_version": 2,
+        "format_version": FORMAT_VERSION,
         "program": m["program"]["id"],
         "config": m["config"],
         "clock": m["clock"],

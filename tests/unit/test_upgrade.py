@@ -11,8 +11,8 @@ import pytest
 from replaykit.cli.main import main
 from replaykit.replay.upgrade import UpgradeError, upgrade
 from replaykit.replay.verify import verify
-from replaykit.trace.format import FORMAT_VERSION
-from replaykit.trace.reader import TraceError, read_trace
+from replaykit.trace.format import FORMAT_VERSION, port_schema
+from replaykit.trace.reader import OLDER, TraceError, read_trace
 from tools.campaigns import retrace
 
 V1 = Path(__file__).resolve().parents[1] / "data" / "v1" / "oracle-format1.trace"
@@ -26,7 +26,7 @@ def test_format_1_is_refused_and_upgraded(
     old = read_trace(str(V1), version=1)
     out = tmp_path / "new.mcap"
     assert main(["upgrade", str(V1), "-o", str(out)]) == 0
-    assert "upgraded 9 tags to format 2" in capsys.readouterr().out
+    assert f"upgraded 9 tags to format {FORMAT_VERSION}" in capsys.readouterr().out
     new = read_trace(str(out))
     assert new.manifest.format_version == FORMAT_VERSION
     assert new.manifest.model_dump(exclude={"format_version"}) == old.manifest.model_dump(
@@ -72,5 +72,61 @@ def test_upgrade_refuses_a_current_trace_and_its_own_output(tmp_path: Path) -> N
     assert main(["upgrade", str(copy), "-o", str(copy)]) == 2
     out = tmp_path / "new.mcap"
     upgrade(str(copy), str(out))
-    with pytest.raises(TraceError, match="trace format version 2, not 1"):
+    with pytest.raises(
+        TraceError, match=f"trace format version {FORMAT_VERSION} is current: no upgrade"
+    ):
         upgrade(str(out), str(tmp_path / "again.mcap"))
+
+
+V2 = V1.parents[1] / "v2" / "oracle-format2.trace"
+
+
+def test_format_2_is_refused_and_upgraded(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(TraceError, match="trace format version 2: its schemas are not the ones"):
+        read_trace(str(V2))
+    assert main(["verify", str(V2)]) == 2
+    capsys.readouterr()
+    old = read_trace(str(V2), version=OLDER)
+    out = tmp_path / "new.mcap"
+    assert main(["upgrade", str(V2), "-o", str(out)]) == 0
+    assert f"upgraded 9 tags to format {FORMAT_VERSION}" in capsys.readouterr().out
+    new = read_trace(str(out))
+    assert new.manifest.format_version == FORMAT_VERSION
+    # Every record but the digests byte for byte; the digests chained from the new identity.
+    kept = [(m.topic, m.data) for m in new.messages if m.topic != "/digest"]
+    assert kept == [(m.topic, m.data) for m in old.messages if m.topic != "/digest"]
+    assert len(new.digests) == len(old.digests) == 9
+    assert new.final_digest != old.final_digest
+    assert {name for name, _ in old.port_schemas.values()} == {"replaykit.PortRecord"}
+    assert new.port_schemas == {
+        "/port/main.sensor.reading": port_schema(int),
+        "/port/main.controller.command": port_schema(str),
+        "/port/main.controller.late": port_schema(int),
+    }
+    rep = verify(str(out))
+    assert rep.identical and rep.final_digest == new.final_digest
+
+
+def test_a_tampered_format_2_trace_is_not_converted(tmp_path: Path) -> None:
+    layout = retrace.load(str(V2))
+    topics = layout.topics()
+    for it, k, m in layout.messages():
+        if topics[m.channel_id] == "/port/main.sensor.reading":
+            body = json.loads(m.data)
+            body["value"] += 1
+            data = json.dumps(body, sort_keys=True, separators=(",", ":")).encode()
+            it.records[k] = type(m)(
+                channel_id=m.channel_id,
+                log_time=m.log_time,
+                data=data,
+                publish_time=m.publish_time,
+                sequence=m.sequence,
+            )
+            break
+    bad = tmp_path / "bad.trace"
+    retrace.write(layout, str(bad))
+    with pytest.raises(UpgradeError, match=r"record #\d+ \(/port/main\.sensor\.reading at"):
+        upgrade(str(bad), str(tmp_path / "never.mcap"))
+    assert not (tmp_path / "never.mcap").exists()
