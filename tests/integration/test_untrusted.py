@@ -12,6 +12,7 @@ import pytest
 
 from replaykit.cli.main import main
 from replaykit.replay.session import RunResult
+from replaykit.trace.format import FORMAT_VERSION
 from tests.support.mcaptools import rewrite
 
 from .conftest import replay_cli
@@ -128,13 +129,18 @@ def test_newer_format_refused(
 
     def meta(name: str, md: dict[str, str]) -> dict[str, str]:
         if name == "replaykit.manifest":
-            return {"manifest": md["manifest"].replace('"format_version":2', '"format_version":99')}
+            return {
+                "manifest": md["manifest"].replace(
+                    f'"format_version":{FORMAT_VERSION}', '"format_version":99'
+                )
+            }
         return md
 
     rewrite(oracle_trace.path, dst, meta=meta)
     assert main(["info", dst]) == 2
-    assert "format version 99 is newer than this replaykit reads (up to 2)" in _one_line_error(
-        capsys
+    assert (
+        f"format version 99 is newer than this replaykit reads (up to {FORMAT_VERSION})"
+        in _one_line_error(capsys)
     )
 
 
@@ -145,7 +151,11 @@ def test_format_v1_refused_with_the_upgrade_command(
 
     def meta(name: str, md: dict[str, str]) -> dict[str, str]:
         if name == "replaykit.manifest":
-            return {"manifest": md["manifest"].replace('"format_version":2', '"format_version":1')}
+            return {
+                "manifest": md["manifest"].replace(
+                    f'"format_version":{FORMAT_VERSION}', '"format_version":1'
+                )
+            }
         return md
 
     rewrite(oracle_trace.path, dst, meta=meta)
