@@ -266,3 +266,10 @@ def test_layout_paths_are_valid_for_studio(studio: dict[str, Any]) -> None:
                 assert part["name"] in fields, (path, part["name"])
                 name = fields[part["name"]]["type"]
         assert parsed["modifier"] is None, path
+
+
+def test_layout_panels_are_studio_panels(studio: dict[str, Any]) -> None:
+    assert {"Plot", "StateTransitions", "RosOut", "RawMessages", "3D"} <= set(studio["panels"])
+    layout = json.loads(LAYOUT.read_text())
+    for panel in layout["configById"]:
+        assert panel.split("!", 1)[0] in studio["panels"], panel

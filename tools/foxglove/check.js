@@ -5,8 +5,8 @@
 // The request is {"channels": [{topic, schemaName, schemaEncoding, schema, messages}],
 // "paths": ["/topic.field", ...]}; the answer has, per channel, the datatypes Studio's
 // `parseJsonSchema` derives from the schema (or its error) and each message as Studio
-// deserializes it, per path what Studio's message path parser makes of it, and the
-// `foxglove.Log` schema of `@foxglove/schemas`. `tests/golden/test_foxglove.py` drives it.
+// deserializes it, per path what Studio's message path parser makes of it, the panel types
+// Studio ships, and the `foxglove.Log` schema of `@foxglove/schemas`. `tests/golden/test_foxglove.py` drives it.
 //
 // Both functions are loaded from the published `@foxglove/studio-base` package installed
 // beside this file (`npm ci` here; versions in package.json), not copied: the package is a
@@ -91,6 +91,15 @@ function loadParseRosPath() {
   return parse;
 }
 
+// The panel types Studio ships (its `getBuiltin` panel list, src/panels/index.ts).
+function builtinPanels() {
+  const text = fs.readFileSync(path.join(assets, "index.js"), "utf8");
+  const start = text.indexOf("const getBuiltin = (t) => [");
+  if (start < 0) throw new Error("no builtin panel list in the studio-base bundle");
+  const list = text.slice(start, text.indexOf("\n];", start));
+  return [...list.matchAll(/^ {8}type: "([^"]+)",$/gm)].map((m) => m[1]);
+}
+
 function main() {
   const request = JSON.parse(fs.readFileSync(0, "utf8"));
   const parseJsonSchema = loadParseJsonSchema();
@@ -110,7 +119,8 @@ function main() {
   });
   const paths = Object.fromEntries(request.paths.map((p) => [p, parseRosPath(p) ?? null]));
   const log = require("@foxglove/schemas/jsonschema").Log;
-  process.stdout.write(JSON.stringify({ channels, paths, foxgloveLog: log }));
+  const panels = builtinPanels();
+  process.stdout.write(JSON.stringify({ channels, paths, panels, foxgloveLog: log }));
 }
 
 main();
