@@ -27,7 +27,7 @@ from ..journal.records import port_record
 from ..reactor import Observer, Observers, Port, Reaction, Tag
 from ..trace.format import FORMAT_VERSION, SIGNATURE, genesis
 from ..trace.reader import OLDER, Trace, read_trace
-from ..trace.recorder import MemoryRecorder, save_atomically, write_trace
+from ..trace.recorder import MemoryRecorder
 from .guard import guarded
 from .session import replay_end, replay_environment
 
@@ -93,17 +93,14 @@ class _OldRules(Observer):
 def upgrade(src: str, dst: str) -> Trace:
     """Prove the trace ``src`` of an older format and write it as a current trace to ``dst``."""
     old = read_trace(src, version=OLDER)
-    if old.manifest.format_version == 1:
-        return _from_format_1(src, dst, old)
-    return _from_format_2(src, dst, old)
-
-
-def _from_format_2(src: str, dst: str, old: Trace) -> Trace:
+    version = old.manifest.format_version
     manifest = old.manifest.model_copy(update={"format_version": FORMAT_VERSION})
-    rec = MemoryRecorder(genesis=genesis(old.manifest))
+    # Format 1's chain is not the one the recorder computes; format 2's is, from its identity.
+    rec = MemoryRecorder(genesis=genesis(manifest if version == 1 else old.manifest))
+    rules = _OldRules(old) if version == 1 else None
     env, spec = replay_environment(
         old,
-        observer=rec,
+        observer=rec if rules is None else Observers(rec, rules),
         source=ReplaySource(old.entries, clock=old.manifest.clock),
         sink=rec.entry,
     )
@@ -111,54 +108,30 @@ def _from_format_2(src: str, dst: str, old: Trace) -> Trace:
     try:
         with guarded(env, True, spec.modules):
             env.run(until=replay_end(old))
-    except JournalDivergence as e:
-        raise UpgradeError(f"{src}: does not prove as a format-2 trace: {e}") from None
-    want = [(m.topic, m.log_time, m.data) for m in old.messages if m.topic != SIGNATURE]
-    got = rec.messages
-    for k, (g, w) in enumerate(zip(got, want, strict=False)):
-        if g != w:
-            raise UpgradeError(
-                f"{src}: does not prove as a format-2 trace: its record #{k} ({w[0]} at "
-                f"{w[1]} ns) is not the one the replay records"
-            )
-    if len(got) != len(want):
-        raise UpgradeError(
-            f"{src}: does not prove as a format-2 trace: the replay records {len(got)} "
-            f"messages, the trace has {len(want)}"
-        )
+    except (JournalDivergence, UpgradeError) as e:
+        raise UpgradeError(f"{src}: does not prove as a format-{version} trace: {e}") from None
     stopped = old.summary.stopped_by if old.summary is not None else "recovered"
-    if old.summary is not None and rec.enc.summary(stopped) != old.summary:
-        raise UpgradeError(f"{src}: does not prove as a format-2 trace: its summary differs")
     rec.summary = rec.enc.summary(stopped)
+    if rules is not None and rules.tags != len(old.digests):
+        raise UpgradeError(f"{src}: the replay ended before the trace's last tag")
+    if rules is None:
+        problem = _format_2_difference(old, rec)
+        if problem:
+            raise UpgradeError(f"{src}: does not prove as a format-2 trace: {problem}")
+    # Saved with the new manifest: a format-2 chain is re-chained from the new identity.
     rec.save(dst, manifest, spec.attachments())
     return read_trace(dst)
 
 
-def _from_format_1(src: str, dst: str, old: Trace) -> Trace:
-    manifest = old.manifest.model_copy(update={"format_version": FORMAT_VERSION})
-    rules = _OldRules(old)
-    rec = MemoryRecorder(genesis=genesis(manifest))
-    env, spec = replay_environment(
-        old,
-        observer=Observers(rec, rules),
-        source=ReplaySource(old.entries, clock=old.manifest.clock),
-        sink=rec.entry,
-    )
-    rec.enc.log_ports = spec.log_ports
-    try:
-        with guarded(env, True, spec.modules):
-            env.run(until=replay_end(old))
-    except JournalDivergence as e:
-        raise UpgradeError(f"{src}: does not prove as a format-1 trace: {e}") from None
-    except UpgradeError as e:
-        raise UpgradeError(f"{src}: does not prove as a format-1 trace: {e}") from None
-    if rules.tags != len(old.digests):
-        raise UpgradeError(f"{src}: the replay ended before the trace's last tag")
-    stopped = old.summary.stopped_by if old.summary is not None else "recovered"
-    summary = rec.enc.summary(stopped)
-    files = spec.attachments()
-    ports = rec.enc.schemas
-    save_atomically(
-        dst, lambda f: write_trace(f, manifest, rec.tags, summary, attachments=files, ports=ports)
-    )
-    return read_trace(dst)
+def _format_2_difference(old: Trace, rec: MemoryRecorder) -> str:
+    """How the replay's records differ from the format-2 trace's ('' if they do not)."""
+    want = [(m.topic, m.log_time, m.data) for m in old.messages if m.topic != SIGNATURE]
+    got = rec.messages
+    for k, (g, w) in enumerate(zip(got, want, strict=False)):
+        if g != w:
+            return f"its record #{k} ({w[0]} at {w[1]} ns) is not the one the replay records"
+    if len(got) != len(want):
+        return f"the replay records {len(got)} messages, the trace has {len(want)}"
+    if old.summary is not None and rec.summary != old.summary:
+        return "its summary differs"
+    return ""

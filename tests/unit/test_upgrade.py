@@ -16,6 +16,7 @@ from replaykit.trace.reader import OLDER, TraceError, read_trace
 from tools.campaigns import retrace
 
 V1 = Path(__file__).resolve().parents[1] / "data" / "v1" / "oracle-format1.trace"
+V2 = V1.parents[1] / "v2" / "oracle-format2.trace"
 
 
 def test_format_1_is_refused_and_upgraded(
@@ -40,8 +41,9 @@ def test_format_1_is_refused_and_upgraded(
     assert rep.identical and rep.final_digest == new.final_digest
 
 
-def test_a_tampered_format_1_trace_is_not_converted(tmp_path: Path) -> None:
-    layout = retrace.load(str(V1))
+def _tampered(src: Path, dst: Path) -> Path:
+    """A copy of ``src`` with the first sensor reading one higher (CRCs valid)."""
+    layout = retrace.load(str(src))
     topics = layout.topics()
     for it, k, m in layout.messages():
         if topics[m.channel_id] == "/port/main.sensor.reading":
@@ -56,8 +58,12 @@ def test_a_tampered_format_1_trace_is_not_converted(tmp_path: Path) -> None:
                 sequence=m.sequence,
             )
             break
-    bad = tmp_path / "bad.trace"
-    retrace.write(layout, str(bad))
+    retrace.write(layout, str(dst))
+    return dst
+
+
+def test_a_tampered_format_1_trace_is_not_converted(tmp_path: Path) -> None:
+    bad = _tampered(V1, tmp_path / "bad.trace")
     with pytest.raises(
         UpgradeError, match=r"output main\.sensor\.reading at tag .* is not the recorded one"
     ):
@@ -76,9 +82,6 @@ def test_upgrade_refuses_a_current_trace_and_its_own_output(tmp_path: Path) -> N
         TraceError, match=f"trace format version {FORMAT_VERSION} is current: no upgrade"
     ):
         upgrade(str(out), str(tmp_path / "again.mcap"))
-
-
-V2 = V1.parents[1] / "v2" / "oracle-format2.trace"
 
 
 def test_format_2_is_refused_and_upgraded(
@@ -110,23 +113,7 @@ def test_format_2_is_refused_and_upgraded(
 
 
 def test_a_tampered_format_2_trace_is_not_converted(tmp_path: Path) -> None:
-    layout = retrace.load(str(V2))
-    topics = layout.topics()
-    for it, k, m in layout.messages():
-        if topics[m.channel_id] == "/port/main.sensor.reading":
-            body = json.loads(m.data)
-            body["value"] += 1
-            data = json.dumps(body, sort_keys=True, separators=(",", ":")).encode()
-            it.records[k] = type(m)(
-                channel_id=m.channel_id,
-                log_time=m.log_time,
-                data=data,
-                publish_time=m.publish_time,
-                sequence=m.sequence,
-            )
-            break
-    bad = tmp_path / "bad.trace"
-    retrace.write(layout, str(bad))
+    bad = _tampered(V2, tmp_path / "bad.trace")
     with pytest.raises(UpgradeError, match=r"record #\d+ \(/port/main\.sensor\.reading at"):
         upgrade(str(bad), str(tmp_path / "never.mcap"))
     assert not (tmp_path / "never.mcap").exists()
