@@ -1,11 +1,18 @@
-"""``replay upgrade``: prove a format-1 trace by its own rules, then re-record it as format 2.
+"""``replay upgrade``: prove a trace of an older format by its own rules, then re-record it
+in the current one.
 
-Format 1 chained only the output records into its digests, so a changed input could not be
-told from a recorded one. An old trace is still worth keeping (a regression found by
-fuzzing, say): this replays its journal, checks it as format-1 verify did (every output
-record byte for byte, every digest of the old chain, every entry consumed) and, while doing
-so, re-records the replay with the current recorder. Only if the old trace proves is the
-new one written: the same run, with its inputs now under the digest chain.
+An old trace is still worth keeping (a regression found by fuzzing, say). This replays its
+journal with the current recorder and checks the old trace by its format's rules; only if
+it proves is the new one written: the same run, in the current format.
+
+- Format 1 chained only the output records into its digests, so a changed input could not
+  be told from a recorded one. It is checked as format-1 verify did: every output record
+  byte for byte, every digest of the old chain, every entry consumed.
+- Format 2 wrote pydantic's JSON Schemas, which Foxglove's parser refuses, and no port
+  value types. It is checked as format-2 verify did, record for record: every message the
+  replay records (journal entries, outputs, events, digests of the old chain) byte for
+  byte, in order, and the summary; only the schema records, which changed, are not
+  compared. The new file's digests are chained from the new format's identity.
 """
 
 from __future__ import annotations
@@ -19,9 +26,9 @@ from ..journal.canonical import encode, string
 from ..journal.guard import guarded
 from ..journal.records import port_record
 from ..reactor import Observer, Observers, Port, Reaction, Tag
-from ..trace.format import FORMAT_VERSION, genesis
-from ..trace.reader import Trace, read_trace
-from ..trace.recorder import MemoryRecorder, save_atomically, write_trace
+from ..trace.format import FORMAT_VERSION, SIGNATURE, genesis
+from ..trace.reader import OLDER, Trace, read_trace
+from ..trace.recorder import MemoryRecorder
 from .session import replay_end, replay_environment
 
 #: Where format 1's chain started.
@@ -84,14 +91,16 @@ class _OldRules(Observer):
 
 
 def upgrade(src: str, dst: str) -> Trace:
-    """Prove the format-1 trace ``src`` and write it as a current trace to ``dst``."""
-    old = read_trace(src, version=1)
+    """Prove the trace ``src`` of an older format and write it as a current trace to ``dst``."""
+    old = read_trace(src, version=OLDER)
+    version = old.manifest.format_version
     manifest = old.manifest.model_copy(update={"format_version": FORMAT_VERSION})
-    rules = _OldRules(old)
-    rec = MemoryRecorder(genesis=genesis(manifest))
+    # Format 1's chain is not the one the recorder computes; format 2's is, from its identity.
+    rec = MemoryRecorder(genesis=genesis(manifest if version == 1 else old.manifest))
+    rules = _OldRules(old) if version == 1 else None
     env, spec = replay_environment(
         old,
-        observer=Observers(rec, rules),
+        observer=rec if rules is None else Observers(rec, rules),
         source=ReplaySource(old.entries, clock=old.manifest.clock),
         sink=rec.entry,
     )
@@ -99,14 +108,30 @@ def upgrade(src: str, dst: str) -> Trace:
     try:
         with guarded(env, True, spec.modules):
             env.run(until=replay_end(old))
-    except JournalDivergence as e:
-        raise UpgradeError(f"{src}: does not prove as a format-1 trace: {e}") from None
-    except UpgradeError as e:
-        raise UpgradeError(f"{src}: does not prove as a format-1 trace: {e}") from None
-    if rules.tags != len(old.digests):
-        raise UpgradeError(f"{src}: the replay ended before the trace's last tag")
+    except (JournalDivergence, UpgradeError) as e:
+        raise UpgradeError(f"{src}: does not prove as a format-{version} trace: {e}") from None
     stopped = old.summary.stopped_by if old.summary is not None else "recovered"
-    summary = rec.enc.summary(stopped)
-    files = spec.attachments()
-    save_atomically(dst, lambda f: write_trace(f, manifest, rec.tags, summary, attachments=files))
+    rec.summary = rec.enc.summary(stopped)
+    if rules is not None and rules.tags != len(old.digests):
+        raise UpgradeError(f"{src}: the replay ended before the trace's last tag")
+    if rules is None:
+        problem = _format_2_difference(old, rec)
+        if problem:
+            raise UpgradeError(f"{src}: does not prove as a format-2 trace: {problem}")
+    # Saved with the new manifest: a format-2 chain is re-chained from the new identity.
+    rec.save(dst, manifest, spec.attachments())
     return read_trace(dst)
+
+
+def _format_2_difference(old: Trace, rec: MemoryRecorder) -> str:
+    """How the replay's records differ from the format-2 trace's ('' if they do not)."""
+    want = [(m.topic, m.log_time, m.data) for m in old.messages if m.topic != SIGNATURE]
+    got = rec.messages
+    for k, (g, w) in enumerate(zip(got, want, strict=False)):
+        if g != w:
+            return f"its record #{k} ({w[0]} at {w[1]} ns) is not the one the replay records"
+    if len(got) != len(want):
+        return f"the replay records {len(got)} messages, the trace has {len(want)}"
+    if old.summary is not None and rec.summary != old.summary:
+        return "its summary differs"
+    return ""
