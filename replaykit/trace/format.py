@@ -154,6 +154,14 @@ def _subset(node: dict[str, Any], defs: dict[str, Any]) -> dict[str, Any]:
     if ref is not None:
         node = {**defs[ref.rsplit("/", 1)[1]], **{k: v for k, v in node.items() if k != "$ref"}}
     out = {k: v for k, v in node.items() if k not in _DROPPED and k != "$defs"}
+    # What pydantic releases write differently for the same model, made one form (a trace's
+    # bytes must not depend on the recorder's pydantic): a const is not also a one-member
+    # enum (2.9 adds it), and an object's extra keys are allowed unless said otherwise
+    # (2.10+ says so for a dict[str, Any]).
+    if "const" in out and out.get("enum") == [out["const"]]:
+        del out["enum"]
+    if out.get("additionalProperties") is True:
+        del out["additionalProperties"]
     if "anyOf" in out:
         raise TypeError(f"a union has no schema Foxglove reads: {node}")
     if "items" in out:
