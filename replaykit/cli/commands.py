@@ -14,6 +14,7 @@ from rich.text import Text
 from ..errors import ReplayKitError
 from ..reactor.tag import format_time
 from . import render
+from .keys import add_key_option, claimed_signature, signature_rows, signed_by, trusted_keys
 
 Sub = Any  # argparse's private _SubParsersAction
 
@@ -56,6 +57,7 @@ def add_verify(sub: Sub) -> None:
         help="replay without the determinism guard (which fails a reaction that reads the "
         "clock, randomness, the environment or the network outside the journal boundary)",
     )
+    add_key_option(p)
     _json(p)
     p.set_defaults(handler=cmd_verify)
 
@@ -63,12 +65,13 @@ def add_verify(sub: Sub) -> None:
 def cmd_verify(args: argparse.Namespace) -> int:
     from ..replay.verify import verify
 
+    trusted = trusted_keys(args.key)
     con = render.console()
     worst = 0
     reports = []
     for path in args.trace:
         try:
-            rep = verify(path, strict=args.strict, guard=args.guard)
+            rep = verify(path, strict=args.strict, guard=args.guard, trusted=trusted)
         except ReplayKitError as e:
             if args.json:
                 reports.append({"path": path, "error": str(e), "exit_code": e.exit_code})
@@ -92,6 +95,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
                         render.clean(
                             f" {path}: identical{prefix}: {rep.tags} tags, "
                             f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
+                            + signed_by(rep.signature)
                         ),
                     )
                 )
@@ -153,6 +157,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     m = t.manifest
     verified: bool | None = None
     why = "not replayed (--no-verify)"
+    signature: dict[str, Any] | None = None
     if args.verify:
         try:
             rep = check(t)
@@ -162,6 +167,8 @@ def cmd_info(args: argparse.Namespace) -> int:
             verified, why = False, str(e)
         else:
             verified = rep.identical
+            if rep.signature is not None:
+                signature = {**rep.signature.to_json(), "checked": True}
             d = rep.divergence
             why = (
                 "identical"
@@ -169,6 +176,8 @@ def cmd_info(args: argparse.Namespace) -> int:
                 else f"diverges at tag {render.tag_text(d.tag)}: {d.message}"
             )
     proven = bool(verified)
+    if signature is None and t.signatures:
+        signature = claimed_signature(t)
     data = {
         "path": t.path,
         "manifest": m.model_dump(),
@@ -182,6 +191,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         "final_digest": t.final_digest if proven else None,
         "complete": bool(t.summary and t.summary.complete),
         "recovered": bool(t.summary and t.summary.recovered),
+        "signature": signature,
     }
     if args.json:
         render.print_json(data)
@@ -232,6 +242,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     row("status", status)
     if proven:
         row("final digest", t.final_digest)
+    for name, value in signature_rows(signature):
+        row(name, txt(value))
     if m.fuzz:
         row("fuzz", txt(", ".join(f"{k}={v}" for k, v in sorted(m.fuzz.items()))))
     if m.edits:
@@ -436,4 +448,5 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     _lazy(".programs", "add_programs"),
     _lazy(".importer", "add_import"),
     _lazy(".tamper", "add_tamper"),
+    _lazy(".keys", "add_keygen"),
 ]

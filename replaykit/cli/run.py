@@ -12,6 +12,7 @@ from typing import Any
 from ..reactor import Environment, Observer, Reaction, Tag
 from ..reactor.tag import format_time
 from . import render
+from .keys import add_sign_option, command_line, signing_key
 
 Sub = Any
 
@@ -100,6 +101,7 @@ def add_run(sub: Sub) -> None:
         help="fail a reaction that reads the clock, randomness, the environment or the "
         "network outside the journal boundary (verify does by default)",
     )
+    add_sign_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     p.set_defaults(handler=cmd_run)
 
@@ -107,6 +109,7 @@ def add_run(sub: Sub) -> None:
 def cmd_run(args: argparse.Namespace) -> int:
     from ..replay.session import record
 
+    key = signing_key(args.sign)  # a bad key is refused before anything runs
     if args.scenario == "oracle":
         program, config, live, backend = (
             "replaykit.examples.oracle",
@@ -158,6 +161,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             observer=observer,
             seed=args.seed,
             guard=args.guard,
+            sign=key.sign if key is not None else None,
+            command=command_line(sys.argv[1:]),
         )
     wall = time.perf_counter() - started
     env: Environment = result.env
@@ -169,6 +174,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "final_digest": result.summary.final_digest,
         "wall_seconds": round(wall, 3),
         "reactions": env.reactions_executed,
+        "signer": key.public.fingerprint if key is not None else None,
     }
     if outcome is not None and hasattr(outcome, "summary"):
         data["outcome"] = outcome.summary().as_dict()
@@ -184,5 +190,6 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"recorded {result.summary.tags} tags to {format_time(result.summary.end_time)} "
             f"in {wall:.2f} s wall, {result.summary.deadline_misses} deadline misses -> "
             f"[bold]{path}[/]"
+            + (f", signed by {key.public.fingerprint}" if key is not None else "")
         )
     return 0

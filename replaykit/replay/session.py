@@ -21,7 +21,7 @@ from ..journal.entries import Manifest, Program, Summary
 from ..reactor import Environment, Observer, Observers, RealClock, SimulatedClock, Tag
 from ..trace.format import FORMAT_VERSION
 from ..trace.reader import Trace, TraceError
-from ..trace.recorder import Recorder
+from ..trace.recorder import Recorder, Signer
 from .guard import guarded
 
 
@@ -96,6 +96,7 @@ def record(
     seed: int | None = None,
     guard: bool = False,
     manifest_clock: Literal["real", "simulated"] | None = None,
+    sign: Signer | None = None,
     **manifest_extra: Any,
 ) -> RunResult:
     """Run ``program_id`` with ``config`` and record it to ``path``.
@@ -106,6 +107,8 @@ def record(
     ``guard`` runs the reactions under the determinism guard (``replay run --guard``).
     ``manifest_clock`` overrides what the manifest says produced the clock readings (a
     scripted source's readings come from some physical clock though the run is simulated).
+    ``sign`` signs every flush checkpoint (``SigningKey.sign`` of
+    :mod:`replaykit.trace.signing`, ``replay run --sign``).
     """
     spec = programs.get(program_id)
     built = spec.build(config, live)
@@ -119,7 +122,7 @@ def record(
         keepalive=built.keepalive,
         **manifest_extra,
     )
-    recorder = Recorder(path, manifest, log_ports=spec.log_ports)
+    recorder = Recorder(path, manifest, log_ports=spec.log_ports, sign=sign)
     boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
     obs: Observer = recorder if observer is None else Observers(recorder, observer)
     clock = SimulatedClock() if simulated else RealClock()

@@ -8,9 +8,11 @@ So the replay runs through the recorder's own code (:class:`MemoryRecorder`, the
 boundary as its sink), under a journal source that holds the journal to its rules
 (:class:`ReplaySource`). Each tag's re-recorded records (journal entries, outputs, deadline
 and mode events, logs, the digest) are compared with the trace's as the tag ends; then the
-summary, the manifest fields the program determines, the signatures' places, and finally
-the whole file: the re-recording written out by :class:`TraceWriter` with the trace's
-manifest must be the trace, byte for byte (channels, schemas, chunks, indexes, times).
+summary, the manifest fields the program determines, the signatures (one key's valid
+signature at every flush checkpoint of a signed trace, by a trusted key if the caller names
+any: :mod:`replaykit.trace.signing`), and finally the whole file: the re-recording written
+out by :class:`TraceWriter` with the trace's manifest must be the trace, byte for byte
+(channels, schemas, chunks, indexes, times).
 The first difference becomes a :class:`Divergence`: the tag, reaction and port, expected
 and actual, and the journal entries that tag consumed.
 
@@ -24,7 +26,7 @@ import io
 import json
 import re
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .. import programs
 from ..errors import ReplayKitError
@@ -36,9 +38,16 @@ from ..trace.recorder import MemoryRecorder, Message, split_tags, write_trace
 from .guard import DeterminismLeak, guarded
 from .session import replay_end, replay_environment
 
+if TYPE_CHECKING:  # cryptography is loaded only for traces that carry signatures
+    from ..trace.signing import Keyring, SignatureStatus
+
 
 class SourceChanged(ReplayKitError):
     """``--strict``: the program's source differs from the one that recorded the trace."""
+
+
+class Unsigned(ReplayKitError):
+    """``--key``: the trace carries no signature, so it cannot be from a trusted recorder."""
 
 
 class Unverified(ReplayKitError):
@@ -92,6 +101,9 @@ class VerifyReport:
     source_changed: bool
     divergence: Divergence | None = None
     truncated: bool = False
+    #: Who signed it (a trace that verifies and carries signatures), checked against the
+    #: trusted keys if any were given.
+    signature: SignatureStatus | None = None
 
     def to_json(self) -> dict[str, Any]:
         """Plain data for ``--json``."""
@@ -105,6 +117,7 @@ class VerifyReport:
             "source_changed": self.source_changed,
             "recovered_prefix": self.truncated,
             "divergence": self.divergence.to_json() if self.divergence else None,
+            "signature": self.signature.to_json() if self.signature else None,
         }
 
 
@@ -159,11 +172,15 @@ _ABSENT = object()
 class _Rerecorder(MemoryRecorder):
     """Re-records the replay and compares each ended tag with the trace's records."""
 
-    def __init__(self, trace: Trace, log_ports: frozenset[str]) -> None:
+    def __init__(
+        self, trace: Trace, log_ports: frozenset[str], trusted: Keyring | None = None
+    ) -> None:
         super().__init__(log_ports, genesis(trace.manifest))
         self.trace = trace
         self.expected, self.after, self.signatures = split_tags(trace.messages)
         self.divergence: Divergence | None = None
+        self.trusted = trusted
+        self.signature: SignatureStatus | None = None
 
     def tag_ended(self, tag: Tag) -> None:
         records = self.enc.end(tag)
@@ -300,12 +317,24 @@ def _partial(rec: _Rerecorder, env: Environment | None) -> None:
 _STOPPED_BY = re.compile(r"(end|interrupt|recovered|error: [A-Za-z_][A-Za-z0-9_]*)\Z")
 
 
-def check(trace: Trace, *, observer: Observer | None = None, guard: bool = True) -> VerifyReport:
-    """Verify a trace read into memory, with ``observer`` watching the same replay."""
+def check(
+    trace: Trace,
+    *,
+    observer: Observer | None = None,
+    guard: bool = True,
+    trusted: Keyring | None = None,
+) -> VerifyReport:
+    """Verify a trace read into memory, with ``observer`` watching the same replay.
+
+    With ``trusted`` keys the trace must be signed, by one of them: an unsigned trace is
+    :class:`Unsigned` (exit 2), another signer a divergence at the first checkpoint.
+    """
     m = trace.manifest
+    if trusted is not None and not trace.signatures:
+        raise Unsigned(f"{trace.path}: the trace is not signed, and a trusted key was required")
     spec = programs.get(m.program.id)
     source_changed = spec.source_digest() != m.program.source_digest
-    rec = _Rerecorder(trace, spec.log_ports)
+    rec = _Rerecorder(trace, spec.log_ports, trusted)
     div: Divergence | None = None
     env: Environment | None = None
     summary = trace.summary
@@ -342,7 +371,7 @@ def check(trace: Trace, *, observer: Observer | None = None, guard: bool = True)
         div = rec.divergence or Divergence(kind="error", tag=None, message=str(e))
     if div is None:
         div = _after(trace, rec, env)
-    if div is not None and div.tag is not None:
+    if div is not None and div.tag is not None and div.kind != "signature":
         div.inputs = [e.model_dump() for e in trace.entries if (e.time, e.microstep) == div.tag]
     return VerifyReport(
         path=trace.path,
@@ -354,6 +383,7 @@ def check(trace: Trace, *, observer: Observer | None = None, guard: bool = True)
         source_changed=source_changed,
         divergence=div,
         truncated=not complete,
+        signature=rec.signature if div is None else None,
     )
 
 
@@ -413,30 +443,33 @@ def _after(trace: Trace, rec: _Rerecorder, env: Environment | None) -> Divergenc
 
 def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
     left = dict(rec.signatures)
-    bad: list[Divergence] = []
+    checkpoints: list[tuple[Tag, str, bytes | None]] = []
+    manifest_digest = ""
 
-    def sign(tag: Tag, digest: str, manifest_digest: str) -> bytes | None:
+    def sign(tag: Tag, digest: str, manifest: str) -> bytes | None:
+        # The trace's own signature at each checkpoint goes into the re-recording, so the
+        # file comparison covers its place and bytes; audit() below checks what it says.
+        nonlocal manifest_digest
+        manifest_digest = manifest
         data = left.pop(tag, None)
-        if data is not None and not bad:
-            body = json.loads(data)
-            for name, want in (("digest", digest), ("manifest_digest", manifest_digest)):
-                if body.get(name) != want:
-                    bad.append(
-                        Divergence(
-                            kind="signature",
-                            tag=(tag.time, tag.microstep),
-                            message=f"the signature at tag {tag} names {name} "
-                            f"{str(body.get(name))[:16]}, the trace's is {want[:16]}",
-                            expected=want,
-                            actual=body.get(name),
-                        )
-                    )
+        checkpoints.append((tag, digest, data))
         return data
 
     out = io.BytesIO()
     write_trace(out, trace.manifest, rec.tags, rec.enc.summary(trace.summary.stopped_by), sign)  # type: ignore[union-attr]
-    if bad:
-        return bad[0]
+    if rec.signatures:
+        from ..trace import signing
+
+        result = signing.audit(checkpoints, manifest_digest, rec.trusted)
+        if isinstance(result, signing.SignatureProblem):
+            return Divergence(
+                kind="signature",
+                tag=(result.tag.time, result.tag.microstep),
+                message=result.message,
+                expected=result.expected,
+                actual=result.actual,
+            )
+        rec.signature = result
     if left:
         tag = min(left)
         return Divergence(
@@ -492,13 +525,20 @@ def _record_at(raw: bytes, offset: int) -> tuple[str, int]:
 
 
 def verify(
-    path: str, *, strict: bool = False, trace: Trace | None = None, guard: bool = True
+    path: str,
+    *,
+    strict: bool = False,
+    trace: Trace | None = None,
+    guard: bool = True,
+    trusted: Keyring | None = None,
 ) -> VerifyReport:
     """Verify one trace; raise :class:`TraceError` if it cannot be used.
 
     With ``guard`` (the default) the replay runs under the determinism guard: a reaction
     that reads the clock, randomness, the environment or the network outside the journal
-    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak` (exit code 1).
+    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak` (exit code 1). With
+    ``trusted`` keys (:func:`replaykit.trace.signing.load_trusted`) the trace must also be
+    signed by one of them at every flush checkpoint (:class:`Unsigned` if it is not signed).
     """
     trace = trace if trace is not None else read_trace(path)
     spec = programs.get(trace.manifest.program.id)
@@ -506,7 +546,7 @@ def verify(
         raise SourceChanged(
             f"{path}: program {spec.id} source differs from the one that recorded this trace"
         )
-    report = check(trace, guard=guard)
+    report = check(trace, guard=guard, trusted=trusted)
     report.path = path
     return report
 

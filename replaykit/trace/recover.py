@@ -5,6 +5,11 @@ chunk, and reaches a flush checkpoint at least once per logical second); the res
 every tag up to the last whose digest record survived, exactly as recorded (signatures at
 its checkpoints included), and gets the summary a recording stopped there would have,
 marked ``recovered``. ``replay verify`` then proves that prefix like any trace.
+
+A signed trace is recovered to its last signed checkpoint: a signature covers every record
+before it, and a signed trace is signed at every checkpoint, so the prefix is signed whole.
+Tags past that checkpoint (they survive only when a chunk filled up before it) stay in the
+cut file.
 """
 
 from __future__ import annotations
@@ -33,6 +38,9 @@ def recover(src: str, dst: str) -> Trace:
     if trace.summary is not None and trace.summary.complete and trace.truncated is None:
         end = (trace.summary.end_time, trace.summary.end_microstep)
         tags = [t for t in tags if t.tag <= end]
+    if signatures:
+        signed = [i for i, t in enumerate(tags) if t.tag in signatures]
+        tags = tags[: signed[-1] + 1] if signed else []
     if not tags:
         raise TraceError(src, "no complete tag survived; nothing to recover")
     counts = [0, 0, 0]
