@@ -28,7 +28,8 @@ that this page matches `replay --help` and every `replay COMMAND --help`.
 
 - Every command accepts `--help`, and `--json` for machines (one JSON document on stdout).
 - **What a command writes is named by `-o` / `--output`**: a file for `run`, `calibrate`,
-  `recover`, `upgrade`, `whatif`, `plot`, `shrink`, `tamper` and `import`; a folder for
+  `recover`, `upgrade`, `whatif`, `plot`, `shrink`, `tamper`, `import` and `keygen` (its
+  `.pub` beside it); a folder for
   `sweep` and `fuzz`, which write
   several files. Without it a command that must write picks a default beside its input or
   under `traces/` (its help says where), creating missing folders. The older
@@ -48,6 +49,9 @@ that this page matches `replay --help` and every `replay COMMAND --help`.
 | 2 | unusable input: a bad trace, scenario, config or option; one line on stderr says what |
 | 3 | internal error: a bug in replaykit (one line on stderr; please report it) |
 | 130 | interrupted (Ctrl-C); a recording in progress is still finished cleanly |
+
+Signatures: `verify --key` exits 1 naming the first checkpoint whose signature fails, and
+2 for a trace that is not signed; a missing, unreadable or malformed key file is exit 2.
 
 ## Commands
 """

@@ -30,11 +30,18 @@ def add_keygen(sub: Sub) -> None:
         "keygen",
         help="write an Ed25519 key pair for signing traces",
         description="Write a new Ed25519 private key to KEY (PEM PKCS#8, unencrypted, mode "
-        "0600) and its public key to KEY.pub (PEM). Record signed traces with `replay run "
-        "--sign KEY`; check them with `replay verify --key KEY.pub` (or a folder of trusted "
-        ".pub files). Neither file may exist already. Exit 0 written, 2 cannot write.",
+        "0600) and its public key to KEY.pub (PEM), and print the key's fingerprint "
+        "(OpenSSH's SHA256:...). Record signed traces with `replay run`'s `--sign KEY`; "
+        "check them with `replay verify`'s `--key KEY.pub` (or a folder of trusted .pub "
+        "files). Neither file may exist already. Exit 0 written, 2 cannot write.",
     )
-    p.add_argument("key", metavar="KEY", help="private key file to write (KEY.pub beside it)")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="KEY",
+        help="private key file to write (KEY.pub beside it)",
+    )
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(handler=cmd_keygen)
 
@@ -42,13 +49,13 @@ def add_keygen(sub: Sub) -> None:
 def cmd_keygen(args: argparse.Namespace) -> int:
     from ..trace.signing import PUBLIC_SUFFIX, KeyFileError, generate
 
-    folder = os.path.dirname(os.path.abspath(args.key))
+    folder = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(folder):
-        raise KeyFileError(args.key, "its folder does not exist")
-    public = generate(args.key)
+        raise KeyFileError(args.output, "its folder does not exist")
+    public = generate(args.output)
     data = {
-        "private_key": args.key,
-        "public_key": args.key + PUBLIC_SUFFIX,
+        "private_key": args.output,
+        "public_key": args.output + PUBLIC_SUFFIX,
         "fingerprint": public.fingerprint,
         "algorithm": "ed25519",
     }
@@ -57,7 +64,7 @@ def cmd_keygen(args: argparse.Namespace) -> int:
     else:
         render.console().print(
             render.text(
-                f"wrote {args.key} (private, mode 0600) and {data['public_key']} (public): "
+                f"wrote {args.output} (private, mode 0600) and {data['public_key']} (public): "
                 f"ed25519 {public.fingerprint}"
             )
         )

@@ -105,6 +105,7 @@ def test_one_spelling_for_what_a_command_writes() -> None:
             "shrink",
             "tamper",
             "import",
+            "keygen",
         }
     )
     assert folders == _writers(doc, "folder") == {"sweep", "fuzz"}

@@ -30,7 +30,7 @@ CONFIG = {"ticks": 30, "deadline_ms": 150, "seed": 3, "median_ms": 90}
 def keys(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     d = tmp_path_factory.mktemp("keys")
     for name in ("recorder", "forger"):
-        assert main(["keygen", str(d / name)]) == 0
+        assert main(["keygen", "-o", str(d / name)]) == 0
     return {"recorder": d / "recorder", "forger": d / "forger", "dir": d}
 
 
@@ -357,10 +357,10 @@ def test_bad_keys_on_the_command_line(keys: dict[str, Path], tmp_path: Path) -> 
         r = replay_cli("verify", "--key", str(key), signed)
         assert r.returncode == 2
         assert _one_line(r.stderr) == f"replay: error: {key}: {says}"
-    r = replay_cli("keygen", str(keys["recorder"]))
+    r = replay_cli("keygen", "-o", str(keys["recorder"]))
     assert r.returncode == 2
     assert "exists; a key is never overwritten" in _one_line(r.stderr)
-    r = replay_cli("keygen", str(tmp_path / "no" / "such" / "k"))
+    r = replay_cli("keygen", "-o", str(tmp_path / "no" / "such" / "k"))
     assert r.returncode == 2
     assert _one_line(r.stderr).endswith("k: its folder does not exist")
 
