@@ -457,19 +457,6 @@ def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
 
     out = io.BytesIO()
     write_trace(out, trace.manifest, rec.tags, rec.enc.summary(trace.summary.stopped_by), sign)  # type: ignore[union-attr]
-    if rec.signatures:
-        from ..trace import signing
-
-        result = signing.audit(checkpoints, manifest_digest, rec.trusted)
-        if isinstance(result, signing.SignatureProblem):
-            return Divergence(
-                kind="signature",
-                tag=(result.tag.time, result.tag.microstep),
-                message=result.message,
-                expected=result.expected,
-                actual=result.actual,
-            )
-        rec.signature = result
     if left:
         tag = min(left)
         return Divergence(
@@ -479,9 +466,25 @@ def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
         )
     want = out.getvalue()
     got = trace.raw[:]
-    if want == got:
+    if want != got:
+        return _file_difference(want, got)
+    if not rec.signatures:
         return None
-    return _file_difference(want, got)
+    # Last: a failed signature is reported only for a file that is otherwise exactly what
+    # replaykit writes for this run (so it is what tells a consistent forgery).
+    from ..trace import signing
+
+    result = signing.audit(checkpoints, manifest_digest, rec.trusted)
+    if isinstance(result, signing.SignatureProblem):
+        return Divergence(
+            kind="signature",
+            tag=(result.tag.time, result.tag.microstep),
+            message=result.message,
+            expected=result.expected,
+            actual=result.actual,
+        )
+    rec.signature = result
+    return None
 
 
 def _file_difference(want: bytes, got: bytes) -> Divergence:

@@ -14,18 +14,29 @@ made a nanosecond long before a tag the clock jumps to anyway, a configuration v
 replayed program never reads) is a consistent trace of another run, which only a signature
 can tell apart (issue 17): those classes run as is only.
 
-Sizes: the default (``--per-class 10``) makes about 2,300 mutants of four traces; the test
-suite runs 1 per class on two.
+With ``--signed`` the sources are signed first (each checkpoint, by a recorder key, as
+``replay run --sign`` writes them) and every mutant is verified with ``--key`` naming that
+key. Every class then runs re-chained too, the consistent forgeries included, and each
+re-chained mutant is tried with the signatures treated four ways: kept, their digests
+patched to the new chain, every checkpoint re-signed with the forger's own key, or stripped. A
+mutant rejected by the signature check after the replay accepted its records is a
+consistent forgery that only the signature catches; a stripped one is checked without a
+key too, to count the consistent ones among them.
 
-    python -m tools.campaigns.tamper [--per-class N] [--seed S] [--json]
+Sizes: the default (``--per-class 10``) makes about 2,300 mutants of four traces; the test
+suite runs 1 per class on two (and the signed mode, 1 per class on two).
+
+    python -m tools.campaigns.tamper [--per-class N] [--seed S] [--signed] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import random
+import re
 import sys
 import tempfile
 import time
@@ -42,7 +53,11 @@ from mcap.records import Channel, Message, Metadata, Schema
 
 from replaykit.journal.canonical import chain
 from replaykit.journal.entries import Manifest
+from replaykit.reactor import Tag
+from replaykit.trace import signing
 from replaykit.trace.format import genesis
+from replaykit.trace.reader import read_trace
+from replaykit.trace.recorder import split_tags, write_trace
 from tools.campaigns import retrace
 from tools.campaigns.common import ROOT, run_inprocess
 
@@ -60,6 +75,8 @@ SOURCES = (
     "oracle-real",
 )
 DELTAS = (1, 2, 7, 1_000, 999_999, 1_000_000, 13_000_000, 40_000_000)
+#: What a forger does with the signatures of a re-chained signed trace (each is tried).
+FORGERIES = ("keep", "patch", "re-sign", "strip")
 
 
 def canon(obj: Any) -> bytes:
@@ -619,6 +636,43 @@ def rechain(layout: Layout) -> bool:
     return True
 
 
+def forge_signatures(layout: Layout, how: str, forger: signing.SigningKey) -> None:
+    """Treat a re-chained layout's signature records as a forger would (``FORGERIES``)."""
+    if how == "keep":
+        return
+    md = _meta(layout, "replaykit.manifest").metadata
+    assert md is not None
+    manifest_digest = hashlib.sha256(md.metadata["manifest"].encode()).hexdigest()
+    digests = {}
+    for _it, _k, m, topic in _messages(layout):
+        if topic == "/digest":  # rechain() has made every digest record readable
+            body = json.loads(m.data)
+            digests[(body["time"], body["microstep"])] = body["digest"]
+    for it, k, m, topic in reversed(_messages(layout)):  # from the end: deletions keep places
+        if topic != "/signature":
+            continue
+        try:
+            body = json.loads(m.data)
+            tag = (int(body["time"]), int(body["microstep"]))
+            digest = digests.get(tag, str(body["digest"]))
+        except (ValueError, KeyError, TypeError):  # the mutation made this one unreadable
+            continue
+        if how == "strip":
+            del it.records[k]
+        elif how == "patch":
+            body.update(digest=digest, manifest_digest=manifest_digest)
+            _set(it, k, m, canon(body))
+        else:
+            _set(it, k, m, forger.sign(Tag(*tag), digest, manifest_digest))
+    if how == "strip":  # the channel goes too, and the sequence numbers close up
+        for it in layout.items:
+            it.records = [
+                r for r in it.records if not (isinstance(r, Channel) and r.topic == "/signature")
+            ]
+        for seq, (it, k, m) in enumerate(layout.messages()):
+            it.records[k] = dataclasses.replace(m, sequence=seq)
+
+
 # ---------------------------------------------------------------------- campaign
 
 
@@ -633,6 +687,12 @@ class Result:
     code: int | None
     label: str
     message: str
+    #: Signed mode: what the forger did with the signatures ("" as is), whether the
+    #: signature check rejected the mutant (after the replay accepted its records, or as
+    #: unsigned), and whether the replay alone accepts it (a consistent forgery).
+    forgery: str = ""
+    by_signature: bool = False
+    consistent: bool = False
 
 
 @dataclass
@@ -650,6 +710,11 @@ class Report:
     def errors(self) -> list[Result]:
         return [r for r in self.results if r.label not in ("exit 0", "exit 1", "exit 2")]
 
+    @property
+    def consistent(self) -> list[Result]:
+        """Signed mode: mutants the replay alone accepts (only a signature tells)."""
+        return [r for r in self.results if r.consistent]
+
     def table(self) -> dict[str, dict[str, int]]:
         out: dict[str, dict[str, int]] = {}
         for r in self.results:
@@ -657,10 +722,12 @@ class Report:
             row["mutants"] += 1
             row["rechained"] += r.rechained
             row[r.label] += 1
+            row["by signature"] += r.by_signature
+            row["consistent"] += r.consistent
         return {k: dict(v) for k, v in out.items()}
 
 
-def make_real_oracle(directory: Path) -> Path:
+def make_real_oracle(directory: Path, key: signing.SigningKey | None = None) -> Path:
     """A short oracle run on the real clock (its readings are physical time)."""
     from replaykit.replay.session import record
 
@@ -670,15 +737,35 @@ def make_real_oracle(directory: Path) -> Path:
         {"ticks": 6, "deadline_ms": 150, "seed": 3, "median_ms": 90},
         str(path),
         simulated=False,
+        sign=key.sign if key is not None else None,
     )
     return path
 
 
-def load_sources(names: tuple[str, ...], directory: Path) -> list[Src]:
-    """The named sources (golden traces, or the real-clock oracle recorded now)."""
+def signed_copy(path: Path, directory: Path, key: signing.SigningKey) -> Path:
+    """The trace as a recorder signing with ``key`` writes it (its records unchanged)."""
+    trace = read_trace(str(path))
+    tags, _, _ = split_tags(trace.messages)
+    assert trace.summary is not None
+    out = directory / f"signed-{path.name}"
+    with open(out, "wb") as f:
+        write_trace(f, trace.manifest, tags, trace.summary, key.sign)
+    return out
+
+
+def load_sources(
+    names: tuple[str, ...], directory: Path, key: signing.SigningKey | None = None
+) -> list[Src]:
+    """The named sources (golden traces, or the real-clock oracle recorded now), signed by
+    ``key`` if one is given."""
     out = []
     for name in names:
-        path = make_real_oracle(directory) if name == "oracle-real" else GOLDEN / f"{name}.mcap"
+        if name == "oracle-real":
+            path = make_real_oracle(directory, key)
+        else:
+            path = GOLDEN / f"{name}.mcap"
+            if key is not None:
+                path = signed_copy(path, directory, key)
         raw = path.read_bytes()
         clock = json.loads(
             _meta(retrace.loads(raw), "replaykit.manifest").metadata.metadata["manifest"]
@@ -693,22 +780,33 @@ def run(
     sources: tuple[str, ...] = SOURCES,
     classes: tuple[str, ...] = (),
     progress: bool = False,
+    signed: bool = False,
 ) -> Report:
     """Make and verify ``per_class`` mutants of each class, per source and mode."""
     rng = random.Random(seed)
     report = Report()
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="replaykit-tamper-") as tmp:
-        srcs = load_sources(sources, Path(tmp))
+        key = forger = None
+        verify_args = ["verify"]
+        if signed:
+            for who in ("recorder", "forger"):
+                signing.generate(str(Path(tmp) / who))
+            key = signing.load_signing_key(str(Path(tmp) / "recorder"))
+            forger = signing.load_signing_key(str(Path(tmp) / "forger"))
+            verify_args = ["verify", "--key", str(Path(tmp) / "recorder.pub")]
+        srcs = load_sources(sources, Path(tmp), key)
         for src in srcs:
             assert retrace.dumps(src.layout()) == src.raw, f"{src.name}: retrace is not faithful"
+            ok = run_inprocess([*verify_args, src.path], timeout=60)
+            assert ok.code == 0, f"{src.name}: the source does not verify: {ok.stderr}"
         path = str(Path(tmp) / "mutant.mcap")
         for name, (mutate, may_rechain, real_rechain) in CLASSES.items():
             if classes and name not in classes:
                 continue
             for src in srcs:
                 modes = [False]
-                if may_rechain and (src.clock == "simulated" or real_rechain):
+                if signed or (may_rechain and (src.clock == "simulated" or real_rechain)):
                     modes.append(True)
                 for rechained in modes:
                     made = tries = 0
@@ -720,14 +818,23 @@ def run(
                             break
                         if rechained and not rechain(layout):
                             continue
-                        data = retrace.dumps(layout)
-                        if data == src.raw:
-                            continue  # the edit changed nothing: not a mutant
-                        Path(path).write_bytes(data)
-                        out = run_inprocess(["verify", path], timeout=60)
-                        lines = (out.stderr.strip() or out.stdout.strip()).splitlines()
-                        report.results.append(
-                            Result(
+                        variants = [("", layout)]
+                        if signed and rechained:
+                            assert forger is not None
+                            variants = []
+                            for forgery in FORGERIES:
+                                copy_ = retrace.loads(retrace.dumps(layout))
+                                forge_signatures(copy_, forgery, forger)
+                                variants.append((forgery, copy_))
+                        ran = False
+                        for forgery, variant in variants:
+                            data = retrace.dumps(variant)
+                            if data == src.raw:
+                                continue  # the edit changed nothing: not a mutant
+                            Path(path).write_bytes(data)
+                            out = run_inprocess([*verify_args, path], timeout=60)
+                            lines = out.stderr.strip().splitlines()
+                            result = Result(
                                 src.name,
                                 name,
                                 rechained,
@@ -735,13 +842,35 @@ def run(
                                 out.code,
                                 out.label,
                                 lines[-1][:300] if lines else "",
+                                forgery,
                             )
-                        )
-                        made += 1
+                            if signed:
+                                _judge_signature(result, path)
+                            report.results.append(result)
+                            ran = True
+                        made += ran
                 if progress:
                     print(f"{name} / {src.name}: {len(report.results)} mutants", file=sys.stderr)
     report.seconds = time.perf_counter() - started
     return report
+
+
+#: How verify's one line names a failed signature (replaykit.trace.signing's messages), and
+#: an unsigned trace where a key was required.
+_SIGNATURE_FAILED = re.compile(r": diverges at tag \(.*?\): (the signature at )?checkpoint \(")
+_UNSIGNED = "the trace is not signed, and a trusted key was required"
+
+
+def _judge_signature(result: Result, path: str) -> None:
+    """Signed mode: was it the signature check that rejected the mutant, and would the
+    replay alone have accepted it?"""
+    if result.code == 1 and _SIGNATURE_FAILED.search(result.message):
+        # Verify checks signatures last, once the replay matched every record, the summary,
+        # the manifest and the whole file: the rest is a consistent run.
+        result.by_signature = result.consistent = True
+    elif result.code == 2 and result.message.endswith(_UNSIGNED):
+        result.by_signature = True
+        result.consistent = run_inprocess(["verify", path], timeout=60).code == 0
 
 
 def main() -> None:
@@ -749,9 +878,16 @@ def main() -> None:
     ap.add_argument("--per-class", type=int, default=10)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--sources", nargs="*", default=list(SOURCES))
+    ap.add_argument("--signed", action="store_true", help="sign the sources, verify with --key")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    report = run(args.per_class, args.seed, tuple(args.sources), progress=not args.json)
+    report = run(
+        args.per_class,
+        args.seed,
+        tuple(args.sources),
+        progress=not args.json,
+        signed=args.signed,
+    )
     table = report.table()
     if args.json:
         print(
@@ -760,6 +896,8 @@ def main() -> None:
                     "mutants": len(report.results),
                     "accepted": len(report.accepted),
                     "errors": len(report.errors),
+                    "by_signature": sum(r.by_signature for r in report.results),
+                    "consistent": len(report.consistent),
                     "seconds": round(report.seconds, 1),
                     "classes": table,
                     "accepted_examples": [dataclasses.asdict(r) for r in report.accepted[:20]],
@@ -771,21 +909,32 @@ def main() -> None:
         from rich.console import Console
         from rich.table import Table
 
-        t = Table(title=f"tamper campaign: {len(report.results)} mutants")
-        for col in ("class", "mutants", "re-chained", "exit 1", "exit 2", "ACCEPTED", "errors"):
+        signed_cols = ("by signature", "consistent") if args.signed else ()
+        t = Table(
+            title=f"tamper campaign{' (signed)' * args.signed}: {len(report.results)} mutants"
+        )
+        for col in (
+            "class", "mutants", "re-chained", "exit 1", "exit 2", *signed_cols, "ACCEPTED",
+            "errors",
+        ):  # fmt: skip
             t.add_column(col, justify="right" if col != "class" else "left")
         for cls, row in table.items():
             errors = sum(
                 v
                 for k, v in row.items()
-                if k not in ("mutants", "rechained", "exit 0", "exit 1", "exit 2")
-            )
+                if k
+                not in (
+                    "mutants", "rechained", "exit 0", "exit 1", "exit 2", "by signature",
+                    "consistent",
+                )
+            )  # fmt: skip
             t.add_row(
                 cls,
                 str(row["mutants"]),
                 str(row.get("rechained", 0)),
                 str(row.get("exit 1", 0)),
                 str(row.get("exit 2", 0)),
+                *(str(row.get(c, 0)) for c in signed_cols),
                 str(row.get("exit 0", 0)),
                 str(errors),
             )
@@ -797,6 +946,12 @@ def main() -> None:
             )
         for r in report.errors[:20]:
             print(f"ERROR {r.source} {r.cls}: {r.label} {r.message}")
+        if args.signed:
+            print(
+                f"{sum(r.by_signature for r in report.results)} rejected by the signature "
+                f"check, {len(report.consistent)} of them consistent forgeries (the replay "
+                "alone accepts them)"
+            )
         print(
             f"{len(report.results)} mutants, {len(report.accepted)} accepted as identical, "
             f"{len(report.errors)} errors, {report.seconds:.0f} s"
