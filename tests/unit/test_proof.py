@@ -384,25 +384,20 @@ def test_real_clock_readings_never_go_back(tmp_path: Path) -> None:
 
 
 def _signed(run: RunResult, path: Path, at: Callable[[Any], bool], bad: bool = False) -> str:
-    from replaykit.journal.entries import Signature
+    from replaykit.trace import signing
     from replaykit.trace.recorder import split_tags, write_trace
 
     t = read_trace(run.path)
     tags, _, _ = split_tags(t.messages)
+    key_path = str(path) + ".key"
+    signing.generate(key_path)
+    key = signing.load_signing_key(key_path)
 
     def sign(tag: Any, digest: str, manifest_digest: str) -> bytes | None:
         if not at(tag):
             return None
-        s = Signature(
-            time=tag.time,
-            microstep=tag.microstep,
-            digest="f" * 64 if bad else digest,
-            manifest_digest=manifest_digest,
-            algorithm="ed25519",
-            public_key="00" * 32,
-            signature="11" * 64,
-        )
-        return canon(s.model_dump())
+        data = key.sign(tag, digest, manifest_digest)
+        return canon({**json.loads(data), "digest": "f" * 64}) if bad else data
 
     assert t.summary is not None
     with open(path, "wb") as f:
@@ -411,8 +406,8 @@ def _signed(run: RunResult, path: Path, at: Callable[[Any], bool], bad: bool = F
 
 
 def test_signature_records_have_a_place(oracle_trace: RunResult, tmp_path: Path) -> None:
-    # Format 2 keeps a place for signatures at flush checkpoints (issue 17 checks them
-    # against a key): there they are not part of any digest and the trace still verifies.
+    # Signatures stand at flush checkpoints (tests/unit/test_signing.py checks what they
+    # say): there they are not part of any digest and the trace still verifies.
     path = _signed(oracle_trace, tmp_path / "signed.mcap", lambda tag: True)
     t = read_trace(path)
     assert [(s.time, s.microstep) for s in t.signatures] == [
@@ -426,7 +421,9 @@ def test_signature_records_have_a_place(oracle_trace: RunResult, tmp_path: Path)
 
     d = verify(_signed(oracle_trace, tmp_path / "bad.mcap", lambda t: True, bad=True)).divergence
     assert d is not None and d.kind == "signature" and d.tag == (0, 0)
-    assert d.message.startswith("the signature at tag (0 s, 0) names digest ffffffffffffffff")
+    assert d.message.startswith(
+        "the signature at checkpoint (0 s, 0) names digest ffffffffffffffff"
+    )
 
     def misplace(layout: retrace.Layout) -> None:  # the first signature moved one tag on
         it, k, m = messages(layout, "/signature")[0]
@@ -831,6 +828,7 @@ def test_the_verify_report_in_full(
         "source_changed": False,
         "recovered_prefix": False,
         "divergence": None,
+        "signature": None,
     }
     assert main(["verify", "--json", oracle_trace.path]) == 0
     assert json.loads(capsys.readouterr().out) == rep.to_json()
