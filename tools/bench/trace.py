@@ -6,11 +6,16 @@ Prints, from one run on this machine:
   same messages;
 - read throughput: ``read_trace`` (parse + schema validation) against raw ``mcap`` record
   iteration of the same file;
-- verify time per trace, in process and end to end from the shell.
+- verify time per trace, in process and end to end from the shell;
+- the cost of signing: a recorded stop-sign coach run (policy backend, fast) with and
+  without a signature at every flush checkpoint, in interleaved pairs, and the one-time
+  cost of loading ``cryptography`` and the key.
 
-Targets: recording slows a fast-mode run by <= 30 %; reading costs <= 1.5x raw mcap.
+Targets: recording slows a fast-mode run by <= 30 %; reading costs <= 1.5x raw mcap;
+signing adds <= 5 % to a recorded coach run. The load average is printed: quote figures
+from a quiet machine only.
 
-    python tools/bench/trace.py [--ticks N] [--repeat R] [--json]
+    python tools/bench/trace.py [--ticks N] [--repeat R] [--coach-runs N] [--json]
 """
 
 from __future__ import annotations
@@ -48,12 +53,57 @@ def best(fn: Callable[[], object], repeat: int) -> float:
     return min(times)
 
 
+def signing_cost(runs: int, tmp: str) -> tuple[float, float, float, float]:
+    """(median recorded coach run unsigned, signed, median of the per-pair overhead in %,
+    import + key load) in seconds; each pair records the same run both ways."""
+    from replaykit.coach.policy import policy_rule
+    from replaykit.coach.program import PROGRAM_ID
+    from replaykit.coach.registration import config
+    from replaykit.coach.scenario import load_scenario
+    from replaykit.llm import make_backend
+
+    t = time.perf_counter()
+    from replaykit.trace import signing
+
+    signing.generate(os.path.join(tmp, "bench.key"))
+    key = signing.load_signing_key(os.path.join(tmp, "bench.key"))
+    t_load = time.perf_counter() - t
+    sc = load_scenario("stop_sign")
+    cfg = config(sc, "beginner")
+    out = os.path.join(tmp, "coach.mcap")
+
+    def once(seed: int, sign: bool) -> float:
+        backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=seed)
+        t = time.perf_counter()
+        record(PROGRAM_ID, cfg, out, live=backend, sign=key.sign if sign else None)
+        return time.perf_counter() - t
+
+    for i in range(5):  # warm up both paths
+        once(i, i % 2 == 0)
+    plain, signed, ratio = [], [], []
+    for i in range(runs):
+        if i % 2 == 0:  # alternate which of the pair goes first
+            s = once(i, True)
+            p = once(i, False)
+        else:
+            p = once(i, False)
+            s = once(i, True)
+        plain.append(p)
+        signed.append(s)
+        ratio.append(100 * (s / p - 1))
+    once(0, True)
+    assert len(read_trace(out).signatures) == 16  # one per logical second and the last tag
+    return statistics.median(plain), statistics.median(signed), statistics.median(ratio), t_load
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=2000)
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--coach-runs", type=int, default=200, help="signed/unsigned pairs")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    load_before = os.getloadavg()
     cfg = {"ticks": args.ticks, "deadline_ms": 150, "seed": 1, "median_ms": 60}
     tmp = tempfile.mkdtemp()
     path = os.path.join(tmp, "bench.mcap")
@@ -110,6 +160,8 @@ def main() -> None:
         )
         shell.append(time.perf_counter() - t)
     n = len(msgs)
+    c_plain, c_signed, c_ratio, t_load = signing_cost(args.coach_runs, tmp)
+    load_after = os.getloadavg()
     rows = [
         ("run, not recorded", f"{t_plain * 1e3:.1f} ms", ""),
         (
@@ -129,6 +181,22 @@ def main() -> None:
         ),
         ("verify, in process", f"{t_verify * 1e3:.1f} ms", ""),
         ("verify, from the shell", f"{statistics.median(shell) * 1e3:.0f} ms", "median of 3"),
+        (
+            "coach run recorded, unsigned / signed",
+            f"{c_plain * 1e3:.1f} ms / {c_signed * 1e3:.1f} ms",
+            f"median of {args.coach_runs} interleaved pairs; 16 checkpoints signed",
+        ),
+        (
+            "signing overhead",
+            f"{c_ratio:+.1f} %",
+            "median of the per-pair ratios (target <= 5 %)",
+        ),
+        ("load cryptography and the key", f"{t_load * 1e3:.1f} ms", "once per process"),
+        (
+            "load average (1 min) before / after",
+            f"{load_before[0]:.2f} / {load_after[0]:.2f}",
+            "quote figures from a quiet machine only",
+        ),
     ]
     if args.json:
         print(json.dumps({r[0]: [r[1], r[2]] for r in rows}, indent=2))
