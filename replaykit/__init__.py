@@ -15,6 +15,8 @@ The names below are the public API (``docs/api.md`` teaches them around a small 
   entry-point group (or :func:`register`-ed in process);
 - **recording and proving**: :func:`record`, :func:`replay`, :func:`verify`, :func:`diff`,
   :func:`explain`, :func:`tamper`, :func:`read_trace`;
+- **signing**: :func:`generate_key`, :func:`load_signing_key` (a :class:`SigningKey`, whose
+  ``sign`` :func:`record` takes), :func:`load_trusted` (the keys :func:`verify` trusts);
 - **the journal's sources**: live, replay, model, and :class:`Script` (a journal written
   down in advance, e.g. imported from another runtime's log).
 
@@ -72,6 +74,7 @@ __all__ = [
     "Script",
     "ScriptMismatch",
     "ScriptedSource",
+    "SigningKey",
     "SimulatedClock",
     "Source",
     "Tag",
@@ -84,6 +87,9 @@ __all__ = [
     "diff",
     "explain",
     "format_time",
+    "generate_key",
+    "load_signing_key",
+    "load_trusted",
     "msec",
     "nsec",
     "parse_time",
@@ -118,6 +124,7 @@ _HOMES: dict[str, tuple[str, ...]] = {
         "JournalDivergence",
     ),
     "replaykit.replay.script": ("Script", "ScriptedSource", "ScriptMismatch"),
+    "replaykit.trace.signing": ("SigningKey", "generate_key", "load_signing_key", "load_trusted"),
 }  # fmt: skip
 _EXPORTS = {name: module for module, names in _HOMES.items() for name in names}
 
@@ -185,3 +192,4 @@ if TYPE_CHECKING:
     from .replay.verify import VerifyReport, verify
     from .trace.reader import Trace, TraceError, read_trace
     from .trace.rewrite import tamper
+    from .trace.signing import SigningKey, generate_key, load_signing_key, load_trusted

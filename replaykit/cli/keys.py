@@ -47,12 +47,12 @@ def add_keygen(sub: Sub) -> None:
 
 
 def cmd_keygen(args: argparse.Namespace) -> int:
-    from ..trace.signing import PUBLIC_SUFFIX, KeyFileError, generate
+    from ..trace.signing import PUBLIC_SUFFIX, KeyFileError, generate_key
 
     folder = os.path.dirname(os.path.abspath(args.output))
     if not os.path.isdir(folder):
         raise KeyFileError(args.output, "its folder does not exist")
-    public = generate(args.output)
+    public = generate_key(args.output)
     data = {
         "private_key": args.output,
         "public_key": args.output + PUBLIC_SUFFIX,

@@ -9,7 +9,7 @@ describe the recording (backend, versions, wall clock, command). The signature r
 trust comes only from keys the reader names (:func:`load_trusted`), never from the trace,
 which names no key file either.
 
-Keys on disk, written by :func:`generate`: the private key as unencrypted PEM PKCS#8
+Keys on disk, written by :func:`generate_key`: the private key as unencrypted PEM PKCS#8
 (``-----BEGIN PRIVATE KEY-----``), mode 0600, and the public key beside it as
 ``KEY.pub`` in PEM (``-----BEGIN PUBLIC KEY-----``). OpenSSH's Ed25519 keys
 (``ssh-keygen -t ed25519 -N ""``) are read too; fingerprints are OpenSSH's
@@ -121,7 +121,7 @@ class SigningKey:
 # ------------------------------------------------------------------------ key files
 
 
-def generate(path: str) -> PublicKey:
+def generate_key(path: str) -> PublicKey:
     """Write a new key pair: the private key to ``path`` (0600), the public to ``path.pub``.
 
     Neither file may exist already: a key is never overwritten.

@@ -390,7 +390,7 @@ def _signed(run: RunResult, path: Path, at: Callable[[Any], bool], bad: bool = F
     t = read_trace(run.path)
     tags, _, _ = split_tags(t.messages)
     key_path = str(path) + ".key"
-    signing.generate(key_path)
+    signing.generate_key(key_path)
     key = signing.load_signing_key(key_path)
 
     def sign(tag: Any, digest: str, manifest_digest: str) -> bytes | None:

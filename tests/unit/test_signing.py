@@ -25,7 +25,7 @@ MANIFEST = "ab" * 32
 
 def _key(tmp_path: Path, name: str = "k") -> tuple[signing.SigningKey, str]:
     path = str(tmp_path / name)
-    signing.generate(path)
+    signing.generate_key(path)
     return signing.load_signing_key(path), path
 
 
@@ -38,7 +38,7 @@ def test_generate_writes_a_private_key_only_its_owner_reads_and_a_public_pem(
     path = str(tmp_path / "k")
     old = os.umask(0)  # the mode must not depend on the caller's umask
     try:
-        public = signing.generate(path)
+        public = signing.generate_key(path)
     finally:
         os.umask(old)
     assert stat.S_IMODE(os.stat(path).st_mode) == 0o600
@@ -56,18 +56,18 @@ def test_generate_never_overwrites(tmp_path: Path) -> None:
     path = tmp_path / "k"
     path.write_text("mine")
     with pytest.raises(KeyFileError, match="exists; a key is never overwritten"):
-        signing.generate(str(path))
+        signing.generate_key(str(path))
     assert path.read_text() == "mine"
     assert not (tmp_path / "k.pub").exists()
     other = tmp_path / "o"
     (tmp_path / "o.pub").write_text("theirs")
     with pytest.raises(KeyFileError, match=r"o\.pub: exists"):
-        signing.generate(str(other))
+        signing.generate_key(str(other))
     assert not other.exists()
     # Nor through a link planted where the key goes (even a dangling one).
     (tmp_path / "l").symlink_to(tmp_path / "elsewhere")
     with pytest.raises(KeyFileError, match="exists"):
-        signing.generate(str(tmp_path / "l"))
+        signing.generate_key(str(tmp_path / "l"))
     assert not (tmp_path / "elsewhere").exists()
 
 

@@ -65,7 +65,7 @@ def signing_cost(runs: int, tmp: str) -> tuple[float, float, float, float]:
     t = time.perf_counter()
     from replaykit.trace import signing
 
-    signing.generate(os.path.join(tmp, "bench.key"))
+    signing.generate_key(os.path.join(tmp, "bench.key"))
     key = signing.load_signing_key(os.path.join(tmp, "bench.key"))
     t_load = time.perf_counter() - t
     sc = load_scenario("stop_sign")

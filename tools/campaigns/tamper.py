@@ -791,7 +791,7 @@ def run(
         verify_args = ["verify"]
         if signed:
             for who in ("recorder", "forger"):
-                signing.generate(str(Path(tmp) / who))
+                signing.generate_key(str(Path(tmp) / who))
             key = signing.load_signing_key(str(Path(tmp) / "recorder"))
             forger = signing.load_signing_key(str(Path(tmp) / "forger"))
             verify_args = ["verify", "--key", str(Path(tmp) / "recorder.pub")]
