@@ -49,9 +49,10 @@ def add_keygen(sub: Sub) -> None:
 def cmd_keygen(args: argparse.Namespace) -> int:
     from ..trace.signing import PUBLIC_SUFFIX, KeyFileError, generate_key
 
-    folder = os.path.dirname(os.path.abspath(args.output))
-    if not os.path.isdir(folder):
-        raise KeyFileError(args.output, "its folder does not exist")
+    try:  # a missing folder is made, as every writer does; only its owner may enter it
+        os.makedirs(os.path.dirname(os.path.abspath(args.output)), mode=0o700, exist_ok=True)
+    except OSError as e:
+        raise KeyFileError(args.output, f"cannot create its folder: {e.strerror}") from None
     public = generate_key(args.output)
     data = {
         "private_key": args.output,

@@ -158,13 +158,12 @@ def _write_new(path: str, data: bytes, mode: int) -> None:
     except OSError as e:
         raise KeyFileError(path, f"cannot write: {e.strerror}") from None
     try:
-        os.fchmod(fd, mode)  # the umask may have taken bits the mode asks for
-        os.write(fd, data)
+        with os.fdopen(fd, "wb") as f:
+            os.fchmod(fd, mode)  # the umask may have taken bits the mode asks for
+            f.write(data)
     except OSError as e:
-        os.close(fd)
         os.unlink(path)
         raise KeyFileError(path, f"cannot write: {e.strerror}") from None
-    os.close(fd)
 
 
 def _read(path: str) -> bytes:

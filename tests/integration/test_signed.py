@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -360,9 +361,29 @@ def test_bad_keys_on_the_command_line(keys: dict[str, Path], tmp_path: Path) -> 
     r = replay_cli("keygen", "-o", str(keys["recorder"]))
     assert r.returncode == 2
     assert "exists; a key is never overwritten" in _one_line(r.stderr)
-    r = replay_cli("keygen", "-o", str(tmp_path / "no" / "such" / "k"))
+    r = replay_cli("keygen", "-o", str(tmp_path / "new" / "k"))
+    assert r.returncode == 0, r.stderr
+    assert stat.S_IMODE((tmp_path / "new").stat().st_mode) == 0o700
+    assert stat.S_IMODE((tmp_path / "new" / "k").stat().st_mode) == 0o600
+    r = replay_cli("keygen", "-o", str(tmp_path / "s.mcap" / "k"))  # a file where a folder goes
     assert r.returncode == 2
-    assert _one_line(r.stderr).endswith("k: its folder does not exist")
+    assert _one_line(r.stderr) == (
+        f"replay: error: {tmp_path / 's.mcap' / 'k'}: cannot create its folder: File exists"
+    )
+
+
+def test_verifying_an_unsigned_trace_loads_no_cryptography(tmp_path: Path) -> None:
+    path = tmp_path / "u.mcap"
+    record(ORACLE, CONFIG, str(path))
+    code = (
+        "import sys\n"
+        "from replaykit.cli.main import main\n"
+        f"assert main(['verify', {str(path)!r}]) == 0\n"
+        "print(sorted(m for m in sys.modules if m.startswith('cryptography')))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == "[]"
 
 
 def test_a_private_key_others_can_read_is_warned_about(
