@@ -273,8 +273,9 @@ def test_a_truncated_signed_trace_is_a_signed_prefix_not_a_whole_run(
 # ---------------------------------------------------------------- crashes and recovery
 
 
+@pytest.mark.parametrize("tags_before_kill", [12, 26])
 def test_sigkilled_signed_recording_recovers_to_a_signed_prefix(
-    keys: dict[str, Path], tmp_path: Path
+    keys: dict[str, Path], tmp_path: Path, tags_before_kill: int
 ) -> None:
     path = tmp_path / "cut.mcap"
     proc = subprocess.Popen(
@@ -286,7 +287,7 @@ def test_sigkilled_signed_recording_recovers_to_a_signed_prefix(
     )  # fmt: skip
     assert proc.stdout is not None
     last = 0
-    for _ in range(26):
+    for _ in range(tags_before_kill):
         line = proc.stdout.readline()
         assert line.startswith("tag "), line
         last = int(line.split()[1])
