@@ -53,6 +53,22 @@ that this page matches `replay --help` and every `replay COMMAND --help`.
 Signatures: `verify --key` exits 1 naming the first checkpoint whose signature fails, and
 2 for a trace that is not signed; a missing, unreadable or malformed key file is exit 2.
 
+## Time values
+
+Every time option (`--deadline`, `--tag`, `--around`, `--time-budget`, sweep ranges, the
+times in `whatif --set`) takes an LF time value: a number and one of LF's units, `nsec`,
+`usec`, `msec`, `sec`, `minute`, `hour`, `day`, `week`, their plurals (`msecs`, `seconds`,
+...) or short forms (`ns`, `us`, `ms`, `s`, `min`, `h`, `d`, `wk`), e.g. `250 ms` or `0.5sec`.
+A unit is required (only `0` may go without); `inf`, `nan`, negative times and times beyond
+about 292 years are refused with exit 2.
+
+## Outputs
+
+A command never writes over its input, writes a file whole or not at all (an error leaves
+nothing behind), and by default writes under `traces/runs/` of the current folder (ignored
+by git and pytest), never beside its input: running a command on a corpus such as `traces/`
+adds nothing to it.
+
 ## Commands
 """
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import sys
 from collections.abc import Callable
@@ -12,15 +13,12 @@ from rich.table import Table
 from rich.text import Text
 
 from ..errors import ReplayKitError
+from ..outputs import check_output
 from ..reactor.tag import format_time
 from . import render
 from .keys import add_key_option, claimed_signature, signature_rows, signed_by, trusted_keys
 
 Sub = Any  # argparse's private _SubParsersAction
-
-
-class OptionError(ReplayKitError):
-    """An option's value does not parse (exit 2, one line)."""
 
 
 def _traces(p: argparse.ArgumentParser, many: bool = False) -> None:
@@ -178,6 +176,16 @@ def cmd_info(args: argparse.Namespace) -> int:
     proven = bool(verified)
     if signature is None and t.signatures:
         signature = claimed_signature(t)
+    # Shown, never opened: proven to be the program's files only if the trace verifies.
+    attachments: list[dict[str, Any]] = [
+        {
+            "name": a.name,
+            "media_type": a.media_type,
+            "bytes": len(a.data),
+            "sha256": hashlib.sha256(a.data).hexdigest(),
+        }
+        for a in t.attachments
+    ]
     data = {
         "path": t.path,
         "manifest": m.model_dump(),
@@ -192,6 +200,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         "complete": bool(t.summary and t.summary.complete),
         "recovered": bool(t.summary and t.summary.recovered),
         "signature": signature,
+        "attachments": attachments,
     }
     if args.json:
         render.print_json(data)
@@ -244,6 +253,11 @@ def cmd_info(args: argparse.Namespace) -> int:
         row("final digest", t.final_digest)
     for name, value in signature_rows(signature):
         row(name, txt(value))
+    for a in attachments:
+        row(
+            "attachment",
+            txt(f"{a['name']} ({a['media_type']}, {a['bytes']} bytes, sha256 {a['sha256'][:12]})"),
+        )
     if m.fuzz:
         row("fuzz", txt(", ".join(f"{k}={v}" for k, v in sorted(m.fuzz.items()))))
     if m.edits:
@@ -351,7 +365,7 @@ def add_recover(sub: Sub) -> None:
 def cmd_recover(args: argparse.Namespace) -> int:
     from ..trace.recover import recover
 
-    _output_folder(args.output)
+    check_output(args.output)  # recover() itself refuses its own input, links included
     t = recover(args.trace, args.output)
     data = {
         "output": args.output,
@@ -371,15 +385,6 @@ def cmd_recover(args: argparse.Namespace) -> int:
             )
         )
     return 0
-
-
-def _output_folder(path: str) -> None:
-    from ..trace.reader import TraceError
-
-    try:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    except OSError as e:
-        raise TraceError(path, f"cannot create its folder: {e.strerror}") from None
 
 
 # ----------------------------------------------------------------- upgrade
@@ -406,7 +411,7 @@ def cmd_upgrade(args: argparse.Namespace) -> int:
 
     if os.path.abspath(args.trace) == os.path.abspath(args.output):
         raise TraceError(args.output, "refusing to overwrite the trace being upgraded")
-    _output_folder(args.output)
+    check_output(args.output, inputs=(args.trace,))
     t = upgrade(args.trace, args.output)
     data = {"output": args.output, "tags": len(t.digests), "final_digest": t.final_digest}
     if args.json:

@@ -29,16 +29,21 @@ from ..journal.entries import CallEntry
 from ..llm.latency import LATENCY_MODELS, canonical_model_name
 from ..llm.protocol import ChatRequest, Reply
 from ..reactor import Environment, Observers, SimulatedClock
-from ..replay.counterfactual import CounterfactualSource, Edit
+from ..replay.counterfactual import CounterfactualSource, Edit, check_ended, run_limit
+from ..replay.session import build_from_trace
 from ..trace.reader import Trace
 from ..trace.recorder import MemoryRecorder
 from . import properties as props
 
 
 class ShrinkError(ReplayKitError):
-    """The trace cannot be shrunk for this property (e.g. it does not fail it)."""
+    """The trace cannot be shrunk for this property."""
 
     exit_code = 2
+
+
+class PropertyHolds(ShrinkError):
+    """The property holds on the trace: there is no failure to shrink."""
 
 
 @dataclass
@@ -96,7 +101,7 @@ class _Shrinker:
         self.runs = 0
         m = trace.manifest
         self.spec = programs.get(m.program.id)
-        built = self.spec.build(m.config, None)
+        built = build_from_trace(self.spec, m.config, trace.path)
         main: Any = built.main
         scenario = getattr(main, "scenario", None)
         if scenario is None:
@@ -123,16 +128,19 @@ class _Shrinker:
     def run(self, edits: Sequence[Edit]) -> tuple[str | None, MemoryRecorder]:
         self.runs += 1
         m = self.trace.manifest
-        built = self.spec.build(m.config, None)
+        built = build_from_trace(self.spec, m.config, self.trace.path)
         rec = MemoryRecorder(self.spec.log_ports)
         checker = self.prop.checker()
         source = _SofteningSource(
             self.trace.entries, edits, fill=self.fill, fill_name="policy", rule=self.rule
         )
         self.last_source = source
+        # The program's own timeout (not the trace's word for it), within the limit of
+        # every counterfactual run.
+        timeout, capped = run_limit(built.timeout, self.trace.end_tag.time)
         env = Environment(
             built.main,
-            timeout=m.timeout_ns,
+            timeout=timeout,
             keepalive=m.keepalive,
             clock=SimulatedClock(),
             boundary=JournalBoundary(source, sink=rec.entry),
@@ -143,6 +151,7 @@ class _Shrinker:
             env.run()
         except Exception as e:
             error = e
+        check_ended(env, timeout, capped, self.trace.path)
         run: Any = _Replayed(error)
         return checker.verdict(run), rec
 
@@ -157,7 +166,7 @@ def shrink_trace(trace: Trace, name: str, max_runs: int = 300) -> ShrinkResult:
     s = _Shrinker(trace, name, max_runs)
     first, _ = s.run(())
     if first is None:
-        raise ShrinkError(f"{trace.path}: property {name} holds on this trace; nothing to shrink")
+        raise PropertyHolds(f"{trace.path}: property {name} holds on this trace")
     n = len(s.calls)
     normal: set[int] = set()  # calls fully normalised (reply and latency)
 
@@ -227,4 +236,4 @@ def save_shrunk(
         edits=[e.to_json() for e in result.edits],
         origin={"trace": trace.path, "final_digest": trace.final_digest, "fill": "policy"},
     )
-    result.recorder.save(path, manifest)
+    result.recorder.save(path, manifest, programs.get(m.program.id).attachments())

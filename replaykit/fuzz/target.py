@@ -224,4 +224,4 @@ def save_run(run: FuzzRun, path: str, fuzz: dict[str, Any], command: str = "") -
         command=command,
         fuzz=fuzz,
     )
-    run.recorder.save(path, manifest)
+    run.recorder.save(path, manifest, prep.spec.attachments())

@@ -336,7 +336,7 @@ class JournalBoundary(Boundary):
 
     def _key(self) -> Key:
         env = self.env
-        r = env._current
+        r = env.current_reaction
         tag = env.tag
         name = r.fqn if r is not None else ""
         prefix = (tag.time, tag.microstep, name)
@@ -362,7 +362,9 @@ class JournalBoundary(Boundary):
             )
         return value
 
-    def call(self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]) -> Any:
+    def call(
+        self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]
+    ) -> tuple[Any, int]:
         key = self._key()
         request, request_bytes = roundtrip(request)
         request_digest = hashlib.sha256(request_bytes).hexdigest()
@@ -386,7 +388,7 @@ class JournalBoundary(Boundary):
                 ),
             )
         self.env.clock.advance(duration)
-        return reply
+        return reply, duration
 
     def random(self, name: str) -> float:
         key = self._key()
@@ -411,7 +413,7 @@ class JournalBoundary(Boundary):
 
 def env_trigger(env: Any, fqn: str) -> PhysicalAction:
     """Find the physical action named ``fqn`` in the environment's program."""
-    for t in env._assembly.triggers:
+    for t in env.triggers:
         if t.fqn == fqn and isinstance(t, PhysicalAction):
             return t
     raise JournalDivergence("physical action not in program", None, "", fqn, "no such action")

@@ -107,5 +107,6 @@ def upgrade(src: str, dst: str) -> Trace:
         raise UpgradeError(f"{src}: the replay ended before the trace's last tag")
     stopped = old.summary.stopped_by if old.summary is not None else "recovered"
     summary = rec.enc.summary(stopped)
-    save_atomically(dst, lambda f: write_trace(f, manifest, rec.tags, summary))
+    files = spec.attachments()
+    save_atomically(dst, lambda f: write_trace(f, manifest, rec.tags, summary, attachments=files))
     return read_trace(dst)

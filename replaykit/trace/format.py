@@ -11,6 +11,7 @@ import functools
 import hashlib
 import json
 
+from mcap.writer import IndexType
 from pydantic import BaseModel
 
 from ..journal.canonical import encode
@@ -94,6 +95,24 @@ def genesis(manifest: Manifest) -> str:
         "keepalive": manifest.keepalive,
     }
     return hashlib.sha256(b"replaykit trace v2|" + encode(identity)).hexdigest()
+
+
+#: A file a trace carries for people to read, never for replaykit to run or parse (an LF
+#: program's source): (name, media type, content). The program determines them, so a
+#: re-recording writes the same ones and verify's file comparison covers them.
+Attachment = tuple[str, str, bytes]
+#: Most attachments a trace may carry, and their largest total content (bytes).
+MAX_ATTACHMENTS = 64
+MAX_ATTACHMENT_BYTES = 8 * 1024 * 1024
+#: Longest attachment name or media type (characters).
+MAX_ATTACHMENT_NAME = 1024
+
+
+def index_types(attachments: bool) -> IndexType:
+    """The MCAP indexes a trace has: an attachment index only if there are attachments (an
+    empty attachment index group is an error to ``mcap doctor``)."""
+    kinds = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
+    return kinds | IndexType.ATTACHMENT if attachments else kinds
 
 
 #: A flush checkpoint at least once per this much logical time (ns).

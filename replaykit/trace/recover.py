@@ -3,8 +3,9 @@
 Every complete chunk of the cut file is read (the recorder writes only whole tags into a
 chunk, and reaches a flush checkpoint at least once per logical second); the result keeps
 every tag up to the last whose digest record survived, exactly as recorded (signatures at
-its checkpoints included), and gets the summary a recording stopped there would have,
-marked ``recovered``. ``replay verify`` then proves that prefix like any trace.
+its checkpoints and the program's attachments included), and gets the summary a recording
+stopped there would have, marked ``recovered``. ``replay verify`` then proves that prefix
+like any trace.
 
 A signed trace is recovered to its last signed checkpoint: a signature covers every record
 before it, and a signed trace is signed at every checkpoint, so the prefix is signed whole.
@@ -49,11 +50,18 @@ def recover(src: str, dst: str) -> Trace:
             tally(topic, counts)
     last = tags[-1]
     summary = summary_of(last.tag, len(tags), last.digest, counts, "recovered")
+    # Copied as bytes (the program's files, which verify then proves against the source).
+    files = [(a.name, a.media_type, a.data) for a in trace.attachments]
     try:
         save_atomically(
             dst,
             lambda f: write_trace(
-                f, trace.manifest, tags, summary, sign=lambda tag, _d, _m: signatures.get(tag)
+                f,
+                trace.manifest,
+                tags,
+                summary,
+                sign=lambda tag, _d, _m: signatures.get(tag),
+                attachments=files,
             ),
         )
     except RecordingError as e:

@@ -1,13 +1,13 @@
 """Rewriting a trace record by record, through the raw ``mcap`` record stream.
 
-:func:`load` reads a file as its header and data-section items (each a metadata record or a
-chunk with its records); :func:`write` writes such a :class:`Layout` back with the raw mcap
-writer, one chunk per chunk item, so an unedited round trip is the original file byte for
-byte. :func:`rewrite` copies a trace that way, letting a function change or drop each
-message and each metadata record; everything else (schemas, channels, chunks, message
-order, times) is copied as it is. It is the one MCAP rewrite in replaykit: ``replay tamper``
-changes one recorded value with it (to see ``verify`` name the change), and the tests and
-the tamper campaign forge traces with it. It bypasses
+:func:`load` reads a file as its header and data-section items (each a metadata record, an
+attachment, or a chunk with its records); :func:`write` writes such a :class:`Layout` back
+with the raw mcap writer, one chunk per chunk item, so an unedited round trip is the
+original file byte for byte. :func:`rewrite` copies a trace that way, letting a function
+change or drop each message and each metadata record; everything else (schemas, channels,
+attachments, chunks, message order, times) is copied as it is. It is the one MCAP rewrite
+in replaykit: ``replay tamper`` changes one recorded value with it (to see ``verify`` name
+the change), and the tests and the tamper campaign forge traces with it. It bypasses
 replaykit's reader on purpose, so what it writes is what any MCAP consumer would see, with
 no repair: a tampered trace stays tampered.
 """
@@ -25,12 +25,13 @@ from typing import Any
 
 from mcap.exceptions import McapError
 from mcap.reader import breakup_chunk
-from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap.writer import CompressionType, Writer
 
 from ..journal.canonical import encode
 from ..reactor.tag import format_time
+from .format import index_types
 from .reader import TraceError, read_trace
 
 #: ``transform(topic, message) -> message`` (None drops it); ``message`` is the decoded JSON.
@@ -44,10 +45,11 @@ Record = Schema | Channel | Message
 
 @dataclass
 class Item:
-    """One data-section item: a metadata record, or a chunk's records."""
+    """One data-section item: a metadata record, an attachment, or a chunk's records."""
 
     metadata: Metadata | None = None
     records: list[Record] = field(default_factory=list)
+    attachment: Attachment | None = None
 
 
 @dataclass
@@ -89,6 +91,8 @@ def loads(raw: bytes) -> Layout:
             items.append(Item(records=[x for x in inner if isinstance(x, Record)]))
         elif isinstance(r, Metadata):
             items.append(Item(metadata=r))
+        elif isinstance(r, Attachment):
+            items.append(Item(attachment=r))
         elif isinstance(r, Footer):  # the data section is done
             break
     assert header is not None, "no MCAP header"
@@ -108,7 +112,7 @@ def dumps(layout: Layout) -> bytes:
         out,
         chunk_size=1 << 40,
         compression=CompressionType.NONE,
-        index_types=IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA,
+        index_types=index_types(any(it.attachment is not None for it in layout.items)),
     )
     w.start(profile=layout.header.profile, library=layout.header.library)
     schema_ids: dict[int, int] = {}
@@ -116,6 +120,10 @@ def dumps(layout: Layout) -> bytes:
     for it in layout.items:
         if it.metadata is not None:
             w.add_metadata(it.metadata.name, dict(it.metadata.metadata))
+            continue
+        if it.attachment is not None:
+            a = it.attachment
+            w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
             continue
         for r in it.records:
             if isinstance(r, Schema):

@@ -89,8 +89,13 @@ def test_forged_forensics_are_refused(
     first = next(
         e for e in read_trace(stop_trace.path).entries if e.kind == "call" and e.name == "llm"
     )
-    assert d.kind == "journal" and d.tag == (first.time, first.microstep)
-    assert d.message.startswith("clock read (check_deadline) is not the simulated clock's")
+    # The coach reports each call's duration as its latency output (one latency per call),
+    # so the forged duration shows at the first call as that output, or as the journal's
+    # clock read after it.
+    assert d.kind in ("journal", "output") and d.tag == (first.time, first.microstep)
+    assert d.message.startswith(
+        ("clock read (check_deadline) is not the simulated clock's", "main.coach.llm.latency")
+    )
     assert main(["verify", path]) == 1
     capsys.readouterr()
 
