@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import signal
 import stat
@@ -11,6 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from mcap.reader import make_reader
 
 from replaykit.cli.main import main
 from replaykit.journal.boundary import ReplaySource
@@ -20,6 +22,7 @@ from replaykit.replay.verify import Unsigned, verify
 from replaykit.trace import signing
 from replaykit.trace.reader import read_trace
 from replaykit.trace.recorder import Signer, TraceWriter, split_tags, write_trace
+from replaykit.trace.rewrite import dumps, load
 
 from .conftest import ORACLE, ROOT, replay_cli
 
@@ -400,3 +403,77 @@ def test_a_private_key_others_can_read_is_warned_about(
         f"replay: warning: {loose}: the private key is accessible to others (mode 0644); "
         "chmod 600 it"
     )
+
+
+# ----------------------------------------------------------------- a signed LF program
+
+LF_PROGRAM = """\
+target Python {
+  timeout: 2500 msec
+}
+
+main reactor Ticks {
+  state n = 0
+  timer t(0, 500 msec)
+
+  reaction(t) {=
+    self.n += 1
+  =}
+}
+"""
+
+
+def test_a_signed_lf_trace_verifies_from_its_source_with_the_key(
+    keys: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The .lf text rides as an attachment after the manifest, the signatures in the chunks:
+    # verify re-records both (the attachment from --source, the trace's own signatures).
+    program = tmp_path / "Ticks.lf"
+    program.write_text(LF_PROGRAM)
+    trace = tmp_path / "ticks.mcap"
+    assert main(["run", str(program), "--sign", str(keys["recorder"]), "-o", str(trace)]) == 0
+    capsys.readouterr()
+    t = read_trace(str(trace))
+    assert [(a.name, a.data) for a in t.attachments] == [("Ticks.lf", LF_PROGRAM.encode())]
+    checkpoints = [(0, 0), (SEC, 0), (2 * SEC, 0), (2_500_000_000, 0)]
+    assert [(s.time, s.microstep) for s in t.signatures] == checkpoints
+    recorder = signing.load_signing_key(str(keys["recorder"])).public.fingerprint
+    pub, other = f"{keys['recorder']}.pub", f"{keys['forger']}.pub"
+
+    assert main(["verify", str(trace), "--source", str(program), "--key", pub, "--json"]) == 0
+    sig = json.loads(capsys.readouterr().out)["signature"]
+    assert sig["signer"] == recorder and sig["signed_to"] == [2_500_000_000, 0]
+    assert main(["verify", str(trace), "--source", str(program), "--key", other]) == 1
+    assert "which is not a trusted key" in capsys.readouterr().err
+    assert main(["info", str(trace), "--source", str(program), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["signature"]["signer"] == recorder and info["signature"]["checked"] is True
+    assert [a["name"] for a in info["attachments"]] == ["Ticks.lf"]
+
+    # Another attachment under the recorder's own signatures: the file comparison says so
+    # before any signature is consulted (the signatures are still the recorder's).
+    layout = load(str(trace))
+    item = next(it for it in layout.items if it.attachment is not None)
+    assert item.attachment is not None
+    item.attachment = dataclasses.replace(item.attachment, data=b"main reactor Evil {}\n")
+    forged = tmp_path / "forged.mcap"
+    forged.write_bytes(dumps(layout))
+    assert main(["verify", str(forged), "--source", str(program), "--key", pub]) == 1
+    assert "is not the program's file of that name" in capsys.readouterr().err
+
+    # Cut inside its last chunk and recovered: the attachment and the prefix signed to the
+    # 2 s checkpoint survive, and verify from the source with the key.
+    with open(trace, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes  # type: ignore[union-attr]
+    assert [c.message_start_time for c in chunks] == [0, 500_000_000, 1_500_000_000, 2_500_000_000]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(trace.read_bytes()[: chunks[-1].chunk_start_offset + 20])
+    out = tmp_path / "recovered.mcap"
+    assert main(["recover", str(cut), "-o", str(out)]) == 0
+    kept = read_trace(str(out))
+    assert [(a.name, a.data) for a in kept.attachments] == [("Ticks.lf", LF_PROGRAM.encode())]
+    assert [(s.time, s.microstep) for s in kept.signatures] == [(0, 0), (SEC, 0), (2 * SEC, 0)]
+    capsys.readouterr()
+    assert main(["verify", str(out), "--source", str(program), "--key", pub, "--json"]) == 0
+    sig = json.loads(capsys.readouterr().out)["signature"]
+    assert sig["signer"] == recorder and sig["signed_to"] == [2 * SEC, 0]
