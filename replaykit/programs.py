@@ -23,7 +23,7 @@ import hashlib
 import importlib.util
 import keyword
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 from typing import Any
@@ -70,7 +70,7 @@ class Built:
     keepalive: bool = False
 
 
-#: ``build(config, live)``: ``live`` is the backend for a live run, None in replay.
+#: ``build(config, backend)``: ``backend`` is the backend of a live run, None in replay.
 Builder = Callable[[Mapping[str, Any], Any], Built]
 
 
@@ -78,11 +78,11 @@ Builder = Callable[[Mapping[str, Any], Any], Built]
 class ProgramSpec:
     """A program a trace may name: its id, its builder, the modules its source digest covers.
 
-    ``build(config, live)`` makes the program from a trace's config; ``live`` is whatever
-    the recording passed (a backend) and None in a replay, which answers every external
-    call from the journal. ``modules`` are importable module names (a package covers its
-    folder's ``*.py``); their source is digested into every manifest so that ``verify``
-    can say when the program changed since a trace was recorded.
+    ``build(config, backend)`` makes the program from a trace's config; ``backend`` is
+    whatever the recording passed (``record(..., live=...)``) and None in a replay, which
+    answers every external call from the journal. ``modules`` are importable module names
+    (a package covers its folder's ``*.py``); their source is digested into every manifest
+    so that ``verify`` can say when the program changed since a trace was recorded.
     """
 
     id: str
@@ -105,6 +105,13 @@ class ProgramSpec:
     outcome: Callable[[], Any] | None = None
     #: ``verdict(summary) -> str``: the outcome class a sweep bisects on.
     verdict: Callable[[dict[str, Any]], str] | None = None
+    #: The program's own what-if edits, by call name: ``NAME@T=VALUE`` (short for
+    #: ``NAME.reply@T``) replaces the reply of the recorded ``NAME`` call at ``T`` with
+    #: ``parse(VALUE)``, which also parses a ``NAME.reply@T`` edit's value.
+    reply_edits: Mapping[str, Callable[[str], Any]] = field(default_factory=dict, compare=False)
+    #: ``latency_model(name)``: a latency profile with ``sample_ns(rng)``, for the what-if
+    #: edit ``latency-model=NAME`` (None: the program has no latency profiles).
+    latency_model: Callable[[str], Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not _printable_id(self.id):

@@ -146,7 +146,7 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from ..replay.session import record
+    from ..trace.recording import record
 
     _check_options(args)
     key = signing_key(args.sign)  # a bad key is refused before anything runs
@@ -186,7 +186,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         disable=not show_bar,
         transient=True,
     )
-    with bar:
+    with render.shown(bar):
         task = bar.add_task(f"{args.scenario}", total=horizon or None, logical="0 s")
 
         def update(t: int) -> None:

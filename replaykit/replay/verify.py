@@ -31,11 +31,11 @@ from typing import TYPE_CHECKING, Any
 from .. import programs
 from ..errors import ReplayKitError
 from ..journal.boundary import JournalDivergence, ReplaySource
+from ..journal.guard import DeterminismLeak, guarded
 from ..reactor import Environment, Observer, Observers, Tag
 from ..trace.format import Attachment, genesis
 from ..trace.reader import MAGIC, Trace, TraceError, read_trace
 from ..trace.recorder import MemoryRecorder, Message, split_tags, write_trace
-from .guard import DeterminismLeak, guarded
 from .session import replay_end, replay_environment
 
 if TYPE_CHECKING:  # cryptography is loaded only for traces that carry signatures
@@ -601,7 +601,7 @@ def verify(
 
     With ``guard`` (the default) the replay runs under the determinism guard: a reaction
     that reads the clock, randomness, the environment or the network outside the journal
-    boundary raises :class:`~replaykit.replay.guard.DeterminismLeak` (exit code 1). With
+    boundary raises :class:`~replaykit.journal.guard.DeterminismLeak` (exit code 1). With
     ``trusted`` keys (:func:`replaykit.trace.signing.load_trusted`) the trace must also be
     signed by one of them at every flush checkpoint (:class:`Unsigned` if it is not signed).
     """

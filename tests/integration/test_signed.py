@@ -17,11 +17,11 @@ from mcap.reader import make_reader
 from replaykit.cli.main import main
 from replaykit.journal.boundary import ReplaySource
 from replaykit.reactor import Tag
-from replaykit.replay.session import record
 from replaykit.replay.verify import Unsigned, verify
 from replaykit.trace import signing
 from replaykit.trace.reader import read_trace
 from replaykit.trace.recorder import Signer, TraceWriter, split_tags, write_trace
+from replaykit.trace.recording import record
 from replaykit.trace.rewrite import dumps, load
 
 from .conftest import ORACLE, ROOT, replay_cli
