@@ -16,6 +16,7 @@ from ..errors import ReplayKitError
 from ..outputs import check_output
 from ..reactor.tag import format_time
 from . import render
+from .keys import add_key_option, claimed_signature, signature_rows, signed_by, trusted_keys
 
 Sub = Any  # argparse's private _SubParsersAction
 
@@ -54,6 +55,7 @@ def add_verify(sub: Sub) -> None:
         help="replay without the determinism guard (which fails a reaction that reads the "
         "clock, randomness, the environment or the network outside the journal boundary)",
     )
+    add_key_option(p)
     _json(p)
     p.set_defaults(handler=cmd_verify)
 
@@ -61,12 +63,13 @@ def add_verify(sub: Sub) -> None:
 def cmd_verify(args: argparse.Namespace) -> int:
     from ..replay.verify import verify
 
+    trusted = trusted_keys(args.key)
     con = render.console()
     worst = 0
     reports = []
     for path in args.trace:
         try:
-            rep = verify(path, strict=args.strict, guard=args.guard)
+            rep = verify(path, strict=args.strict, guard=args.guard, trusted=trusted)
         except ReplayKitError as e:
             if args.json:
                 reports.append({"path": path, "error": str(e), "exit_code": e.exit_code})
@@ -90,6 +93,7 @@ def cmd_verify(args: argparse.Namespace) -> int:
                         render.clean(
                             f" {path}: identical{prefix}: {rep.tags} tags, "
                             f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
+                            + signed_by(rep.signature)
                         ),
                     )
                 )
@@ -151,6 +155,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     m = t.manifest
     verified: bool | None = None
     why = "not replayed (--no-verify)"
+    signature: dict[str, Any] | None = None
     if args.verify:
         try:
             rep = check(t)
@@ -160,6 +165,8 @@ def cmd_info(args: argparse.Namespace) -> int:
             verified, why = False, str(e)
         else:
             verified = rep.identical
+            if rep.signature is not None:
+                signature = {**rep.signature.to_json(), "checked": True}
             d = rep.divergence
             why = (
                 "identical"
@@ -167,6 +174,8 @@ def cmd_info(args: argparse.Namespace) -> int:
                 else f"diverges at tag {render.tag_text(d.tag)}: {d.message}"
             )
     proven = bool(verified)
+    if signature is None and t.signatures:
+        signature = claimed_signature(t)
     # Shown, never opened: proven to be the program's files only if the trace verifies.
     attachments: list[dict[str, Any]] = [
         {
@@ -190,6 +199,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         "final_digest": t.final_digest if proven else None,
         "complete": bool(t.summary and t.summary.complete),
         "recovered": bool(t.summary and t.summary.recovered),
+        "signature": signature,
         "attachments": attachments,
     }
     if args.json:
@@ -241,6 +251,8 @@ def cmd_info(args: argparse.Namespace) -> int:
     row("status", status)
     if proven:
         row("final digest", t.final_digest)
+    for name, value in signature_rows(signature):
+        row(name, txt(value))
     for a in attachments:
         row(
             "attachment",
@@ -444,4 +456,5 @@ REGISTRARS: list[Callable[[Sub], None]] = [
     _lazy(".programs", "add_programs"),
     _lazy(".importer", "add_import"),
     _lazy(".tamper", "add_tamper"),
+    _lazy(".keys", "add_keygen"),
 ]

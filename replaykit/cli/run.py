@@ -13,6 +13,7 @@ from ..outputs import check_output, ensure_dir
 from ..reactor import Environment, Observer, Reaction, Tag
 from ..reactor.tag import format_time
 from . import render
+from .keys import add_sign_option, command_line, signing_key
 from .options import count, refuse, time_value
 
 Sub = Any
@@ -114,6 +115,7 @@ def add_run(sub: Sub) -> None:
         help="fail a reaction that reads the clock, randomness, the environment or the "
         "network outside the journal boundary (verify does by default)",
     )
+    add_sign_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable summary")
     from ..lf.cli import add_run_options
 
@@ -147,6 +149,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from ..trace.recording import record
 
     _check_options(args)
+    key = signing_key(args.sign)  # a bad key is refused before anything runs
     name = os.path.splitext(os.path.basename(args.scenario))[0]
     path = check_output(args.output) if args.output else None
     if args.scenario == "oracle":
@@ -203,6 +206,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             observer=observer,
             seed=args.seed,
             guard=args.guard,
+            sign=key.sign if key is not None else None,
+            command=command_line(sys.argv[1:]),
         )
     wall = time.perf_counter() - started
     env: Environment = result.env
@@ -214,6 +219,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         "final_digest": result.summary.final_digest,
         "wall_seconds": round(wall, 3),
         "reactions": env.reactions_executed,
+        "signer": key.public.fingerprint if key is not None else None,
     }
     if outcome is not None and hasattr(outcome, "summary"):
         data["outcome"] = outcome.summary().as_dict()
@@ -229,5 +235,6 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"recorded {result.summary.tags} tags to {format_time(result.summary.end_time)} "
             f"in {wall:.2f} s wall, {result.summary.deadline_misses} deadline misses -> "
             f"[bold]{path}[/]"
+            + (f", signed by {key.public.fingerprint}" if key is not None else "")
         )
     return env.exit_status or 0  # an LF program's exit(n)
