@@ -327,7 +327,7 @@ def test_recover_drops_an_unsigned_tail(keys: dict[str, Path], tmp_path: Path) -
     tags, _, sigs = split_tags(trace.messages)
     cut = tmp_path / "cut.mcap"
     with open(cut, "wb") as f:
-        w = TraceWriter(f, trace.manifest, lambda t, d, m: sigs.get(t))
+        w = TraceWriter(f, trace.manifest, lambda t, d, m: sigs.get(t), ports=trace.port_schemas)
         past = [t for t in tags if t.tag.time <= 2_500_000_000]
         for t in past:
             if t.tag.time > 2 * SEC:
