@@ -7,6 +7,7 @@ time comes from a :class:`Clock` and every nondeterministic observation passes t
 :class:`Observer`. Nothing here reads the wall clock, randomness or the network itself.
 """
 
+from . import native as _native
 from .action import LogicalAction, PhysicalAction
 from .bank import Bank
 from .boundary import Boundary
@@ -14,8 +15,9 @@ from .clock import Clock, RealClock, SimulatedClock
 from .connection import Connection, WidthWarning
 from .mode import Mode
 from .multiport import Channels, Multiport, interleaved
+from .mutable import MutableInput
 from .observer import Observer, Observers, SharedValueMutated, SharingCheck
-from .port import Input, MutableInput, Output, Port
+from .port import Input, Output, Port
 from .reaction import Reaction
 from .reactor import Reactor
 from .scheduler import Environment, ReactionError
@@ -37,6 +39,9 @@ from .tag import (
 )
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
+
+# A compiled build must be the build of these sources (see native.py).
+_native.check_build()
 
 __all__ = [
     "FOREVER",

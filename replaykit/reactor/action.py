@@ -10,7 +10,7 @@ onto a tag this action already occupies moves to the next free microstep.
 from __future__ import annotations
 
 from heapq import heappush
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from ..errors import PhaseError, UndeclaredEffectError
 from .event import VALUE, push
@@ -102,7 +102,7 @@ class LogicalAction(Action):
     """An action scheduled in logical time by a reaction that declared it as an effect."""
 
     __slots__ = ()
-    kind = "logical action"
+    kind: ClassVar[str] = "logical action"
 
     def schedule(self, extra_delay: int = 0, value: Any = None) -> Tag | None:
         """Schedule at now + min_delay + ``extra_delay``; return the tag (None if dropped)."""
@@ -130,7 +130,7 @@ class PhysicalAction(Action):
     """An action tagged from physical time; may be scheduled from any thread."""
 
     __slots__ = ()
-    kind = "physical action"
+    kind: ClassVar[str] = "physical action"
 
     def schedule(self, extra_delay: int = 0, value: Any = None) -> None:
         """Schedule at physical now + min_delay + ``extra_delay`` (never before the current tag).

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import random as _random
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 if TYPE_CHECKING:
     from .action import PhysicalAction
@@ -23,7 +23,7 @@ class Boundary:
     """Direct boundary: the real world, unrecorded."""
 
     #: False when physical actions come from a journal instead of the world (replay).
-    accepts_physical: bool = True
+    accepts_physical: ClassVar[bool] = True
 
     def __init__(self, seed: int | None = None) -> None:
         # The generator is made at the first draw: seeding one from the OS costs more than

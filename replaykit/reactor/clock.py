@@ -16,13 +16,14 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
+from typing import ClassVar
 
 
 class Clock(ABC):
     """Physical time in ns since the start of execution."""
 
     #: True if time only moves when told to (no real waiting).
-    simulated: bool = False
+    simulated: ClassVar[bool] = False
 
     @abstractmethod
     def start(self) -> None:
@@ -53,7 +54,7 @@ class Clock(ABC):
 class RealClock(Clock):
     """Monotonic physical time."""
 
-    simulated = False
+    simulated: ClassVar[bool] = False
 
     def __init__(self) -> None:
         self._t0 = time.monotonic_ns()
@@ -86,7 +87,7 @@ class RealClock(Clock):
 class SimulatedClock(Clock):
     """Virtual physical time: reactions take no time unless they declare a duration."""
 
-    simulated = True
+    simulated: ClassVar[bool] = True
 
     def __init__(self, start_at: int = 0) -> None:
         self._start_at = start_at

@@ -12,12 +12,12 @@ instead gives each invocation of its reactor's reactions a private deep copy to 
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Sequence
 from heapq import heappush
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from ..errors import PhaseError, UndeclaredEffectError
+from .native import mypyc_attr
 from .trigger import Trigger
 
 if TYPE_CHECKING:
@@ -25,6 +25,7 @@ if TYPE_CHECKING:
     from .scheduler import Environment
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Port(Trigger):
     """A port; see :class:`Input` and :class:`Output`."""
 
@@ -89,62 +90,17 @@ class Port(Trigger):
         env._propagate(self, value)
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Input(Port):
     """An input port of a reactor."""
 
     __slots__ = ()
-    kind = "input"
+    kind: ClassVar[str] = "input"
 
 
-class MutableInput(Input):
-    """LF's ``mutable input``: each invocation of a reaction of its reactor reads (and may
-    change, or assign) its own deep copy of the value; everyone else sees the original."""
-
-    __slots__ = ("_copy", "_copy_for")
-
-    def __init__(self, name: str, container: Any, claim: bool = True) -> None:
-        self._copy_for: tuple[Any, int] | None = None
-        self._copy: Any = None
-        super().__init__(name, container, claim)
-
-    def _invocation(self) -> tuple[Any, int] | None:
-        """The running invocation of one of this port's reactor's reactions, if any."""
-        env = self._env
-        if env is None:
-            return None
-        r = env._current
-        if r is None or r.reactor is not self.container:
-            return None
-        return (r, env.tags_processed)
-
-    @property
-    def value(self) -> Any:
-        """The value; inside a reaction of this port's reactor, that invocation's copy."""
-        key = self._invocation()
-        if key is None:
-            return _SHARED.__get__(self)
-        if self._copy_for != key:
-            self._copy = copy.deepcopy(_SHARED.__get__(self))
-            self._copy_for = key
-        return self._copy
-
-    @value.setter
-    def value(self, value: Any) -> None:
-        key = self._invocation()
-        if key is None:  # a delivery (from upstream) or the initial None
-            _SHARED.__set__(self, value)
-            self._copy_for = None
-        else:  # the reaction assigns its own copy (LF: ``inp.value = ...``)
-            self._copy = value
-            self._copy_for = key
-
-
-#: The slot that holds every trigger's value (MutableInput's property stands in front of it).
-_SHARED: Any = Trigger.__dict__["value"]
-
-
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Output(Port):
     """An output port of a reactor."""
 
     __slots__ = ()
-    kind = "output"
+    kind: ClassVar[str] = "output"

@@ -27,7 +27,8 @@ from .bank import Bank
 from .connection import Connection, pair
 from .mode import Mode
 from .multiport import Channels, Multiport, channels, expand
-from .port import Input, MutableInput, Output, Port
+from .mutable import MutableInput
+from .port import Input, Output, Port
 from .reaction import Body, Reaction
 from .tag import Tag
 from .timer import Timer

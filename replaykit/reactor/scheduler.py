@@ -446,7 +446,7 @@ class Environment:
         before the run, startup and shutdown join the others to be fired at their tags.
         """
         trigger = cls.__new__(cls)
-        trigger._setup(cls.kind, reactor, None)
+        trigger._setup(trigger.kind, reactor, None)
         trigger._env = self
         asm = self._assembly
         asm.triggers.append(trigger)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from heapq import heappush
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from .event import push
 from .trigger import Trigger
@@ -17,7 +17,7 @@ class Timer(Trigger):
     """A timer with an ``offset`` and a ``period`` in nanoseconds (period 0: fires once)."""
 
     __slots__ = ("offset", "period")
-    kind = "timer"
+    kind: ClassVar[str] = "timer"
 
     def __init__(self, name: str, container: Reactor, offset: int = 0, period: int = 0) -> None:
         if offset < 0 or period < 0:

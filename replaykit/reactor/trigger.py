@@ -8,7 +8,9 @@ inputs keep their last value), and is ``None`` before the first.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from .native import mypyc_attr
 
 if TYPE_CHECKING:
     from .mode import Mode
@@ -17,6 +19,7 @@ if TYPE_CHECKING:
     from .scheduler import Environment
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Trigger:
     """Base of every element that can be present at a tag."""
 
@@ -37,7 +40,7 @@ class Trigger:
     )
 
     #: A word used in error messages and traces.
-    kind = "trigger"
+    kind: ClassVar[str] = "trigger"
 
     def __init__(self, name: str, container: Reactor, claim: bool = True) -> None:
         # ``claim`` False: a channel of a multiport, whose name the multiport claims.
@@ -80,6 +83,7 @@ class Trigger:
         return f"<{self.kind} {self.fqn}>"
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class _ModeEntry(Trigger):
     """Startup and reset: also fired for one mode of their own reactor when it is entered."""
 
@@ -97,14 +101,16 @@ class _ModeEntry(Trigger):
             env._enqueue([r for r in self._downstream if r._mode is value])
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Startup(_ModeEntry):
     """Present at the start tag (0, 0), and one microstep after the first entry of a mode
     (for the reactions in that mode, and in everything nested in it)."""
 
     __slots__ = ()
-    kind = "startup"
+    kind: ClassVar[str] = "startup"
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Shutdown(Trigger):
     """Present at the final tag of a run.
 
@@ -112,7 +118,7 @@ class Shutdown(Trigger):
     """
 
     __slots__ = ()
-    kind = "shutdown"
+    kind: ClassVar[str] = "shutdown"
 
     def _fire(self, env: Environment, value: Any) -> None:
         if not self.is_present:
@@ -121,9 +127,10 @@ class Shutdown(Trigger):
         env._enqueue_in_any_mode([r for r in self._downstream if all(m._entered for m in r._modes)])
 
 
+@mypyc_attr(allow_interpreted_subclasses=True)
 class Reset(_ModeEntry):
     """Present one microstep after a mode is entered by a reset transition (the first entry
     too), for the reactions in that mode and in everything nested in it."""
 
     __slots__ = ()
-    kind = "reset"
+    kind: ClassVar[str] = "reset"

@@ -1,13 +1,12 @@
-"""Benchmark the replaykit executor against SimPy and xronos on four workloads.
+"""Benchmark the replaykit executor against xronos and SimPy on four workloads.
 
-Run from the repository root::
+Run from anywhere::
 
-    python tools/bench/executor.py            # full run (about a minute)
-    python tools/bench/executor.py --quick    # reduced sizes, one repeat
+    python tools/bench/executor.py            # full run (a few minutes)
+    python tools/bench/executor.py --quick    # reduced sizes, 5 rounds
     python tools/bench/executor.py --json     # machine-readable results
-    python tools/bench/executor.py --cpu      # CPU time instead of wall time
 
-Workloads, each implemented the same way on every backend (bodies do the same arithmetic,
+Workloads, each implemented the same way on every engine (bodies do the same arithmetic,
 and each run checks its result so a broken port cannot look fast):
 
 a. chain: a timer (100 ms) drives a chain of 5 reactors, source -> 3 stages -> sink;
@@ -17,20 +16,23 @@ c. timers: 1,000 timers each triggering one reaction, all in one tag; 100 such t
    Reactions/s.
 d. build: construct, assemble and run a 10-tick 5-reactor chain, 1,000 times. ms/program.
 
-SimPy has no reactors: a reaction is a process resumption, a port a one-shot event handed
-from producer to consumer, a zero-delay action ``timeout(0)``. SimPy always runs in virtual
-time, which is what fast mode is. xronos runs its C++ runtime with Python handlers in fast
-mode; its figures include its assembly, which happens inside ``execute()``.
+How it measures (``_harness.py``): every round is timed by CPU time and by the wall clock;
+the engines alternate round by round on each workload (at least 5 rounds); the figures are
+the median and the minimum; a ratio is the median of the per-round ratios of CPU time; the
+load average is printed at the start and the end.
 
-A pure-Python heapq loop (pop an event, call it, push its successor) is printed as a floor:
-no discrete-event executor in Python can beat it by much.
+Engines: ``replaykit`` is the build this checkout imports (mypyc-compiled if it was built
+so, see ``setup.py``); when that is the compiled build, ``replaykit-py`` is the same
+sources run as pure Python, loaded beside it in this process, so the two builds are
+compared under the same conditions. SimPy has no reactors: a reaction is a process
+resumption, a port a one-shot event handed from producer to consumer, a zero-delay action
+``timeout(0)``; it always runs in virtual time, which is what fast mode is. xronos runs its
+C++ runtime with Python handlers in fast mode; its figures include its assembly, which
+happens inside ``execute()``.
 
-``--cpu`` times with this process's CPU time rather than the wall clock: on a shared, loaded
-machine it is much steadier, since time spent descheduled is not counted (it counts every
-thread of the process, which matters only for a peer that computes on several).
+A pure-Python heapq loop (pop an event, call it, push its successor) is printed as a floor.
 
-``--replaykit PATH`` benchmarks the replaykit found under PATH instead of this checkout (used
-to measure a patched copy of the executor without touching the repository).
+``--replaykit PATH`` benchmarks the replaykit found under PATH instead of this checkout.
 """
 
 from __future__ import annotations
@@ -38,68 +40,36 @@ from __future__ import annotations
 import argparse
 import datetime
 import functools
-import gc
 import heapq
 import importlib
 import itertools
 import json
-import platform
+import shutil
 import sys
-import time
+import tempfile
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
+from _harness import (
+    MIN_ROUNDS,
+    Figure,
+    Load,
+    Sample,
+    Stopwatch,
+    alternate,
+    paired_ratio,
+    table,
+)
+
 MS = 1_000_000  # ns
-
-#: What every measurement reads: wall time, or with ``--cpu`` this process's CPU time.
-_clock: Callable[[], float] = time.perf_counter
-
-
-# --------------------------------------------------------------------------- results
-
-
-@dataclass
-class Result:
-    """One workload on one backend."""
-
-    workload: str
-    backend: str
-    value: float | None  # reactions/s, events/s or ms/program
-    unit: str
-    work: int  # reactions (or events, or programs) performed
-    seconds: float
-    ok: bool = True
-    note: str = ""
-
-
-@dataclass
-class Target:
-    """A goal for replaykit: a floor on a rate, a ceiling on a time, a ratio to a peer."""
-
-    workload: str
-    text: str
-    check: Callable[[dict[str, Result]], bool | None] = field(repr=False)
-
-
-def best_of(repeats: int, fn: Callable[[], tuple[int, float, bool]]) -> tuple[int, float, bool]:
-    """Run ``fn`` (returns work, seconds, ok) ``repeats`` times; keep the fastest."""
-    best: tuple[int, float, bool] | None = None
-    for _ in range(repeats):
-        gc.collect()
-        r = fn()
-        if best is None or r[1] < best[1]:
-            best = r
-    assert best is not None
-    return best
 
 
 # -------------------------------------------------------------------------- replaykit
 
 
-def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, float, bool]]]:
+def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., Sample]]:
     """The four workloads on replaykit's executor (``rk`` is ``replaykit.reactor``)."""
     Reactor = rk.Reactor
     Environment = rk.Environment
@@ -146,13 +116,12 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
             for a, b in itertools.pairwise(links):
                 self.connect(a.out, b.inp)
 
-    def chain(ticks: int) -> tuple[int, float, bool]:
+    def chain(ticks: int) -> Sample:
         main = Chain()
         env = Environment(main, timeout=100 * MS * (ticks - 1), fast=True)
-        t0 = _clock()
-        env.run()
-        dt = _clock() - t0
-        return env.reactions_executed, dt, main.sink.last == ticks + 3
+        with Stopwatch() as sw:
+            env.run()
+        return Sample(env.reactions_executed, sw.wall, sw.cpu, main.sink.last == ticks + 3)
 
     class Ping(Reactor):  # type: ignore[misc, valid-type]
         def __init__(self, name: str, parent: Any, count: int) -> None:
@@ -198,13 +167,12 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
             self.connect(self.ping.send, self.pong.receive)
             self.connect(self.pong.send, self.ping.receive)
 
-    def pingpong(pings: int) -> tuple[int, float, bool]:
+    def pingpong(pings: int) -> Sample:
         main = PingPong(pings)
         env = Environment(main, fast=True)
-        t0 = _clock()
-        env.run()
-        dt = _clock() - t0
-        return env.reactions_executed, dt, main.pong.count == pings
+        with Stopwatch() as sw:
+            env.run()
+        return Sample(env.reactions_executed, sw.wall, sw.cpu, main.pong.count == pings)
 
     class Leaf(Reactor):  # type: ignore[misc, valid-type]
         def __init__(self, name: str, parent: Any) -> None:
@@ -221,23 +189,22 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
             super().__init__("main")
             self.leaves = [Leaf(f"leaf{i}", self) for i in range(n)]
 
-    def timers(n: int, tags: int) -> tuple[int, float, bool]:
+    def timers(n: int, tags: int) -> Sample:
         main = Timers(n)
         env = Environment(main, timeout=100 * MS * (tags - 1), fast=True)
-        t0 = _clock()
-        env.run()
-        dt = _clock() - t0
+        with Stopwatch() as sw:
+            env.run()
         ok = env.reactions_executed == n * tags and all(x.count == tags for x in main.leaves)
-        return env.reactions_executed, dt, ok
+        return Sample(env.reactions_executed, sw.wall, sw.cpu, ok)
 
-    def build(programs: int) -> tuple[int, float, bool]:
+    def build(programs: int) -> Sample:
         ok = True
-        t0 = _clock()
-        for _ in range(programs):
-            main = Chain()
-            Environment(main, timeout=100 * MS * 9, fast=True).run()
-            ok = ok and main.sink.last == 13
-        return programs, _clock() - t0, ok
+        with Stopwatch() as sw:
+            for _ in range(programs):
+                main = Chain()
+                Environment(main, timeout=100 * MS * 9, fast=True).run()
+                ok = ok and main.sink.last == 13
+        return Sample(programs, sw.wall, sw.cpu, ok)
 
     return {"chain": chain, "pingpong": pingpong, "timers": timers, "build": build}
 
@@ -245,7 +212,7 @@ def replaykit_workloads(rk: ModuleType) -> dict[str, Callable[..., tuple[int, fl
 # ---------------------------------------------------------------------------- xronos
 
 
-def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, float, bool]]]:
+def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., Sample]]:
     """The four workloads on xronos (a reaction returns its handler; see its docs)."""
     td = datetime.timedelta
     counter = {"reactions": 0}
@@ -309,12 +276,11 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
             env.connect(a.out, b.inp)
         return env, links[-1]
 
-    def chain(ticks: int) -> tuple[int, float, bool]:
+    def chain(ticks: int) -> Sample:
         env, sink = make_chain(ticks)
-        t0 = _clock()
-        env.execute()
-        dt = _clock() - t0
-        return 5 * ticks, dt, sink.last == ticks + 3
+        with Stopwatch() as sw:
+            env.execute()
+        return Sample(5 * ticks, sw.wall, sw.cpu, sink.last == ticks + 3)
 
     class Ping(Reactor):
         serve = xronos.ProgrammableTimerDeclaration()
@@ -380,17 +346,16 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
             return handler
 
-    def pingpong(pings: int) -> tuple[int, float, bool]:
+    def pingpong(pings: int) -> Sample:
         env = xronos.Environment(fast=True)
         ping = env.create_reactor("ping", Ping, pings)
         pong = env.create_reactor("pong", Pong)
         env.connect(ping.send, pong.receive)
         env.connect(pong.send, ping.receive)
         counter["reactions"] = 0
-        t0 = _clock()
-        env.execute()
-        dt = _clock() - t0
-        return 3 * pings + counter["reactions"], dt, pong.count == pings
+        with Stopwatch() as sw:
+            env.execute()
+        return Sample(3 * pings + counter["reactions"], sw.wall, sw.cpu, pong.count == pings)
 
     class Leaf(Reactor):
         tick = xronos.PeriodicTimerDeclaration(period=td(milliseconds=100))
@@ -408,22 +373,21 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 
             return handler
 
-    def timers(n: int, tags: int) -> tuple[int, float, bool]:
+    def timers(n: int, tags: int) -> Sample:
         env = xronos.Environment(fast=True, timeout=td(milliseconds=100 * (tags - 1)))
         leaves = [env.create_reactor(f"leaf{i}", Leaf) for i in range(n)]
-        t0 = _clock()
-        env.execute()
-        dt = _clock() - t0
-        return n * tags, dt, all(x.count == tags for x in leaves)
-
-    def build(programs: int) -> tuple[int, float, bool]:
-        ok = True
-        t0 = _clock()
-        for _ in range(programs):
-            env, sink = make_chain(10)
+        with Stopwatch() as sw:
             env.execute()
-            ok = ok and sink.last == 13
-        return programs, _clock() - t0, ok
+        return Sample(n * tags, sw.wall, sw.cpu, all(x.count == tags for x in leaves))
+
+    def build(programs: int) -> Sample:
+        ok = True
+        with Stopwatch() as sw:
+            for _ in range(programs):
+                env, sink = make_chain(10)
+                env.execute()
+                ok = ok and sink.last == 13
+        return Sample(programs, sw.wall, sw.cpu, ok)
 
     return {"chain": chain, "pingpong": pingpong, "timers": timers, "build": build}
 
@@ -431,7 +395,7 @@ def xronos_workloads(xronos: ModuleType) -> dict[str, Callable[..., tuple[int, f
 # ----------------------------------------------------------------------------- simpy
 
 
-def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, float, bool]]]:
+def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., Sample]]:
     """The four workloads on SimPy; time unit 1 ms, a reaction is a process resumption."""
 
     class Link:
@@ -476,14 +440,13 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
         env.process(source())
         return env, sink
 
-    def chain(ticks: int) -> tuple[int, float, bool]:
+    def chain(ticks: int) -> Sample:
         env, sink = build_chain(ticks)
-        t0 = _clock()
-        env.run()
-        dt = _clock() - t0
-        return 5 * ticks, dt, sink["last"] == ticks + 3
+        with Stopwatch() as sw:
+            env.run()
+        return Sample(5 * ticks, sw.wall, sw.cpu, sink["last"] == ticks + 3)
 
-    def pingpong(pings: int) -> tuple[int, float, bool]:
+    def pingpong(pings: int) -> Sample:
         env = simpy.Environment()
         to_pong, to_ping = Link(env), Link(env)
         state = {"pongs": 0}
@@ -504,12 +467,11 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
 
         env.process(pong())
         done = env.process(ping())
-        t0 = _clock()
-        env.run(until=done)
-        dt = _clock() - t0
-        return 3 * pings, dt, state["pongs"] == pings
+        with Stopwatch() as sw:
+            env.run(until=done)
+        return Sample(3 * pings, sw.wall, sw.cpu, state["pongs"] == pings)
 
-    def timers(n: int, tags: int) -> tuple[int, float, bool]:
+    def timers(n: int, tags: int) -> Sample:
         env = simpy.Environment()
         counts = [0] * n
 
@@ -520,19 +482,18 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
 
         for i in range(n):
             env.process(leaf(i))
-        t0 = _clock()
-        env.run(until=100 * (tags - 1) + 1)
-        dt = _clock() - t0
-        return n * tags, dt, all(c == tags for c in counts)
+        with Stopwatch() as sw:
+            env.run(until=100 * (tags - 1) + 1)
+        return Sample(n * tags, sw.wall, sw.cpu, all(c == tags for c in counts))
 
-    def build(programs: int) -> tuple[int, float, bool]:
+    def build(programs: int) -> Sample:
         ok = True
-        t0 = _clock()
-        for _ in range(programs):
-            env, sink = build_chain(10)
-            env.run()
-            ok = ok and sink["last"] == 13
-        return programs, _clock() - t0, ok
+        with Stopwatch() as sw:
+            for _ in range(programs):
+                env, sink = build_chain(10)
+                env.run()
+                ok = ok and sink["last"] == 13
+        return Sample(programs, sw.wall, sw.cpu, ok)
 
     return {"chain": chain, "pingpong": pingpong, "timers": timers, "build": build}
 
@@ -540,7 +501,7 @@ def simpy_workloads(simpy: ModuleType) -> dict[str, Callable[..., tuple[int, flo
 # ----------------------------------------------------------------------------- floor
 
 
-def heapq_floor(events: int) -> tuple[int, float, bool]:
+def heapq_floor(events: int) -> Sample:
     """The cheapest discrete-event loop in Python: pop, call, push the successor."""
     count = [0]
 
@@ -550,13 +511,12 @@ def heapq_floor(events: int) -> tuple[int, float, bool]:
     heap: list[tuple[int, int, Callable[[], None]]] = [(i, i, callback) for i in range(5)]
     heapq.heapify(heap)
     pop, push = heapq.heappop, heapq.heappush
-    t0 = _clock()
-    for seq in range(5, events + 5):
-        t, _, fn = pop(heap)
-        fn()
-        push(heap, (t + 5, seq, fn))
-    dt = _clock() - t0
-    return events, dt, count[0] == events
+    with Stopwatch() as sw:
+        for seq in range(5, events + 5):
+            t, _, fn = pop(heap)
+            fn()
+            push(heap, (t + 5, seq, fn))
+    return Sample(events, sw.wall, sw.cpu, count[0] == events)
 
 
 # ---------------------------------------------------------------------------- driver
@@ -569,7 +529,7 @@ SIZES = {
         "tags": 100,
         "programs": 1_000,
         "floor": 1_000_000,
-        "repeats": 3,
+        "rounds": 7,
     },
     "quick": {
         "chain": 10_000,
@@ -578,7 +538,7 @@ SIZES = {
         "tags": 10,
         "programs": 100,
         "floor": 200_000,
-        "repeats": 1,
+        "rounds": MIN_ROUNDS,
     },
 }
 
@@ -587,8 +547,16 @@ WORKLOADS = {
     "pingpong": "b. Savina PingPong",
     "timers": "c. 1,000 timers in one tag",
     "build": "d. build + run 10-tick chain",
-    "floor": "heapq loop (floor)",
 }
+
+#: The issue's targets: (workload, text, check of (replaykit's figure, its speed-ups)).
+TARGETS: list[tuple[str, str, Callable[[Figure, dict[str, float]], bool | None]]] = [
+    ("chain", ">= 2.0 M reactions/s CPU", lambda f, x: f.rate() >= 2.0e6),
+    ("chain", ">= 1.5x xronos", lambda f, x: x["xronos"] >= 1.5 if "xronos" in x else None),
+    ("pingpong", ">= 1.5x xronos", lambda f, x: x["xronos"] >= 1.5 if "xronos" in x else None),
+    ("timers", ">= 1.0 M reactions/s CPU", lambda f, x: f.rate() >= 1.0e6),
+    ("build", "<= 0.3 ms/program CPU", lambda f, x: f.per_work() <= 0.3e-3),
+]
 
 
 def load_peer(name: str) -> tuple[ModuleType | None, str]:
@@ -596,186 +564,196 @@ def load_peer(name: str) -> tuple[ModuleType | None, str]:
         module = importlib.import_module(name)
     except Exception as e:  # an installed but broken peer is skipped, not fatal
         return None, f"{name} not importable ({type(e).__name__}: {e})"
-    return module, str(getattr(module, "__version__", ""))
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return module, version(name)
+    except PackageNotFoundError:
+        return module, str(getattr(module, "__version__", "?"))
 
 
-def run_all(sizes: dict[str, int], rk: ModuleType, log: Callable[[str], None]) -> list[Result]:
-    backends: dict[str, dict[str, Callable[..., tuple[int, float, bool]]] | str] = {
-        "replaykit": replaykit_workloads(rk)
-    }
-    xr, xr_note = load_peer("xronos")
-    backends["xronos"] = xronos_workloads(xr) if xr is not None else xr_note
-    sp, sp_note = load_peer("simpy")
-    backends["simpy"] = simpy_workloads(sp) if sp is not None else sp_note
+def compiled(rk: ModuleType) -> bool:
+    """Whether ``rk`` (``replaykit.reactor``) runs mypyc-compiled modules."""
+    scheduler = sys.modules[rk.Environment.__module__]
+    return Path(str(scheduler.__file__)).suffix in (".so", ".pyd")
+
+
+def pure_copy(rk: ModuleType) -> ModuleType:
+    """The executor's ``.py`` sources as pure Python, as a package of another name
+    (``replaykit.errors`` comes along: the executor imports nothing else)."""
+    src = Path(str(rk.__file__)).parent
+    root = Path(tempfile.mkdtemp(prefix="rk-py-"))
+    pkg = root / "replaykit_py"
+    (pkg / "reactor").mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    shutil.copy(src.parent / "errors.py", pkg / "errors.py")
+    for f in src.glob("*.py"):
+        shutil.copy(f, pkg / "reactor" / f.name)
+    sys.path.insert(0, str(root))
+    module = importlib.import_module("replaykit_py.reactor")
+    assert not compiled(module)
+    return module
+
+
+def engines(rk: ModuleType) -> tuple[dict[str, dict[str, Callable[..., Sample]]], list[str]]:
+    """Every engine's workloads, and notes on the engines that are missing."""
+    out: dict[str, dict[str, Callable[..., Sample]]] = {"replaykit": replaykit_workloads(rk)}
+    notes: list[str] = []
+    if compiled(rk):
+        out["replaykit-py"] = replaykit_workloads(pure_copy(rk))
+    for name, make in (("xronos", xronos_workloads), ("simpy", simpy_workloads)):
+        module, note = load_peer(name)
+        if module is None:
+            notes.append(note)
+        else:
+            out[name] = make(module)
+            notes.append(f"{name} {note}")
+    return out, notes
+
+
+def run_all(
+    sizes: dict[str, int], rk: ModuleType, log: Callable[[str], None]
+) -> tuple[dict[str, dict[str, Figure]], Figure, list[str]]:
+    impls, notes = engines(rk)
     args: dict[str, tuple[int, ...]] = {
         "chain": (sizes["chain"],),
         "pingpong": (sizes["pings"],),
         "timers": (sizes["timers"], sizes["tags"]),
         "build": (sizes["programs"],),
     }
-    results: list[Result] = []
+    results: dict[str, dict[str, Figure]] = {}
     for workload, wargs in args.items():
-        for backend, impl in backends.items():
-            if isinstance(impl, str):
-                results.append(Result(workload, backend, None, "", 0, 0.0, False, impl))
-                continue
-            log(f"{workload} on {backend} ...")
-            work, dt, ok = best_of(sizes["repeats"], functools.partial(impl[workload], *wargs))
-            if workload == "build":
-                results.append(
-                    Result(workload, backend, 1000 * dt / work, "ms/program", work, dt, ok)
-                )
-            else:
-                results.append(Result(workload, backend, work / dt, "reactions/s", work, dt, ok))
-    log("heapq floor ...")
-    work, dt, ok = best_of(sizes["repeats"], functools.partial(heapq_floor, sizes["floor"]))
-    results.append(Result("floor", "python heapq", work / dt, "events/s", work, dt, ok))
-    return results
-
-
-def targets() -> list[Target]:
-    def rate(workload: str, floor: float) -> Callable[[dict[str, Result]], bool | None]:
-        def check(r: dict[str, Result]) -> bool | None:
-            v = r[f"{workload}/replaykit"].value
-            return None if v is None else v >= floor
-
-        return check
-
-    def vs(workload: str, peer: str, factor: float) -> Callable[[dict[str, Result]], bool | None]:
-        def check(r: dict[str, Result]) -> bool | None:
-            ours, theirs = r[f"{workload}/replaykit"].value, r[f"{workload}/{peer}"].value
-            return None if ours is None or theirs is None else ours >= factor * theirs
-
-        return check
-
-    def at_most(workload: str, ceiling: float) -> Callable[[dict[str, Result]], bool | None]:
-        def check(r: dict[str, Result]) -> bool | None:
-            v = r[f"{workload}/replaykit"].value
-            return None if v is None else v <= ceiling
-
-        return check
-
-    return [
-        Target("chain", ">= 2.0 M reactions/s", rate("chain", 2.0e6)),
-        Target("chain", ">= 1.5x xronos", vs("chain", "xronos", 1.5)),
-        Target("pingpong", ">= 2.0 M reactions/s", rate("pingpong", 2.0e6)),
-        Target("timers", ">= 1.0 M reactions/s", rate("timers", 1.0e6)),
-        Target("build", "<= 0.3 ms/program", at_most("build", 0.3)),
-    ]
-
-
-def ratio(results: dict[str, Result], workload: str, peer: str) -> float | None:
-    """How many times better replaykit is than ``peer`` (>1: replaykit is faster)."""
-    ours = results.get(f"{workload}/replaykit")
-    theirs = results.get(f"{workload}/{peer}")
-    if ours is None or theirs is None or ours.value is None or theirs.value is None:
-        return None
-    if workload == "build":  # a time: smaller is better
-        return theirs.value / ours.value
-    return ours.value / theirs.value
-
-
-def fmt_value(r: Result) -> str:
-    if r.value is None:
-        return "skipped"
-    if r.unit == "ms/program":
-        return f"{r.value:.3f} ms/program"
-    return f"{r.value / 1e6:.3f} M {r.unit}"
-
-
-def render(results: list[Result], tgts: list[Target], header: str) -> None:
-    by_key = {f"{r.workload}/{r.backend}": r for r in results}
-    marks: dict[str, list[str]] = {}
-    verdicts: dict[str, bool | None] = {}
-    for t in tgts:
-        verdict = t.check(by_key)
-        verdicts[t.text + t.workload] = verdict
-        mark = {True: "PASS", False: "MISS", None: "n/a"}[verdict]
-        marks.setdefault(t.workload, []).append(f"{t.text}: {mark}")
-    rows: list[list[str]] = []
-    for r in results:
-        x = ratio(by_key, r.workload, "xronos") if r.backend == "replaykit" else None
-        s = ratio(by_key, r.workload, "simpy") if r.backend == "replaykit" else None
-        rows.append(
-            [
-                WORKLOADS[r.workload] if r.backend in ("replaykit", "python heapq") else "",
-                r.backend,
-                fmt_value(r) if r.ok else f"{fmt_value(r)} (WRONG RESULT)",
-                "" if x is None else f"{x:.2f}x",
-                "" if s is None else f"{s:.2f}x",
-                "; ".join(marks.get(r.workload, [])) if r.backend == "replaykit" else r.note,
-            ]
+        log(f"{workload}:")
+        results[workload] = alternate(
+            {name: functools.partial(impl[workload], *wargs) for name, impl in impls.items()},
+            sizes["rounds"],
+            log,
         )
-    columns = ["workload", "backend", "measured", "vs xronos", "vs simpy", "target / note"]
-    try:
-        from rich.console import Console
-        from rich.table import Table
-    except ImportError:
-        print(header)
-        widths = [max(len(c), *(len(row[i]) for row in rows)) for i, c in enumerate(columns)]
-        print("  ".join(c.ljust(w) for c, w in zip(columns, widths)))
-        for row in rows:
-            print("  ".join(v.ljust(w) for v, w in zip(row, widths)))
-        return
-    table = Table(title=header, title_justify="left")
-    for c in columns:
-        table.add_column(c, justify="right" if c.startswith(("measured", "vs")) else "left")
-    for row in rows:
-        row[-1] = row[-1].replace("PASS", "[green]PASS[/]").replace("MISS", "[red]MISS[/]")
-        table.add_row(*row)
-    Console(width=160).print(table)
+    log("heapq floor")
+    floor = alternate({"floor": functools.partial(heapq_floor, sizes["floor"])}, sizes["rounds"])
+    return results, floor["floor"], notes
+
+
+def speedups(figures: dict[str, Figure]) -> dict[str, float]:
+    """replaykit's speed-up over every other engine (>1: replaykit is faster), paired."""
+    ours = figures["replaykit"]
+    return {name: paired_ratio(f, ours) for name, f in figures.items() if name != "replaykit"}
+
+
+def rate_text(f: Figure, workload: str, clock: str, stat: str) -> str:
+    if workload == "build":
+        return f"{f.per_work(clock, stat) * 1e3:.3f} ms"
+    return f"{f.rate(clock, stat) / 1e6:.3f} M/s"
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="reduced sizes, one repeat")
+    parser.add_argument("--quick", action="store_true", help="reduced sizes, 5 rounds")
+    parser.add_argument("--rounds", type=int, help=f"rounds per workload (at least {MIN_ROUNDS})")
     parser.add_argument("--json", action="store_true", help="print results as JSON")
     parser.add_argument("--replaykit", metavar="PATH", help="benchmark the replaykit under PATH")
-    parser.add_argument("--cpu", action="store_true", help="time with process CPU time")
     args = parser.parse_args(argv)
-    if args.cpu:
-        global _clock
-        _clock = time.process_time
-    root = Path(args.replaykit) if args.replaykit else Path(__file__).resolve().parents[2]
-    sys.path.insert(0, str(root))
+    if args.replaykit:
+        sys.path.insert(0, str(Path(args.replaykit)))
     rk = importlib.import_module("replaykit.reactor")
-    sizes = SIZES["quick" if args.quick else "full"]
+    sizes = dict(SIZES["quick" if args.quick else "full"])
+    if args.rounds:
+        sizes["rounds"] = max(args.rounds, MIN_ROUNDS)
 
     def log(message: str) -> None:
         if not args.json:
             print(message, file=sys.stderr, flush=True)
 
-    results = run_all(sizes, rk, log)
-    tgts = targets()
-    by_key = {f"{r.workload}/{r.backend}": r for r in results}
+    load = Load()
+    results, floor, notes = run_all(sizes, rk, log)
+    load.end()
+    build = "mypyc-compiled" if compiled(rk) else "pure Python"
     header = (
-        f"replaykit executor ({Path(str(rk.__file__)).parent}) vs peers; "
-        f"{'quick' if args.quick else 'full'} run, best of {sizes['repeats']}"
-        f"{', CPU time' if args.cpu else ''}; "
-        f"Python {platform.python_version()} on {platform.machine()}"
+        f"replaykit executor ({Path(str(rk.__file__)).parent}, {build}) vs peers; "
+        f"{'quick' if args.quick else 'full'} run, {sizes['rounds']} alternating rounds; "
+        f"{load.text()}"
     )
+    ok = floor.ok and all(f.ok for fs in results.values() for f in fs.values())
+    verdicts = []
+    for workload, text, check in TARGETS:
+        figs = results[workload]
+        verdicts.append((workload, text, check(figs["replaykit"], speedups(figs))))
     if args.json:
         print(
             json.dumps(
                 {
                     "header": header,
+                    "load": load.to_json(),
+                    "build": build,
                     "sizes": sizes,
-                    "results": [asdict(r) for r in results],
-                    "ratios": {
-                        w: {p: ratio(by_key, w, p) for p in ("xronos", "simpy")}
-                        for w in ("chain", "pingpong", "timers", "build")
+                    "notes": notes,
+                    "results": {
+                        w: {name: f.to_json() for name, f in figs.items()}
+                        for w, figs in results.items()
                     },
-                    "targets": [
-                        {"workload": t.workload, "target": t.text, "pass": t.check(by_key)}
-                        for t in tgts
-                    ],
+                    "speedups_cpu": {w: speedups(figs) for w, figs in results.items()},
+                    "floor": floor.to_json(),
+                    "targets": [{"workload": w, "target": t, "pass": v} for w, t, v in verdicts],
                 },
                 indent=2,
             )
         )
-    else:
-        render(results, tgts, header)
-    return 0 if all(r.ok for r in results) else 1
+        return 0 if ok else 1
+    rows: list[list[str]] = []
+    for workload, figs in results.items():
+        ups = speedups(figs)
+        marks = "; ".join(
+            f"{t}: {dict([(True, 'PASS'), (False, 'MISS'), (None, 'n/a')])[v]}"
+            for w, t, v in verdicts
+            if w == workload
+        )
+        for name, f in figs.items():
+            rows.append(
+                [
+                    WORKLOADS[workload] if name == "replaykit" else "",
+                    name,
+                    *(
+                        rate_text(f, workload, c, s)
+                        for c, s in (("cpu", "median"), ("cpu", "min"), ("wall", "median"))
+                    ),
+                    "" if name != "replaykit" else f"{ups.get('xronos', float('nan')):.2f}x",
+                    "" if name != "replaykit" else f"{ups.get('simpy', float('nan')):.2f}x",
+                    ("" if f.ok else "WRONG RESULT ") + (marks if name == "replaykit" else ""),
+                ]
+            )
+        if "replaykit-py" in figs:
+            rows.append(
+                ["", "  compiled vs pure", "", "", "", f"{ups['replaykit-py']:.2f}x", "", ""]
+            )
+    rows.append(
+        [
+            "heapq loop (floor)",
+            "python",
+            f"{floor.rate() / 1e6:.3f} M ev/s",
+            f"{floor.rate('cpu', 'min') / 1e6:.3f} M ev/s",
+            f"{floor.rate('wall') / 1e6:.3f} M ev/s",
+            "",
+            "",
+            "",
+        ]
+    )
+    table(
+        header,
+        [
+            "workload",
+            "engine",
+            "cpu median",
+            "cpu best",
+            "wall median",
+            "vs xronos",
+            "vs simpy",
+            "target",
+        ],
+        rows,
+        "speed-ups are medians of per-round CPU-time ratios (>1: replaykit faster); "
+        + "; ".join(notes),
+    )
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

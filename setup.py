@@ -1,0 +1,108 @@
+"""Build replaykit; with ``REPLAYKIT_COMPILE=1``, compile the executor's core with mypyc.
+
+Everything else about the package is in ``pyproject.toml``. The compiled build is optional
+and the same code: the modules in ``COMPILED`` are compiled from their ``.py`` sources
+(which are installed beside them and remain the source of truth), and a build that cannot
+compile (no mypyc, no C compiler, a compiler error) installs the pure-Python package with
+a warning. It is opt-in, because an editable install builds the extensions in the work
+tree, where Python prefers them to the ``.py`` files: ``replaykit.reactor`` refuses to
+import compiled modules whose sources have changed since (``native.py``).
+
+    REPLAYKIT_COMPILE=1 pip install --no-build-isolation -e .   # mypy must be installed
+
+What stays pure Python, and why: ``reactor.py`` and ``bank.py`` (programs subclass
+``Reactor``; ``Bank`` has a ``__getattr__``), ``mutable.py`` (a property in front of a
+compiled slot), ``boundary.py``, ``clock.py`` and ``observer.py`` (the journal, recorders
+and the determinism guard subclass them or wrap their methods per instance, which compiled
+callers would bypass), ``native.py`` and ``__init__.py``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+
+from setuptools import setup
+from setuptools.command.build_ext import build_ext
+
+HERE = Path(__file__).resolve().parent
+REACTOR = Path("replaykit") / "reactor"
+COMPILED = [
+    "action",
+    "assembly",
+    "connection",
+    "event",
+    "mode",
+    "multiport",
+    "port",
+    "reaction",
+    "reads",
+    "scheduler",
+    "tag",
+    "timer",
+    "trigger",
+]
+#: Written beside the sources: the SHA-256 of each compiled module's source (native.py).
+MANIFEST = REACTOR / "compiled.txt"
+
+
+def _warn(message: str) -> None:
+    print(f"replaykit: {message}; installing the pure-Python executor", file=sys.stderr)
+
+
+class _OptionalBuildExt(build_ext):
+    """build_ext that falls back to pure Python when the extensions cannot be built."""
+
+    def run(self) -> None:
+        try:
+            super().run()
+        except Exception as e:  # no compiler, a compiler error: the .py modules remain
+            _warn(f"the compiled executor could not be built ({type(e).__name__}: {e})")
+            self._clean()
+            return
+        (Path(self.build_lib) / MANIFEST).parent.mkdir(parents=True, exist_ok=True)
+        text = _manifest()
+        (Path(self.build_lib) / MANIFEST).write_text(text)
+        if self.inplace:
+            (HERE / MANIFEST).write_text(text)
+
+    def _clean(self) -> None:
+        self.extensions = []
+        for target in (HERE / MANIFEST, Path(self.build_lib) / MANIFEST):
+            target.unlink(missing_ok=True)
+
+
+def _manifest() -> str:
+    lines = []
+    for name in COMPILED:
+        digest = hashlib.sha256((HERE / REACTOR / f"{name}.py").read_bytes()).hexdigest()
+        lines.append(f"{name} {digest}\n")
+    return "".join(lines)
+
+
+def _extensions() -> list[object]:
+    (HERE / MANIFEST).unlink(missing_ok=True)  # a pure build leaves no stale manifest
+    if os.environ.get("REPLAYKIT_COMPILE", "") != "1":
+        return []
+    try:
+        from mypyc.build import mypycify
+    except ImportError:
+        _warn("REPLAYKIT_COMPILE=1 but mypyc is not installed (pip install mypy)")
+        return []
+    os.chdir(HERE)  # mypycify takes paths relative to the project
+    try:
+        return list(
+            mypycify(
+                [str(REACTOR / f"{name}.py") for name in COMPILED],
+                opt_level="3",
+                group_name="replaykit_reactor",
+            )
+        )
+    except Exception as e:  # mypyc refused the sources: still an installable package
+        _warn(f"mypyc could not compile the executor ({type(e).__name__}: {e})")
+        return []
+
+
+setup(ext_modules=_extensions(), cmdclass={"build_ext": _OptionalBuildExt})
