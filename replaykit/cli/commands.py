@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import os
 import sys
 from collections.abc import Callable
@@ -166,6 +167,16 @@ def cmd_info(args: argparse.Namespace) -> int:
                 else f"diverges at tag {render.tag_text(d.tag)}: {d.message}"
             )
     proven = bool(verified)
+    # Shown, never opened: proven to be the program's files only if the trace verifies.
+    attachments: list[dict[str, Any]] = [
+        {
+            "name": a.name,
+            "media_type": a.media_type,
+            "bytes": len(a.data),
+            "sha256": hashlib.sha256(a.data).hexdigest(),
+        }
+        for a in t.attachments
+    ]
     data = {
         "path": t.path,
         "manifest": m.model_dump(),
@@ -179,6 +190,7 @@ def cmd_info(args: argparse.Namespace) -> int:
         "final_digest": t.final_digest if proven else None,
         "complete": bool(t.summary and t.summary.complete),
         "recovered": bool(t.summary and t.summary.recovered),
+        "attachments": attachments,
     }
     if args.json:
         render.print_json(data)
@@ -229,6 +241,11 @@ def cmd_info(args: argparse.Namespace) -> int:
     row("status", status)
     if proven:
         row("final digest", t.final_digest)
+    for a in attachments:
+        row(
+            "attachment",
+            txt(f"{a['name']} ({a['media_type']}, {a['bytes']} bytes, sha256 {a['sha256'][:12]})"),
+        )
     if m.fuzz:
         row("fuzz", txt(", ".join(f"{k}={v}" for k, v in sorted(m.fuzz.items()))))
     if m.edits:

@@ -44,6 +44,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for register in commands.REGISTRARS:
         register(sub)
+    from ..lf.cli import add_source_option
+
+    add_source_option(sub)
     return parser
 
 
@@ -55,6 +58,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as e:  # --help, --version, or a bad option (exit 2, already printed)
         return e.code if isinstance(e.code, int) else EXIT_INPUT
     try:
+        from ..lf.cli import register_sources
+
+        register_sources(args)
         code: int = args.handler(args)
         return code
     except ReplayKitError as e:

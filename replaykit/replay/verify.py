@@ -30,7 +30,7 @@ from .. import programs
 from ..errors import ReplayKitError
 from ..journal.boundary import JournalDivergence, ReplaySource
 from ..reactor import Environment, Observer, Observers, Tag
-from ..trace.format import genesis
+from ..trace.format import Attachment, genesis
 from ..trace.reader import MAGIC, Trace, TraceError, read_trace
 from ..trace.recorder import MemoryRecorder, Message, split_tags, write_trace
 from .guard import DeterminismLeak, guarded
@@ -51,7 +51,8 @@ class Unverified(ReplayKitError):
 class Divergence:
     """The first place a trace differs from its re-recorded replay."""
 
-    #: output, journal, event, digest, length, summary, manifest, signature, file, error
+    #: output, journal, event, digest, length, summary, manifest, attachment, signature,
+    #: file, error
     kind: str
     tag: tuple[int, int] | None
     message: str
@@ -341,7 +342,7 @@ def check(trace: Trace, *, observer: Observer | None = None, guard: bool = True)
         _partial(rec, env)
         div = rec.divergence or Divergence(kind="error", tag=None, message=str(e))
     if div is None:
-        div = _after(trace, rec, env)
+        div = _after(trace, rec, env, spec.attachments())
     if div is not None and div.tag is not None:
         div.inputs = [e.model_dump() for e in trace.entries if (e.time, e.microstep) == div.tag]
     return VerifyReport(
@@ -357,7 +358,9 @@ def check(trace: Trace, *, observer: Observer | None = None, guard: bool = True)
     )
 
 
-def _after(trace: Trace, rec: _Rerecorder, env: Environment | None) -> Divergence | None:
+def _after(
+    trace: Trace, rec: _Rerecorder, env: Environment | None, attachments: list[Attachment]
+) -> Divergence | None:
     """Everything past the per-tag records: the rest of the trace, summary, manifest, file."""
     done = len(rec.tags)
     if done < len(rec.expected):
@@ -408,10 +411,36 @@ def _after(trace: Trace, rec: _Rerecorder, env: Environment | None) -> Divergenc
                 expected=getattr(m, name),
                 actual=built,
             )
-    return _signatures_and_file(trace, rec)
+    return _attachments(trace, attachments) or _signatures_and_file(trace, rec, attachments)
 
 
-def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
+def _attachments(trace: Trace, files: list[Attachment]) -> Divergence | None:
+    """The trace's attachments must be the program's files (an LF program's: the source
+    the user named), in order: re-recording writes those."""
+    got = [(a.name, a.media_type, a.data) for a in trace.attachments]
+    for k in range(max(len(got), len(files))):
+        g = got[k] if k < len(got) else None
+        w = files[k] if k < len(files) else None
+        if g == w:
+            continue
+        if g is None:
+            message = f"the trace lacks the program's file {w[0][:80]!r} as an attachment"  # type: ignore[index]
+        elif w is None:
+            message = f"the trace has an attachment {g[0][:80]!r}, which is no file of the program"
+        elif g[:2] != w[:2]:
+            message = (
+                f"the trace's attachment {g[0][:80]!r} ({g[1][:40]}) is not the program's "
+                f"file {w[0][:80]!r} ({w[1]})"
+            )
+        else:
+            message = f"the trace's attachment {g[0][:80]!r} is not the program's file of that name"
+        return Divergence(kind="attachment", tag=None, message=message)
+    return None
+
+
+def _signatures_and_file(
+    trace: Trace, rec: _Rerecorder, attachments: list[Attachment]
+) -> Divergence | None:
     left = dict(rec.signatures)
     bad: list[Divergence] = []
 
@@ -434,7 +463,8 @@ def _signatures_and_file(trace: Trace, rec: _Rerecorder) -> Divergence | None:
         return data
 
     out = io.BytesIO()
-    write_trace(out, trace.manifest, rec.tags, rec.enc.summary(trace.summary.stopped_by), sign)  # type: ignore[union-attr]
+    summary = rec.enc.summary(trace.summary.stopped_by)  # type: ignore[union-attr]
+    write_trace(out, trace.manifest, rec.tags, summary, sign, attachments)
     if bad:
         return bad[0]
     if left:
@@ -472,6 +502,8 @@ _RECORDS = {
     0x06: "chunk",
     0x07: "message index",
     0x08: "chunk index",
+    0x09: "attachment",
+    0x0A: "attachment index",
     0x0B: "statistics",
     0x0C: "metadata",
     0x0D: "metadata index",

@@ -87,7 +87,7 @@ class Counterfactual:
             + [{"filled": f.to_json(), "model": self.source.fill_name} for f in self.source.filled],
             origin={"trace": os.path.basename(trace.path), "final_digest": trace.final_digest},
         )
-        self.recorder.save(path, manifest)
+        self.recorder.save(path, manifest, programs.get(m.program.id).attachments())
 
 
 @dataclass

@@ -25,10 +25,10 @@ import os
 import queue
 import tempfile
 import threading
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import IO, Any, NamedTuple
 
-from mcap.writer import CompressionType, IndexType, Writer
+from mcap.writer import CompressionType, Writer
 
 from ..errors import ReplayKitError
 from ..journal.canonical import GENESIS, chain, encode, string
@@ -46,7 +46,9 @@ from .format import (
     PROFILE,
     SIGNATURE,
     SUMMARY,
+    Attachment,
     genesis,
+    index_types,
     schema_name,
     schema_text,
 )
@@ -58,8 +60,6 @@ Signer = Callable[[Tag, str, str], bytes | None]
 
 #: Largest chunk the writer builds before a checkpoint forces one (bytes).
 CHUNK_BYTES = 8 * 1024 * 1024
-#: No attachments ever: an empty attachment index group is a doctor error.
-INDEXES = IndexType.CHUNK | IndexType.MESSAGE | IndexType.METADATA
 
 _PHYSICAL = "/journal/physical"
 
@@ -270,17 +270,31 @@ class TraceWriter:
 
     A *flush checkpoint* follows the first tag, every tag that reaches the next logical
     second, and the last tag: there the chunk is closed (and a signer, if any, signs the
-    chain digest), so a crash loses at most a logical second.
+    chain digest), so a crash loses at most a logical second. The program's attachments
+    (an LF program's source files) follow the manifest, before any schema.
     """
 
-    def __init__(self, stream: IO[bytes], manifest: Manifest, sign: Signer | None = None) -> None:
+    def __init__(
+        self,
+        stream: IO[bytes],
+        manifest: Manifest,
+        sign: Signer | None = None,
+        attachments: Sequence[Attachment] = (),
+    ) -> None:
         self.w = Writer(
-            stream, chunk_size=CHUNK_BYTES, compression=CompressionType.NONE, index_types=INDEXES
+            stream,
+            chunk_size=CHUNK_BYTES,
+            compression=CompressionType.NONE,
+            index_types=index_types(bool(attachments)),
         )
         self.w.start(profile=PROFILE, library=LIBRARY)
         text = manifest_json(manifest)
         self.manifest_digest = hashlib.sha256(text.encode()).hexdigest()
         self.w.add_metadata(MANIFEST, {"manifest": text})
+        for name, media_type, data in attachments:
+            self.w.add_attachment(
+                create_time=0, log_time=0, name=name, media_type=media_type, data=data
+            )
         self.schemas = {
             model: self.w.register_schema(schema_name(model), "jsonschema", schema_text(model))
             for model in MODELS
@@ -345,9 +359,10 @@ def write_trace(
     tags: Iterable[TagRecords],
     summary: Summary,
     sign: Signer | None = None,
+    attachments: Sequence[Attachment] = (),
 ) -> None:
     """A whole trace from its ended tags (what every recorder writes for them)."""
-    out = TraceWriter(stream, manifest, sign)
+    out = TraceWriter(stream, manifest, sign, attachments)
     for records in tags:
         out.write_tag(records)
     out.finish(summary)
@@ -393,8 +408,10 @@ class Recorder(Observer):
         manifest: Manifest,
         log_ports: frozenset[str] = frozenset(),
         sign: Signer | None = None,
+        attachments: Sequence[Attachment] = (),
     ) -> None:
         self.path = path
+        self.attachments = attachments
         self.log_ports = log_ports
         self.manifest = manifest
         self.sign = sign
@@ -464,7 +481,7 @@ class Recorder(Observer):
     def _write_all(self) -> None:
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
-        out = TraceWriter(self._stream, self.manifest, self.sign)
+        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments)
         enc = TagEncoder(self.log_ports, genesis(self.manifest))
         get = self._q.get
         while True:
@@ -534,8 +551,9 @@ class MemoryRecorder(Observer):
         """The recorded journal entries as plain data (a :class:`ReplaySource` takes them)."""
         return [json.loads(d) for t, _, d in self.messages if t.startswith("/journal/")]
 
-    def save(self, path: str, manifest: Manifest) -> None:
-        """Write the recorded run as a trace file (whole or not at all)."""
+    def save(self, path: str, manifest: Manifest, attachments: Sequence[Attachment] = ()) -> None:
+        """Write the recorded run as a trace file (whole or not at all), carrying the
+        program's ``attachments``."""
         summary = self.summary
         if summary is None:
             raise RecordingError("the run has not stopped yet")
@@ -546,4 +564,6 @@ class MemoryRecorder(Observer):
             summary = summary.model_copy(
                 update={"final_digest": tags[-1].digest if tags else start}
             )
-        save_atomically(path, lambda f: write_trace(f, manifest, tags, summary))
+        save_atomically(
+            path, lambda f: write_trace(f, manifest, tags, summary, attachments=attachments)
+        )
