@@ -1,14 +1,19 @@
-"""Build replaykit; with ``REPLAYKIT_COMPILE=1``, compile the executor's core with mypyc.
+"""Build replaykit; where mypyc is importable, compile the executor's core with it.
 
 Everything else about the package is in ``pyproject.toml``. The compiled build is optional
 and the same code: the modules in ``COMPILED`` are compiled from their ``.py`` sources
 (which are installed beside them and remain the source of truth), and a build that cannot
-compile (no mypyc, no C compiler, a compiler error) installs the pure-Python package with
-a warning. It is opt-in, because an editable install builds the extensions in the work
-tree, where Python prefers them to the ``.py`` files: ``replaykit.reactor`` refuses to
-import compiled modules whose sources have changed since (``native.py``).
+compile (no mypyc in the build environment, no C compiler, a compiler error) installs the
+pure-Python package with a warning. pip's isolated build environment has no mypyc, so a
+plain ``pip install`` is pure Python; ``tools/install.sh`` installs mypy first and builds
+without isolation. ``REPLAYKIT_PURE=1`` forces the pure-Python build (and, at run time, the
+interpreted executor: ``replaykit/reactor/native.py``).
 
-    REPLAYKIT_COMPILE=1 pip install --no-build-isolation -e .   # mypy must be installed
+    pip install --no-build-isolation -e .   # setuptools, wheel and mypy installed
+
+The build writes ``compiled.txt`` (the SHA-256 of each compiled source) beside the
+sources: an editable install builds the extensions in the work tree, where Python prefers
+them to the ``.py`` files, and ``native.py`` runs the ``.py`` files of a stale build.
 
 What stays pure Python, and why: ``reactor.py`` and ``bank.py`` (programs subclass
 ``Reactor``; ``Bank`` has a ``__getattr__``), ``mutable.py`` (a property in front of a
@@ -46,6 +51,8 @@ COMPILED = [
 ]
 #: Written beside the sources: the SHA-256 of each compiled module's source (native.py).
 MANIFEST = REACTOR / "compiled.txt"
+#: The name of the shared library of the compiled modules.
+GROUP = "replaykit_reactor"
 
 
 def _warn(message: str) -> None:
@@ -70,8 +77,8 @@ class _OptionalBuildExt(build_ext):
 
     def _clean(self) -> None:
         self.extensions = []
-        for target in (HERE / MANIFEST, Path(self.build_lib) / MANIFEST):
-            target.unlink(missing_ok=True)
+        (Path(self.build_lib) / MANIFEST).unlink(missing_ok=True)
+        _remove_inplace_build()
 
 
 def _manifest() -> str:
@@ -82,22 +89,31 @@ def _manifest() -> str:
     return "".join(lines)
 
 
+def _remove_inplace_build() -> None:
+    """A pure build leaves no compiled modules (nor their manifest) in the work tree."""
+    (HERE / MANIFEST).unlink(missing_ok=True)
+    for name in COMPILED:
+        for f in (HERE / REACTOR).glob(f"{name}.*.so"):
+            f.unlink()
+    for f in HERE.glob(f"{GROUP}__mypyc.*.so"):
+        f.unlink()
+
+
 def _extensions() -> list[object]:
-    (HERE / MANIFEST).unlink(missing_ok=True)  # a pure build leaves no stale manifest
-    if os.environ.get("REPLAYKIT_COMPILE", "") != "1":
+    _remove_inplace_build()  # rebuilt below when compiling
+    if os.environ.get("REPLAYKIT_PURE", "") == "1":
         return []
     try:
         from mypyc.build import mypycify
     except ImportError:
-        _warn("REPLAYKIT_COMPILE=1 but mypyc is not installed (pip install mypy)")
-        return []
+        return []  # pip's isolated build environment: the pure-Python package, quietly
     os.chdir(HERE)  # mypycify takes paths relative to the project
     try:
         return list(
             mypycify(
                 [str(REACTOR / f"{name}.py") for name in COMPILED],
                 opt_level="3",
-                group_name="replaykit_reactor",
+                group_name=GROUP,
             )
         )
     except Exception as e:  # mypyc refused the sources: still an installable package

@@ -129,7 +129,8 @@ class ProgramSpec:
         return []
 
     def source_digest(self) -> str:
-        """SHA-256 over the source files of the program's modules."""
+        """SHA-256 over the source files of the program's modules (the ``.py`` files, also
+        of a module that runs compiled: a trace's program is the same in either build)."""
         h = hashlib.sha256()
         for name in self.modules:
             try:
@@ -142,6 +143,8 @@ class ProgramSpec:
                     + (" (not installed?)" if spec is None else "")
                 )
             origin = Path(spec.origin)
+            if origin.suffix != ".py":  # a compiled module: its source is the identity
+                origin = origin.parent / f"{name.rpartition('.')[2]}.py"
             files = sorted(origin.parent.glob("*.py")) if origin.name == "__init__.py" else [origin]
             for f in files:
                 h.update(f.name.encode())

@@ -7,7 +7,8 @@ time comes from a :class:`Clock` and every nondeterministic observation passes t
 :class:`Observer`. Nothing here reads the wall clock, randomness or the network itself.
 """
 
-from . import native as _native
+# First: native chooses between the compiled and the interpreted modules (native.select).
+from . import native as _native  # noqa: F401
 from .action import LogicalAction, PhysicalAction
 from .bank import Bank
 from .boundary import Boundary
@@ -39,9 +40,6 @@ from .tag import (
 )
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
-
-# A compiled build must be the build of these sources (see native.py).
-_native.check_build()
 
 __all__ = [
     "FOREVER",

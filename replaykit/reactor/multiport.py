@@ -117,9 +117,9 @@ def channels(element: object) -> list[Port]:
     or a list or tuple of those (concatenated, as LF lists the ends of a connection)."""
     if isinstance(element, Port):
         return [element]
-    if isinstance(element, Multiport | Channels):
+    if isinstance(element, (Multiport, Channels)):
         return list(element)
-    if isinstance(element, list | tuple):
+    if isinstance(element, (list, tuple)):
         out: list[Port] = []
         for e in element:
             out.extend(channels(e))
@@ -137,7 +137,7 @@ def expand(elements: Sequence[Any]) -> Sequence[Any]:
         return elements  # the common case: nothing to expand
     out: list[Any] = []
     for e in elements:
-        if isinstance(e, Multiport | Channels):
+        if isinstance(e, (Multiport, Channels)):
             out.extend(e)
         else:
             out.append(e)

@@ -1,16 +1,29 @@
 """The optional compiled build of the executor (``setup.py``): what its sources need, and
-the check that a compiled build is the build of the sources beside it.
+which build runs.
 
 ``mypyc_attr`` marks a class that pure-Python code may subclass once the class is compiled.
 It comes from ``mypy_extensions`` where that is installed (mypyc reads the decorator by
 that name); a plain install has no such package, and this identity decorator stands in.
+
+:func:`select` runs when this module is imported, which the package does first. A compiled build
+writes ``compiled.txt`` beside its sources: the SHA-256 of each ``.py`` file it compiled.
+Python prefers an extension module to the ``.py`` file beside it, so after an edit (or a
+``git merge``) in a work tree with a compiled build the old code would run silently; and a
+user may want the interpreted executor on purpose (``REPLAYKIT_PURE=1``). In both cases a
+finder placed first on ``sys.meta_path`` loads those modules from their ``.py`` sources.
 """
 
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Callable
+import importlib.machinery
+import importlib.util
+import os
+import sys
+import warnings
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import ModuleType
 from typing import TypeVar
 
 T = TypeVar("T")
@@ -28,6 +41,17 @@ except ImportError:  # a plain install: the decorator does nothing in pure Pytho
         return mark
 
 
+#: Set to 1 to run the interpreted executor even where a compiled build is installed.
+PURE_ENV = "REPLAYKIT_PURE"
+HERE = Path(__file__).resolve().parent
+MANIFEST = HERE / "compiled.txt"
+PACKAGE = __name__.rpartition(".")[0]
+
+
+class StaleBuildWarning(UserWarning):
+    """Compiled modules that were not built from the ``.py`` sources beside them."""
+
+
 def compiled() -> bool:
     """Whether the executor's core runs compiled (the scheduler is an extension module)."""
     from . import scheduler
@@ -35,37 +59,71 @@ def compiled() -> bool:
     return not str(scheduler.__file__).endswith(".py")
 
 
-class StaleBuild(ImportError):
-    """Compiled modules that were not built from the ``.py`` sources beside them."""
+def build_name() -> str:
+    """``mypyc-compiled`` or ``pure Python``: for benchmark tables and bug reports."""
+    return "mypyc-compiled" if compiled() else "pure Python"
 
 
-def check_build() -> None:
-    """Refuse a compiled build whose sources changed since it was built.
+class _SourceFinder:
+    """Finds the listed modules of this package in their ``.py`` files, nothing else."""
 
-    Python prefers an extension module to the ``.py`` file beside it, so after an edit (or
-    a ``git merge``) in a work tree with a compiled build the old code would run silently.
-    The build writes the SHA-256 of every source it compiled to ``compiled.txt``.
-    """
-    if not compiled():
-        return
-    here = Path(__file__).resolve().parent
-    fix = (
-        "rebuild it (REPLAYKIT_COMPILE=1 pip install --no-build-isolation -e .) or delete "
-        f"the extension modules (*.so) in {here}"
-    )
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = {f"{PACKAGE}.{n}" for n in names}
+
+    def find_spec(
+        self, fullname: str, path: object = None, target: ModuleType | None = None
+    ) -> importlib.machinery.ModuleSpec | None:
+        if fullname not in self.names:
+            return None
+        source = HERE / f"{fullname.rpartition('.')[2]}.py"
+        return importlib.util.spec_from_file_location(fullname, source)
+
+
+def _manifest() -> dict[str, str]:
     try:
-        lines = (here / "compiled.txt").read_text().split("\n")
-    except OSError:
-        raise StaleBuild(f"the compiled executor in {here} has no compiled.txt: {fix}") from None
-    for line in filter(None, lines):
-        name, digest = line.split()
-        source = here / f"{name}.py"
+        text = MANIFEST.read_text()
+    except OSError:  # no compiled build here
+        return {}
+    out = {}
+    for line in text.splitlines():
+        name, _, digest = line.partition(" ")
+        if name.isidentifier():
+            out[name] = digest
+    return out
+
+
+def _stale(manifest: dict[str, str]) -> list[str]:
+    stale = []
+    for name, digest in manifest.items():
         try:
-            actual = hashlib.sha256(source.read_bytes()).hexdigest()
+            actual = hashlib.sha256((HERE / f"{name}.py").read_bytes()).hexdigest()
         except OSError:
             actual = ""
         if actual != digest:
-            raise StaleBuild(f"{source} changed since the executor was compiled: {fix}")
+            stale.append(name)
+    return stale
 
 
-__all__ = ["StaleBuild", "check_build", "compiled", "mypyc_attr"]
+def select() -> None:
+    """Run the interpreted modules where the compiled ones must not run (see above)."""
+    manifest = _manifest()
+    if not manifest or any(isinstance(f, _SourceFinder) for f in sys.meta_path):
+        return
+    if os.environ.get(PURE_ENV, "") != "1":
+        stale = _stale(manifest)
+        if not stale:
+            return
+        warnings.warn(
+            f"the compiled executor in {HERE} is older than its sources ({', '.join(stale)}"
+            "): running the pure-Python executor; rebuild with tools/install.sh, or delete "
+            "compiled.txt and the *.so files there",
+            StaleBuildWarning,
+            stacklevel=2,
+        )
+    sys.meta_path.insert(0, _SourceFinder(list(manifest)))
+
+
+# On import, before the package imports any module that may be compiled.
+select()
+
+__all__ = ["PURE_ENV", "StaleBuildWarning", "build_name", "compiled", "mypyc_attr", "select"]

@@ -310,8 +310,8 @@ class Environment:
                         reaction.body()
                 except ReplayKitError:
                     raise
-                except ProgramExit as e:
-                    self.exit_status = e.status
+                except ProgramExit as exit_:  # not ``e``: mypyc types a name once per function
+                    self.exit_status = exit_.status
                     for index in queue:
                         reactions[index]._queued = False
                     queue.clear()

@@ -18,9 +18,12 @@ Imported by the scripts beside it (``python tools/bench/X.py`` puts this folder 
 from __future__ import annotations
 
 import gc
+import json
 import os
 import platform
+import resource
 import statistics
+import subprocess
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -34,19 +37,28 @@ class Stopwatch:
     """Times a block by both clocks: ``with Stopwatch() as sw: ...``; then ``sw.wall``,
     ``sw.cpu`` (seconds)."""
 
-    __slots__ = ("_c0", "_w0", "cpu", "wall")
+    __slots__ = ("_c0", "_w0", "children", "cpu", "wall")
 
-    def __init__(self) -> None:
+    def __init__(self, children: bool = False) -> None:
+        #: Also count the CPU time of child processes waited for inside the block (workers).
+        self.children = children
         self.wall = self.cpu = 0.0
         self._w0 = self._c0 = 0.0
 
+    def _cpu(self) -> float:
+        t = time.process_time()
+        if self.children:
+            ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t += ru.ru_utime + ru.ru_stime
+        return t
+
     def __enter__(self) -> Stopwatch:
         self._w0 = time.perf_counter()
-        self._c0 = time.process_time()
+        self._c0 = self._cpu()
         return self
 
     def __exit__(self, *exc: object) -> None:
-        self.cpu = time.process_time() - self._c0
+        self.cpu = self._cpu() - self._c0
         self.wall = time.perf_counter() - self._w0
 
 
@@ -69,6 +81,19 @@ def timed(fn: Callable[[], Any], work: float = 1) -> Sample:
     with Stopwatch() as sw:
         fn()
     return Sample(work, sw.wall, sw.cpu)
+
+
+def shell(argv: list[str], work: float = 1) -> Sample:
+    """A sample of one command run to completion: the wall clock, and the CPU time of the
+    child (``RUSAGE_CHILDREN``; this process only waits). It must exit 0."""
+    with Stopwatch(children=True) as sw:
+        done = subprocess.run(argv, capture_output=True, check=False)
+    return Sample(work, sw.wall, sw.cpu, done.returncode == 0)
+
+
+def repeat(fn: Callable[[], Sample], rounds: int) -> Figure:
+    """One workload with no peer, ``rounds`` times (at least :data:`MIN_ROUNDS`)."""
+    return alternate({"_": fn}, max(rounds, MIN_ROUNDS))["_"]
 
 
 @dataclass
@@ -172,7 +197,43 @@ def _fmt(load: tuple[float, float, float]) -> str:
 
 
 def ms(seconds: float) -> str:
-    return f"{seconds * 1e3:.3g} ms" if seconds < 10 else f"{seconds:.1f} s"
+    return f"{seconds * 1e3:.3g} ms" if seconds < 1 else f"{seconds:.3g} s"
+
+
+def report(
+    title: str,
+    load: Load,
+    rows: Mapping[str, Figure],
+    notes: Mapping[str, str],
+    as_json: bool,
+    extra: Mapping[str, Any] | None = None,
+    per: Mapping[str, str] | None = None,
+) -> None:
+    """Print ``rows`` (a figure per measure, ms per round by both clocks) with a note each
+    (a target, a ratio, a throughput), or the same as JSON; the load average either way.
+    ``per`` names the unit of work of a measure whose rounds each do several (ms/run)."""
+    per = per or {}
+    if as_json:
+        out = {
+            "load_average": load.to_json(),
+            "measures": {k: {**f.to_json(), "note": notes.get(k, "")} for k, f in rows.items()},
+            **(extra or {}),
+        }
+        print(json.dumps(out, indent=2))
+        return
+    table(
+        f"{title}; {load.text()}",
+        ["measure", *timing_columns(), "rounds", "note"],
+        [
+            [
+                k,
+                *timing_cells(f, per.get(k, "")),
+                str(len(f.samples)),
+                ("" if f.ok else "FAILED ") + notes.get(k, ""),
+            ]
+            for k, f in rows.items()
+        ],
+    )
 
 
 def table(title: str, columns: list[str], rows: list[list[str]], footer: str = "") -> None:
@@ -199,7 +260,8 @@ def timing_cells(f: Figure, per: str = "") -> list[str]:
             t = f.seconds(clock, stat)
             if per:
                 t /= f.samples[0].work
-                cells.append(f"{t * 1e6:.3g} us/{per}")
+                unit, scale = ("ms", 1e3) if t >= 1e-3 else ("us", 1e6)
+                cells.append(f"{t * scale:.3g} {unit}/{per}")
             else:
                 cells.append(ms(t))
     return cells

@@ -1,24 +1,25 @@
 """Benchmark: the driving coach end to end.
 
-- a full stop-sign run with the policy backend in fast mode, in process (target <= 5 ms per
-  run; the xronos-based coach of embodied-ai-lab takes about 20 ms per replay);
-- the same run recorded to MCAP;
-- ``replay verify`` of a golden trace in process and end to end from the shell (target
-  <= 0.3 s).
+- a full stop-sign run with the policy backend in fast mode, in process (target <= 2.5 ms
+  per run; the xronos-based coach of embodied-ai-lab takes about 20 ms per replay, quoted);
+- the same run recorded to MCAP, alternating round by round with the unrecorded run
+  (target: <= 1.3x the unrecorded run, the median of per-round CPU-time ratios);
+- ``replay verify`` of a golden trace in process, and end to end from the shell (target
+  <= 0.3 s wall, <= 0.2 s CPU: the child's CPU time).
 
-    python tools/bench/coach.py [--runs N] [--json]
+How it measures: ``_harness.py`` (CPU and wall, median and min of >= 5 rounds, load).
+
+    python tools/bench/coach.py [--runs N] [--rounds R] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from _harness import MIN_ROUNDS, Load, Sample, Stopwatch, alternate, paired_ratio, report, shell
 
 from replaykit.coach.policy import policy_rule
 from replaykit.coach.program import PROGRAM_ID, build_program
@@ -26,6 +27,7 @@ from replaykit.coach.registration import config
 from replaykit.coach.scenario import load_scenario
 from replaykit.llm import make_backend
 from replaykit.reactor import Environment, SimulatedClock
+from replaykit.reactor.native import build_name
 from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 
@@ -33,74 +35,78 @@ ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = ROOT / "traces" / "stop_sign-policy-beginner.mcap"
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=200)
+    ap.add_argument("--runs", type=int, default=40, help="stop-sign runs per round")
+    ap.add_argument("--rounds", type=int, default=MIN_ROUNDS, help="rounds (at least 5)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    rounds = max(args.rounds, MIN_ROUNDS)
+    load = Load()
     sc = load_scenario("stop_sign")
+    tmp = tempfile.mkdtemp()
 
     def run_once(seed: int) -> None:
         backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=seed)
         p = build_program(sc, "beginner", backend)
         Environment(p, timeout=p.timeout, clock=SimulatedClock()).run()
 
-    for i in range(5):
-        run_once(i)
-    times = []
-    for i in range(args.runs):
-        t = time.perf_counter()
-        run_once(i)
-        times.append(time.perf_counter() - t)
-    tmp = tempfile.mkdtemp()
-    rec = []
-    for i in range(max(10, args.runs // 10)):
-        backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=i)
-        t = time.perf_counter()
+    def record_once(seed: int) -> None:
+        backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=seed)
         record(PROGRAM_ID, config(sc, "beginner"), f"{tmp}/r.mcap", live=backend)
-        rec.append(time.perf_counter() - t)
-    ver = []
-    for _ in range(10):
-        t = time.perf_counter()
-        assert verify(str(GOLDEN)).identical
-        ver.append(time.perf_counter() - t)
-    shell = []
-    for _ in range(5):
-        t = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "replaykit.cli.main", "verify", str(GOLDEN)],
-            check=True,
-            capture_output=True,
-        )
-        shell.append(time.perf_counter() - t)
-    rows = {
-        "stop-sign run, policy, fast, in process": (statistics.median(times) * 1e3, 5.0),
-        "same run, recorded to MCAP": (statistics.median(rec) * 1e3, None),
-        "verify golden trace, in process": (statistics.median(ver) * 1e3, None),
-        "verify golden trace, from the shell": (statistics.median(shell) * 1e3, 300.0),
-    }
-    if args.json:
-        print(
-            json.dumps(
-                {k: {"ms": round(v, 2), "target_ms": t} for k, (v, t) in rows.items()}, indent=2
-            )
-        )
-        return
-    from rich.console import Console
-    from rich.table import Table
 
-    table = Table(title=f"coach benchmark (median; {args.runs} runs)")
-    for col in ("measure", "ms", "target", ""):
-        table.add_column(col)
-    for k, (v, target) in rows.items():
-        mark = "" if target is None else ("ok" if v <= target else "MISS")
-        table.add_row(k, f"{v:.2f}", "" if target is None else f"<= {target:g} ms", mark)
-    Console().print(table)
-    print(
-        "reference: the xronos-based coach of embodied-ai-lab takes about 20 ms per replay "
-        "(quoted, not measured here)"
+    def batch(fn: object) -> Sample:
+        with Stopwatch() as sw:
+            for i in range(args.runs):
+                fn(i)  # type: ignore[operator]
+        return Sample(args.runs, sw.wall, sw.cpu)
+
+    for i in range(5):  # warm up: imports, caches
+        run_once(i)
+        record_once(i)
+    runs = alternate(
+        {"unrecorded": lambda: batch(run_once), "recorded": lambda: batch(record_once)}, rounds
     )
+
+    def verify_once() -> Sample:
+        with Stopwatch() as sw:
+            ok = verify(str(GOLDEN)).identical
+        return Sample(1, sw.wall, sw.cpu, ok)
+
+    argv = [sys.executable, "-m", "replaykit.cli.main", "verify", str(GOLDEN)]
+    checks = alternate({"in process": verify_once, "shell": lambda: shell(argv)}, rounds)
+    ratio = paired_ratio(runs["recorded"], runs["unrecorded"])
+    run_ms = runs["unrecorded"].per_work() * 1e3
+    sh = checks["shell"]
+    rows = {
+        "stop-sign run, policy, fast, in process": runs["unrecorded"],
+        "same run, recorded to MCAP": runs["recorded"],
+        "verify golden trace, in process": checks["in process"],
+        "verify golden trace, from the shell": sh,
+    }
+    notes = {
+        "stop-sign run, policy, fast, in process": "target <= 2.5 ms CPU: "
+        + ("PASS" if run_ms <= 2.5 else "MISS"),
+        "same run, recorded to MCAP": f"{ratio:.2f}x unrecorded (target <= 1.3x): "
+        + ("PASS" if ratio <= 1.3 else "MISS"),
+        "verify golden trace, from the shell": "target <= 0.3 s wall, <= 0.2 s CPU: "
+        + (
+            "PASS"
+            if sh.seconds("wall", "median") <= 0.3 and sh.seconds("cpu", "median") <= 0.2
+            else "MISS"
+        ),
+    }
+    report(
+        f"coach benchmark ({build_name()} executor; {args.runs} runs a round)",
+        load.end(),
+        rows,
+        notes,
+        args.json,
+        {"recorded_over_unrecorded": ratio, "executor": build_name()},
+        per={k: "run" for k in list(rows)[:2]},
+    )
+    return 0 if all(f.ok for f in rows.values()) else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

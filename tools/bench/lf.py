@@ -8,9 +8,10 @@
 - the same LF run recorded to MCAP, and ``verify`` of that trace.
 
 The LF program prints what the authors' program prints (to a null stream here): that is
-part of its cost.
+part of its cost. How it measures: ``_harness.py`` (CPU and wall, median and min of >= 5
+rounds, load); the first build in a process is one sample by nature.
 
-    python tools/bench/lf.py [--runs N] [--json]
+    python tools/bench/lf.py [--runs N] [--rounds R] [--json]
 """
 
 from __future__ import annotations
@@ -18,14 +19,24 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import json
 import os
-import statistics
 import sys
 import tempfile
-import time
 from pathlib import Path
 from typing import Any
+
+from _harness import (
+    MIN_ROUNDS,
+    Figure,
+    Load,
+    Sample,
+    Stopwatch,
+    alternate,
+    paired_ratio,
+    repeat,
+    report,
+    timed,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "tests" / "data" / "lf" / "agentic-driving-coach" / "src"
@@ -38,20 +49,22 @@ class _Null(io.TextIOBase):
         return len(s)
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--runs", type=int, default=100)
+    ap.add_argument("--runs", type=int, default=20, help="runs per round")
+    ap.add_argument("--rounds", type=int, default=MIN_ROUNDS, help="rounds (at least 5)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    rounds = max(args.rounds, MIN_ROUNDS)
+    load = Load()
 
-    started = time.perf_counter()
-    from replaykit.lf.builder import build
-    from replaykit.lf.program import load
-    from replaykit.lf.runtime import Context
-    from replaykit.lf.syntax import parser
+    with Stopwatch() as first_use:
+        from replaykit.lf.builder import build
+        from replaykit.lf.program import load as load_lf
+        from replaykit.lf.runtime import Context
+        from replaykit.lf.syntax import parser
 
-    parser()
-    parser_load = time.perf_counter() - started
+        parser()
 
     from replaykit.coach.policy import policy_rule
     from replaykit.coach.program import build_program
@@ -60,6 +73,7 @@ def main() -> None:
     from replaykit.lf.world import LiveWorld, make_backend
     from replaykit.llm import make_backend as make_coach_backend
     from replaykit.reactor import Environment, SimulatedClock
+    from replaykit.reactor.native import build_name
     from replaykit.replay.session import record
     from replaykit.replay.verify import verify
 
@@ -68,20 +82,13 @@ def main() -> None:
     world = LiveWorld(None, [(AUTHORS_DIR, str(DATA))])
 
     def lf_build() -> tuple[Any, Any]:
-        program = load(str(STOP))
+        program = load_lf(str(STOP))
         ctx = Context(program.path, program.package_dir, world)
         return build(program, ctx), ctx
 
-    t = time.perf_counter()
-    lf_build()
-    first_build = time.perf_counter() - t
-    builds = []
-    for _ in range(max(10, args.runs // 5)):
-        t = time.perf_counter()
-        lf_build()
-        builds.append(time.perf_counter() - t)
-
-    loaded = load(str(STOP))
+    first_build = timed(lf_build)
+    builds = repeat(lambda: timed(lf_build), rounds)
+    loaded = load_lf(str(STOP))
 
     def lf_run(seed: int) -> None:
         # A build from the loaded program (its code compiled once) and a run.
@@ -94,63 +101,72 @@ def main() -> None:
         p = build_program(sc, "beginner", backend)
         Environment(p, timeout=p.timeout, clock=SimulatedClock()).run()
 
-    lf_times, coach_times = [], []
-    with contextlib.redirect_stdout(_Null()):
-        for i in range(5):
-            lf_run(i)
-            coach_run(i)
-        for i in range(args.runs):  # interleaved, so both see the same machine
-            t = time.perf_counter()
-            lf_run(i)
-            lf_times.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            coach_run(i)
-            coach_times.append(time.perf_counter() - t)
-        spec = register_source(str(STOP))
-        tmp = tempfile.mkdtemp()
-        trace = os.path.join(tmp, "stop.mcap")
-        rec = []
-        for i in range(10):
-            world.backend = make_backend("policy", seed=i)
-            t = time.perf_counter()
-            record(spec.id, {**config(load(str(STOP)), horizon)}, trace, live=world, guard=True)
-            rec.append(time.perf_counter() - t)
-    ver = []
-    for _ in range(10):
-        t = time.perf_counter()
-        assert verify(trace).identical
-        ver.append(time.perf_counter() - t)
-    lf_ms = statistics.median(lf_times) * 1e3
-    coach_ms = statistics.median(coach_times) * 1e3
-    rows = {
-        "imports and LF parser tables (first use in a process)": (parser_load * 1e3, None),
-        "parse + build StopSign.lf, first in process": (first_build * 1e3, 50.0),
-        "parse + build StopSign.lf, median": (statistics.median(builds) * 1e3, 50.0),
-        "StopSign.lf build + run, policy, fast, in process": (lf_ms, None),
-        "built-in coach build + same run": (coach_ms, None),
-        "StopSign.lf recorded (guarded), median": (statistics.median(rec) * 1e3, None),
-        "verify of that trace, in process": (statistics.median(ver) * 1e3, None),
-    }
-    ratio = lf_ms / coach_ms
-    load_avg = os.getloadavg()
-    if args.json:
-        print(
-            json.dumps(
-                {
-                    "ms": {k: round(v, 3) for k, (v, _) in rows.items()},
-                    "lf_over_coach": round(ratio, 3),
-                    "load_average": load_avg,
-                }
+    def batch(fn: Any) -> Sample:
+        with Stopwatch() as sw:
+            for i in range(args.runs):
+                fn(i)
+        return Sample(args.runs, sw.wall, sw.cpu)
+
+    spec = register_source(str(STOP))
+    trace = os.path.join(tempfile.mkdtemp(), "stop.mcap")
+    seeds = iter(range(1_000_000))
+
+    def record_once() -> Sample:
+        world.backend = make_backend("policy", seed=next(seeds))
+        return timed(
+            lambda: record(
+                spec.id, {**config(load_lf(str(STOP)), horizon)}, trace, live=world, guard=True
             )
         )
-        return
-    print(f"load average {load_avg[0]:.2f} {load_avg[1]:.2f} {load_avg[2]:.2f}, {args.runs} runs")
-    for name, (ms, target) in rows.items():
-        verdict = "" if target is None else (" pass" if ms <= target else " MISS")
-        goal = "" if target is None else f" (target <= {target:g} ms){verdict}"
-        print(f"{name:52} {ms:9.2f} ms{goal}")
-    verdict = "pass" if ratio <= 2.0 else "MISS"
-    print(f"{'LF run / built-in coach run':52} {ratio:9.2f} x  (target <= 2x) {verdict}")
+
+    with contextlib.redirect_stdout(_Null()):
+        for i in range(5):  # warm up
+            lf_run(i)
+            coach_run(i)
+        runs = alternate({"lf": lambda: batch(lf_run), "coach": lambda: batch(coach_run)}, rounds)
+        recorded = repeat(record_once, rounds)
+    verified = repeat(lambda: Sample(1, *_wall_cpu(lambda: verify(trace).identical)), rounds)
+    ratio = paired_ratio(runs["lf"], runs["coach"])
+    build_ms = builds.seconds("cpu", "median") * 1e3
+    rows = {
+        "imports and LF parser tables (first use in a process)": _one(first_use),
+        "parse + build StopSign.lf, first in process": first_build,
+        "parse + build StopSign.lf": builds,
+        "StopSign.lf build + run, policy, fast, in process": runs["lf"],
+        "built-in coach build + same run": runs["coach"],
+        "StopSign.lf recorded (guarded)": recorded,
+        "verify of that trace, in process": verified,
+    }
+    notes = {
+        "imports and LF parser tables (first use in a process)": "1 sample (first use)",
+        "parse + build StopSign.lf, first in process": "1 sample; target <= 50 ms: "
+        + ("PASS" if first_build.cpu <= 0.05 else "MISS"),
+        "parse + build StopSign.lf": "target <= 50 ms CPU: "
+        + ("PASS" if build_ms <= 50 else "MISS"),
+        "StopSign.lf build + run, policy, fast, in process": f"{ratio:.2f}x the built-in coach "
+        "(target <= 2x): " + ("PASS" if ratio <= 2.0 else "MISS"),
+    }
+    shown = {k: (v if isinstance(v, Figure) else Figure(k, [v])) for k, v in rows.items()}
+    report(
+        f"LF benchmark ({build_name()} executor; {args.runs} runs a round)",
+        load.end(),
+        shown,
+        notes,
+        args.json,
+        {"lf_over_coach": ratio, "executor": build_name()},
+        per={k: "run" for k in list(rows)[3:5]},
+    )
+    return 0 if all(f.ok for f in shown.values()) else 1
+
+
+def _one(sw: Stopwatch) -> Sample:
+    return Sample(1, sw.wall, sw.cpu)
+
+
+def _wall_cpu(fn: Any) -> tuple[float, float, bool]:
+    with Stopwatch() as sw:
+        ok = bool(fn())
+    return sw.wall, sw.cpu, ok
 
 
 if __name__ == "__main__":

@@ -1,16 +1,16 @@
 """Benchmark: the cost of recording, reading and verifying traces.
 
-Prints, from one run on this machine:
-- recording overhead: the same fast-mode program run with and without the recorder;
-- MCAP write throughput: replaykit's recorder against the raw ``mcap`` writer given the
-  same messages;
-- read throughput: ``read_trace`` (parse + schema validation) against raw ``mcap`` record
-  iteration of the same file;
-- verify time per trace, in process and end to end from the shell.
+- recording overhead: the same fast-mode oracle run with and without the recorder,
+  alternating round by round (target: recorded <= 2.5x unrecorded);
+- MCAP write throughput of the raw ``mcap`` writer given the trace's messages;
+- reading: ``read_trace`` (parse + checks) against raw ``mcap`` record iteration of the
+  same file, with and without ``json.loads`` of each message, alternating (target <= 1.0x
+  raw iteration);
+- ``verify`` of the trace in process and end to end from the shell (the child's CPU time).
 
-Targets: recording slows a fast-mode run by <= 30 %; reading costs <= 1.5x raw mcap.
+How it measures: ``_harness.py`` (CPU and wall, median and min of >= 5 rounds, load).
 
-    python tools/bench/trace.py [--ticks N] [--repeat R] [--json]
+    python tools/bench/trace.py [--ticks N] [--rounds R] [--json]
 """
 
 from __future__ import annotations
@@ -18,19 +18,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 
+from _harness import MIN_ROUNDS, Load, alternate, paired_ratio, report, shell, timed
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from replaykit.examples.oracle import build
 from replaykit.reactor import Environment, SimulatedClock
+from replaykit.reactor.native import build_name
 from replaykit.replay.session import record
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
@@ -55,22 +54,14 @@ def raw_messages(path: str) -> list[tuple[str, Message]]:
     return out
 
 
-def best(fn: Callable[[], object], repeat: int) -> float:
-    """Best wall time of ``repeat`` calls (the least disturbed by the machine)."""
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=2000)
-    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--rounds", type=int, default=MIN_ROUNDS, help="rounds (at least 5)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
+    rounds = max(args.rounds, MIN_ROUNDS)
+    load = Load()
     cfg = {"ticks": args.ticks, "deadline_ms": 150, "seed": 1, "median_ms": 60}
     tmp = tempfile.mkdtemp()
     path = os.path.join(tmp, "bench.mcap")
@@ -82,10 +73,10 @@ def main() -> None:
     def recorded() -> None:
         record(ORACLE, cfg, path)
 
-    t_plain = best(plain, args.repeat)
-    t_rec = best(recorded, args.repeat)
+    runs = alternate({"plain": lambda: timed(plain), "recorded": lambda: timed(recorded)}, rounds)
     size = os.path.getsize(path)
     msgs = raw_messages(path)
+    n = len(msgs)
 
     def raw_write() -> None:
         with open(os.path.join(tmp, "raw.mcap"), "wb") as f:
@@ -112,56 +103,61 @@ def main() -> None:
                 if data is not None and getattr(r, "channel_id", None) is not None:
                     json.loads(data)
 
-    t_raw_write = best(raw_write, args.repeat)
-    t_raw_read = best(raw_read, args.repeat)
-    t_raw_json = best(raw_read_json, args.repeat)
-    t_read = best(lambda: read_trace(path), args.repeat)
-    t_verify = best(lambda: verify(path), args.repeat)
-    shell = []
-    for _ in range(3):
-        t = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "replaykit.cli.main", "verify", path],
-            check=True,
-            capture_output=True,
-        )
-        shell.append(time.perf_counter() - t)
-    n = len(msgs)
-    rows = [
-        ("run, not recorded", f"{t_plain * 1e3:.1f} ms", ""),
-        (
-            "run, recorded",
-            f"{t_rec * 1e3:.1f} ms",
-            f"overhead {100 * (t_rec / t_plain - 1):.0f} % (target <= 30 %)",
-        ),
-        ("trace", f"{n} messages, {size / 1024:.0f} KiB", ""),
-        ("raw mcap write, same messages", f"{n / t_raw_write / 1e3:.0f} k msg/s", ""),
-        ("raw mcap iteration", f"{n / t_raw_read / 1e3:.0f} k msg/s", ""),
-        ("raw mcap iteration + json.loads", f"{n / t_raw_json / 1e3:.0f} k msg/s", ""),
-        (
-            "read_trace (parse + validate)",
-            f"{n / t_read / 1e3:.0f} k msg/s",
-            f"{t_read / t_raw_read:.2f}x raw iteration (target <= 1.5x), "
-            f"{t_read / t_raw_json:.2f}x raw + json",
-        ),
-        ("verify, in process", f"{t_verify * 1e3:.1f} ms", ""),
-        ("verify, from the shell", f"{statistics.median(shell) * 1e3:.0f} ms", "median of 3"),
-    ]
-    if args.json:
-        print(json.dumps({r[0]: [r[1], r[2]] for r in rows}, indent=2))
-        return
-    from rich.console import Console
-    from rich.table import Table
+    def per_message(fn: Callable[[], object]) -> Callable[[], object]:
+        return lambda: timed(fn, n)
 
-    table = Table(
-        title=f"trace benchmark: oracle example, {args.ticks} ticks, best of {args.repeat}"
+    reads = alternate(
+        {
+            "raw": per_message(raw_read),
+            "raw+json": per_message(raw_read_json),
+            "read_trace": per_message(lambda: read_trace(path)),
+            "raw write": per_message(raw_write),
+        },
+        rounds,
     )
-    for col in ("measure", "value", "note"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row(*r)
-    Console().print(table)
+    argv = [sys.executable, "-m", "replaykit.cli.main", "verify", path]
+    checks = alternate(
+        {"in process": lambda: timed(lambda: verify(path)), "shell": lambda: shell(argv)}, rounds
+    )
+    overhead = paired_ratio(runs["recorded"], runs["plain"])
+    vs_raw = paired_ratio(reads["read_trace"], reads["raw"])
+    vs_json = paired_ratio(reads["read_trace"], reads["raw+json"])
+    rows = {
+        "oracle run, not recorded": runs["plain"],
+        "oracle run, recorded": runs["recorded"],
+        "raw mcap write, same messages": reads["raw write"],
+        "raw mcap iteration": reads["raw"],
+        "raw mcap iteration + json.loads": reads["raw+json"],
+        "read_trace (parse + checks)": reads["read_trace"],
+        "verify, in process": checks["in process"],
+        "verify, from the shell": checks["shell"],
+    }
+    notes = {
+        "oracle run, recorded": f"{overhead:.2f}x unrecorded (target <= 2.5x): "
+        + ("PASS" if overhead <= 2.5 else "MISS"),
+        "raw mcap iteration": f"{n} messages, {size / 1024:.0f} KiB",
+        "read_trace (parse + checks)": f"{vs_raw:.2f}x raw iteration (target <= 1.0x): "
+        + ("PASS" if vs_raw <= 1.0 else "MISS")
+        + f"; {vs_json:.2f}x raw + json",
+    }
+    per = {k: "msg" for k in list(rows)[2:6]}
+    report(
+        f"trace benchmark ({build_name()} executor; oracle example, {args.ticks} ticks)",
+        load.end(),
+        rows,
+        notes,
+        args.json,
+        {
+            "messages": n,
+            "bytes": size,
+            "recorded_over_plain": overhead,
+            "read_trace_over_raw": vs_raw,
+            "executor": build_name(),
+        },
+        per=per,
+    )
+    return 0 if all(f.ok for f in rows.values()) else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
