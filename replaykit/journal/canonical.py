@@ -79,6 +79,9 @@ _dumps = json.JSONEncoder(
 ).encode
 
 
+_loads = json.JSONDecoder().decode
+
+
 def string(text: str) -> str:
     """A JSON string literal, as the canonical encoding writes it."""
     return _dumps(text)
@@ -117,5 +120,6 @@ def roundtrip(value: Any) -> tuple[Any, bytes]:
     A live run hands the program this form, not the original object, so that live and
     replay cannot differ by a tuple that came back as a list.
     """
-    data = encode(value)
-    return json.loads(data), data
+    text = _dumps(to_plain(value))
+    # Decoding the text, not the bytes: json.loads(bytes) first detects their encoding.
+    return _loads(text), text.encode()
