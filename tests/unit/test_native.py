@@ -64,9 +64,12 @@ def test_the_program_identity_is_the_python_source_in_either_build() -> None:
     assert pure == [_expected_digest(), "pure Python", str(REACTOR / "scheduler.py")]
     default = _probe(pure=False)
     assert default[0] == _expected_digest()
-    # Whichever build this installation has, the default run uses it (and says so).
-    assert default[1] == native.build_name()
-    assert default[2].endswith(".py") == (not native.compiled())
+    # Without REPLAYKIT_PURE, a run uses the compiled build where one is installed and
+    # current (its manifest lists every source, unchanged), and says so.
+    manifest = native._manifest()
+    built = bool(manifest) and not native._stale(manifest)
+    assert default[1] == ("mypyc-compiled" if built else "pure Python")
+    assert default[2].endswith(".py") == (not built)
 
 
 def test_what_programs_subclass_or_the_guard_wraps_stays_interpreted() -> None:
