@@ -121,13 +121,7 @@ def record(
         keepalive=built.keepalive,
         **manifest_extra,
     )
-    recorder = Recorder(
-        path,
-        manifest,
-        log_ports=spec.log_ports,
-        attachments=spec.attachments(),
-        synchronous=simulated,  # fast mode: no writer thread (see Recorder)
-    )
+    recorder = Recorder(path, manifest, log_ports=spec.log_ports, attachments=spec.attachments())
     boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
     obs: Observer = recorder if observer is None else Observers(recorder, observer)
     clock = SimulatedClock() if simulated else RealClock()

@@ -400,11 +400,7 @@ _STOP = object()
 
 
 class Recorder(Observer):
-    """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink.
-
-    The reaction thread only encodes and hands records to a writer thread, or, with
-    ``synchronous`` (fast mode), writes them itself; the file is the same either way.
-    """
+    """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink."""
 
     def __init__(
         self,
@@ -413,7 +409,6 @@ class Recorder(Observer):
         log_ports: frozenset[str] = frozenset(),
         sign: Signer | None = None,
         attachments: Sequence[Attachment] = (),
-        synchronous: bool = False,
     ) -> None:
         self.path = path
         self.attachments = attachments
@@ -424,45 +419,35 @@ class Recorder(Observer):
             self._stream: IO[bytes] = open(path, "wb")  # noqa: SIM115 (the writer closes it)
         except OSError as e:
             raise RecordingError(f"cannot write trace {path}: {e.strerror}") from None
+        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.summary: Summary | None = None
         self.error: BaseException | None = None
         self._stopped = "end"
-        self._out: TraceWriter | None = None
-        self._enc: TagEncoder | None = None
-        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
-        self._put: Any = self._q.put
-        self._lock = threading.Lock()
         self._thread = threading.Thread(
             target=self._write_loop, name="replaykit-recorder", daemon=True
         )
-        if synchronous:
-            # Fast mode: the reactions never wait for physical time, so a writer thread
-            # would only take turns with them for the GIL. The same steps run in the
-            # caller's thread, and a write error is kept for finish() all the same.
-            self._put = self._write_now if self._guarded(self._open) else _ignore
-        else:
-            self._thread.start()
+        self._thread.start()
 
     # ----------------------------------- reaction-thread side: encode and enqueue only
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
         """Journal sink: one nondeterministic input, already in canonical form."""
-        self._put(("entry", topic, time, data))
+        self._q.put(("entry", topic, time, data))
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         # Encoded now: the program may change a mutable value after setting it.
-        self._put(("port", tag, reaction.fqn, port.fqn, encode(value)))
+        self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value)))
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
-        self._put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
+        self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
 
     def mode_changed(
         self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
     ) -> None:
-        self._put(("mode", tag, reactor.fqn, old.name if old else None, new.name, history))
+        self._q.put(("mode", tag, reactor.fqn, old.name if old else None, new.name, history))
 
     def tag_ended(self, tag: Tag) -> None:
-        self._put(("end", tag))
+        self._q.put(("end", tag))
 
     def stopped(self, env: Environment, error: BaseException | None) -> None:
         self._stopped = _stopped_by(error)
@@ -473,10 +458,6 @@ class Recorder(Observer):
         if self._thread.is_alive():
             self._q.put((_STOP,))
             self._thread.join()
-        elif self._put == self._write_now:
-            with self._lock:
-                self._put = _ignore
-                self._guarded(self._close)
         if self.error is not None:
             err, self.error = self.error, None
             raise RecordingError(f"writing {self.path} failed: {err}") from err
@@ -485,70 +466,42 @@ class Recorder(Observer):
     # ------------------------------------------------------------- writer thread
 
     def _write_loop(self) -> None:
-        get = self._q.get
-        if self._guarded(self._open):
-            handle = self._handle
-            while True:
-                item = get()
-                if item[0] is _STOP:
-                    self._guarded(self._close)
-                    return
-                if not self._guarded(handle, item):
-                    break
-        while True:  # keep draining so producers never block on a dead writer
-            if get()[0] is _STOP:
-                return
-
-    def _write_now(self, item: tuple[Any, ...]) -> None:
-        # Locked: a program's own thread may schedule a physical action (a clock read).
-        with self._lock:
-            if self._put == self._write_now and not self._guarded(self._handle, item):
-                self._put = _ignore
-
-    def _guarded(self, step: Any, *args: Any) -> bool:
-        """Run one writer step; on an error keep it for finish() and close the file."""
         try:
-            step(*args)
-            return True
+            self._write_all()
         except BaseException as e:  # reported by finish() on the main thread
             self.error = e
             try:
                 self._stream.close()
             except OSError:
                 pass
-            return False
+            while True:  # keep draining so producers never block on a dead writer
+                if self._q.get()[0] is _STOP:
+                    return
 
-    def _open(self) -> None:
+    def _write_all(self) -> None:
         # The header, manifest and channels reach the disk at once: a crash at any later
         # moment leaves a file that identifies its program.
-        self._out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments)
-        self._enc = TagEncoder(self.log_ports, genesis(self.manifest))
-
-    def _handle(self, item: tuple[Any, ...]) -> None:
-        enc, out = self._enc, self._out
-        assert enc is not None and out is not None
-        kind = item[0]
-        if kind == "port":
-            enc.port(item[1], item[2], item[3], item[4])
-        elif kind == "entry":
-            enc.entry(item[1], item[2], item[3])
-        elif kind == "end":
-            out.write_tag(enc.end(item[1]))
-        elif kind == "deadline":
-            enc.deadline(*item[1:])
-        elif kind == "mode":
-            enc.mode(*item[1:])
-
-    def _close(self) -> None:
-        enc, out = self._enc, self._out
-        assert enc is not None and out is not None
+        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments)
+        enc = TagEncoder(self.log_ports, genesis(self.manifest))
+        get = self._q.get
+        while True:
+            item = get()
+            kind = item[0]
+            if kind == "port":
+                enc.port(item[1], item[2], item[3], item[4])
+            elif kind == "entry":
+                enc.entry(item[1], item[2], item[3])
+            elif kind == "end":
+                out.write_tag(enc.end(item[1]))
+            elif kind == "deadline":
+                enc.deadline(*item[1:])
+            elif kind == "mode":
+                enc.mode(*item[1:])
+            elif kind is _STOP:
+                break
         self.summary = enc.summary(self._stopped)
         out.finish(self.summary)
         self._stream.close()
-
-
-def _ignore(item: tuple[Any, ...]) -> None:
-    """What a synchronous recorder does with records after an error or after finish()."""
 
 
 class MemoryRecorder(Observer):
