@@ -11,7 +11,7 @@ interpreted executor: ``replaykit/reactor/native.py``).
 
     pip install --no-build-isolation -e .   # setuptools, wheel and mypy installed
 
-The build writes ``compiled.txt`` (the SHA-256 of each compiled source) beside the
+The build writes ``compiled.json`` (the SHA-256 of each compiled source) beside the
 sources: an editable install builds the extensions in the work tree, where Python prefers
 them to the ``.py`` files, and ``native.py`` runs the ``.py`` files of a stale build.
 
@@ -24,7 +24,9 @@ callers would bypass), ``native.py`` and ``__init__.py``.
 
 from __future__ import annotations
 
+import ast
 import hashlib
+import json
 import os
 import sys
 from pathlib import Path
@@ -49,8 +51,8 @@ COMPILED = [
     "timer",
     "trigger",
 ]
-#: Written beside the sources: the SHA-256 of each compiled module's source (native.py).
-MANIFEST = REACTOR / "compiled.txt"
+#: Written beside the sources: each compiled module's source digest (native.py).
+MANIFEST = REACTOR / "compiled.json"
 #: The name of the shared library of the compiled modules.
 GROUP = "replaykit_reactor"
 
@@ -82,11 +84,17 @@ class _OptionalBuildExt(build_ext):
 
 
 def _manifest() -> str:
-    lines = []
+    """The SHA-256 of each compiled source, and the docstrings of its top-level classes
+    (a compiled class loses its docstring; ``native.py`` gives it back)."""
+    sources, docs = {}, {}
     for name in COMPILED:
-        digest = hashlib.sha256((HERE / REACTOR / f"{name}.py").read_bytes()).hexdigest()
-        lines.append(f"{name} {digest}\n")
-    return "".join(lines)
+        source = (HERE / REACTOR / f"{name}.py").read_bytes()
+        sources[name] = hashlib.sha256(source).hexdigest()
+        for node in ast.parse(source).body:
+            doc = ast.get_docstring(node) if isinstance(node, ast.ClassDef) else None
+            if doc:
+                docs[f"{name}.{node.name}"] = doc
+    return json.dumps({"sources": sources, "class_docs": docs}, indent=1, sort_keys=True)
 
 
 def _remove_inplace_build() -> None:

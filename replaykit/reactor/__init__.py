@@ -8,7 +8,7 @@ time comes from a :class:`Clock` and every nondeterministic observation passes t
 """
 
 # First: native chooses between the compiled and the interpreted modules (native.select).
-from . import native as _native  # noqa: F401
+from . import native as _native
 from .action import LogicalAction, PhysicalAction
 from .bank import Bank
 from .boundary import Boundary
@@ -40,6 +40,9 @@ from .tag import (
 )
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
+
+# Compiled classes lose their docstrings; the build kept them (native.py).
+_native.restore_docs()
 
 __all__ = [
     "FOREVER",

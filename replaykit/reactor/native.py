@@ -6,7 +6,7 @@ It comes from ``mypy_extensions`` where that is installed (mypyc reads the decor
 that name); a plain install has no such package, and this identity decorator stands in.
 
 :func:`select` runs when this module is imported, which the package does first. A compiled build
-writes ``compiled.txt`` beside its sources: the SHA-256 of each ``.py`` file it compiled.
+writes ``compiled.json`` beside its sources: the SHA-256 of each ``.py`` file it compiled.
 Python prefers an extension module to the ``.py`` file beside it, so after an edit (or a
 ``git merge``) in a work tree with a compiled build the old code would run silently; and a
 user may want the interpreted executor on purpose (``REPLAYKIT_PURE=1``). In both cases a
@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import importlib.machinery
 import importlib.util
+import json
 import os
 import sys
 import warnings
@@ -44,7 +45,7 @@ except ImportError:  # a plain install: the decorator does nothing in pure Pytho
 #: Set to 1 to run the interpreted executor even where a compiled build is installed.
 PURE_ENV = "REPLAYKIT_PURE"
 HERE = Path(__file__).resolve().parent
-MANIFEST = HERE / "compiled.txt"
+MANIFEST = HERE / "compiled.json"
 PACKAGE = __name__.rpartition(".")[0]
 
 
@@ -79,17 +80,33 @@ class _SourceFinder:
         return importlib.util.spec_from_file_location(fullname, source)
 
 
-def _manifest() -> dict[str, str]:
+def _read_manifest() -> dict[str, dict[str, str]]:
     try:
-        text = MANIFEST.read_text()
-    except OSError:  # no compiled build here
+        data = json.loads(MANIFEST.read_text())
+    except (OSError, ValueError):  # no compiled build here
         return {}
-    out = {}
-    for line in text.splitlines():
-        name, _, digest = line.partition(" ")
-        if name.isidentifier():
-            out[name] = digest
-    return out
+    return data if isinstance(data, dict) else {}
+
+
+def _manifest() -> dict[str, str]:
+    """The compiled modules and the SHA-256 of the source each was compiled from."""
+    sources = _read_manifest().get("sources", {})
+    return {k: v for k, v in sources.items() if isinstance(k, str) and k.isidentifier()}
+
+
+def restore_docs() -> None:
+    """Give compiled classes back their docstrings (mypyc drops them); the package calls
+    this once its modules are imported."""
+    if not compiled():
+        return
+    for where, doc in _read_manifest().get("class_docs", {}).items():
+        module, _, name = where.partition(".")
+        cls = getattr(sys.modules.get(f"{PACKAGE}.{module}"), name, None)
+        if isinstance(cls, type):
+            try:
+                cls.__doc__ = doc
+            except (AttributeError, TypeError):  # an immutable type: keeps what it has
+                pass
 
 
 def _stale(manifest: dict[str, str]) -> list[str]:
@@ -116,7 +133,7 @@ def select() -> None:
         warnings.warn(
             f"the compiled executor in {HERE} is older than its sources ({', '.join(stale)}"
             "): running the pure-Python executor; rebuild with tools/install.sh, or delete "
-            "compiled.txt and the *.so files there",
+            "compiled.json and the *.so files there",
             StaleBuildWarning,
             stacklevel=2,
         )
@@ -126,4 +143,12 @@ def select() -> None:
 # On import, before the package imports any module that may be compiled.
 select()
 
-__all__ = ["PURE_ENV", "StaleBuildWarning", "build_name", "compiled", "mypyc_attr", "select"]
+__all__ = [
+    "PURE_ENV",
+    "StaleBuildWarning",
+    "build_name",
+    "compiled",
+    "mypyc_attr",
+    "restore_docs",
+    "select",
+]

@@ -91,3 +91,17 @@ def test_the_mypyc_attr_stand_in_returns_the_class() -> None:
         pass
 
     assert native.mypyc_attr(allow_interpreted_subclasses=True)(C) is C
+
+
+def test_classes_keep_their_docstrings_in_either_build() -> None:
+    import ast
+    import inspect
+
+    from replaykit.reactor import scheduler, tag
+
+    for module, name in ((scheduler, "Environment"), (tag, "Tag")):
+        source = (REACTOR / f"{module.__name__.rpartition('.')[2]}.py").read_text()
+        node = next(
+            n for n in ast.parse(source).body if isinstance(n, ast.ClassDef) and n.name == name
+        )
+        assert inspect.getdoc(getattr(module, name)) == ast.get_docstring(node)
