@@ -11,7 +11,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPTS = sorted(p.relative_to(ROOT) for p in (ROOT / "tools" / "bench").glob("*.py"))
+# _harness.py is the benchmarks' shared measuring code, imported by them, not a script.
+SCRIPTS = sorted(
+    p.relative_to(ROOT)
+    for p in (ROOT / "tools" / "bench").glob("*.py")
+    if not p.name.startswith("_")
+)
 
 
 @pytest.mark.parametrize("script", SCRIPTS, ids=str)
