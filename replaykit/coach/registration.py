@@ -2,7 +2,7 @@
 
 A trace's manifest carries :func:`config` of the run: the *full* scenario (so a replay does
 not depend on the TOML file still saying the same thing), the driver profile, the model and
-the deadline. :func:`build` rebuilds the program from it; in a replay ``live`` is None and
+the deadline. :func:`build` rebuilds the program from it; in a replay ``backend`` is None and
 no backend exists, which is fine because a replaying boundary never performs a call.
 """
 
@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from ..llm.latency import latency_model
 from ..programs import Built, ProgramSpec
 from .program import PROGRAM_ID, build_program
 from .scenario import Scenario, scenario_from_config
@@ -31,7 +32,7 @@ def config(
     }
 
 
-def build(cfg: Mapping[str, Any], live: Any) -> Built:
+def build(cfg: Mapping[str, Any], backend: Any) -> Built:
     """Build from :func:`config` output (``scenario`` may also be a built-in name).
 
     The config comes from a trace, which is untrusted: a scenario is the embedded table or
@@ -42,7 +43,7 @@ def build(cfg: Mapping[str, Any], live: Any) -> Built:
     program = build_program(
         scenario,
         str(cfg.get("driver")),
-        live,
+        backend,
         deadline_ns=int(deadline) if deadline is not None else None,
         model=cfg.get("model"),
     )
@@ -60,7 +61,6 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
     with the recorded latency of the call it stands in for, or the model's median. A driver
     tick the trace has not recorded gets the profile's scripted action.
     """
-    from ..llm.latency import latency_model
     from ..llm.protocol import ChatRequest, Reply
     from .policy import policy_rule
 
@@ -79,6 +79,11 @@ def _fill(cfg: Mapping[str, Any]) -> Any:
         return Reply(rule(req), latency_ns=latency).to_json(), latency
 
     return fill
+
+
+def _driver_reply(value: str) -> list[int]:
+    """``driver@T=CODES``: the driver's action codes at T, comma-separated (``1`` or ``0,2``)."""
+    return [int(x) for x in value.split(",")]
 
 
 def _outcome() -> Any:
@@ -110,4 +115,6 @@ SPEC = ProgramSpec(
     fill_name="policy (the scenario's rules, at the recorded latency)",
     outcome=_outcome,
     verdict=_verdict,
+    reply_edits={"driver": _driver_reply},
+    latency_model=latency_model,
 )

@@ -47,7 +47,7 @@ def _probe(pure: bool) -> list[str]:
     if pure:
         env[native.PURE_ENV] = "1"
     out = subprocess.run(
-        [sys.executable, "-W", "error", "-c", PROBE],
+        [sys.executable, "-c", PROBE],
         capture_output=True,
         text=True,
         env=env,

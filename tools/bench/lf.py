@@ -74,8 +74,8 @@ def main() -> int:
     from replaykit.llm import make_backend as make_coach_backend
     from replaykit.reactor import Environment, SimulatedClock
     from replaykit.reactor.native import build_name
-    from replaykit.replay.session import record
     from replaykit.replay.verify import verify
+    from replaykit.trace.recording import record
 
     sc = load_scenario("stop_sign")
     horizon = sc.timeout("beginner")
