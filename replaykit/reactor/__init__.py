@@ -7,6 +7,8 @@ time comes from a :class:`Clock` and every nondeterministic observation passes t
 :class:`Observer`. Nothing here reads the wall clock, randomness or the network itself.
 """
 
+# First: native chooses between the compiled and the interpreted modules (native.select).
+from . import native as _native
 from .action import LogicalAction, PhysicalAction
 from .bank import Bank
 from .boundary import Boundary
@@ -14,8 +16,9 @@ from .clock import Clock, RealClock, SimulatedClock
 from .connection import Connection, WidthWarning
 from .mode import Mode
 from .multiport import Channels, Multiport, interleaved
+from .mutable import MutableInput
 from .observer import Observer, Observers, SharedValueMutated, SharingCheck
-from .port import Input, MutableInput, Output, Port
+from .port import Input, Output, Port
 from .reaction import Reaction
 from .reactor import Reactor
 from .scheduler import Environment, ProgramExit, ReactionError
@@ -37,6 +40,9 @@ from .tag import (
 )
 from .timer import Timer
 from .trigger import Reset, Shutdown, Startup, Trigger
+
+# Compiled classes lose their docstrings; the build kept them (native.py).
+_native.restore_docs()
 
 __all__ = [
     "FOREVER",

@@ -312,8 +312,8 @@ class Environment:
                         reaction.body()
                 except ReplayKitError:
                     raise
-                except ProgramExit as e:
-                    self.exit_status = e.status
+                except ProgramExit as exit_:  # not ``e``: mypyc types a name once per function
+                    self.exit_status = exit_.status
                     for index in queue:
                         reactions[index]._queued = False
                     queue.clear()
@@ -472,7 +472,7 @@ class Environment:
         before the run, startup and shutdown join the others to be fired at their tags.
         """
         trigger = cls.__new__(cls)
-        trigger._setup(cls.kind, reactor, None)
+        trigger._setup(trigger.kind, reactor, None)
         trigger._env = self
         asm = self._assembly
         asm.triggers.append(trigger)

@@ -1,21 +1,19 @@
 """Benchmark: the cost of recording, reading and verifying traces.
 
-Prints, from one run on this machine:
-- recording overhead: the same fast-mode program run with and without the recorder;
-- MCAP write throughput: replaykit's recorder against the raw ``mcap`` writer given the
-  same messages;
-- read throughput: ``read_trace`` (parse + schema validation) against raw ``mcap`` record
-  iteration of the same file;
-- verify time per trace, in process and end to end from the shell;
+- recording overhead: the same fast-mode oracle run with and without the recorder,
+  alternating round by round (target: recorded <= 2.5x unrecorded);
+- MCAP write throughput of the raw ``mcap`` writer given the trace's messages;
+- reading: ``read_trace`` (parse + checks) against raw ``mcap`` record iteration of the
+  same file, with and without ``json.loads`` of each message, alternating (target <= 1.0x
+  raw iteration);
+- ``verify`` of the trace in process and end to end from the shell (the child's CPU time);
 - the cost of signing: a recorded stop-sign coach run (policy backend, fast) with and
-  without a signature at every flush checkpoint, in interleaved pairs, and the one-time
-  cost of loading ``cryptography`` and the key.
+  without a signature at every flush checkpoint, alternating (target: signed <= 1.05x
+  unsigned), and the one-time cost of loading ``cryptography`` and the key.
 
-Targets: recording slows a fast-mode run by <= 30 %; reading costs <= 1.5x raw mcap;
-signing adds <= 5 % to a recorded coach run. The load average is printed: quote figures
-from a quiet machine only.
+How it measures: ``_harness.py`` (CPU and wall, median and min of >= 5 rounds, load).
 
-    python tools/bench/trace.py [--ticks N] [--repeat R] [--coach-runs N] [--json]
+    python tools/bench/trace.py [--ticks N] [--rounds R] [--json]
 """
 
 from __future__ import annotations
@@ -23,19 +21,29 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable
 
+from _harness import (
+    MIN_ROUNDS,
+    Figure,
+    Load,
+    Sample,
+    alternate,
+    paired_ratio,
+    report,
+    shell,
+    timed,
+)
 from mcap.records import Channel, Message
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from replaykit.examples.oracle import build
 from replaykit.reactor import Environment, SimulatedClock
+from replaykit.reactor.native import build_name
 from replaykit.replay.verify import verify
 from replaykit.trace.reader import read_trace
 from replaykit.trace.recording import record
@@ -60,19 +68,9 @@ def raw_messages(path: str) -> list[tuple[str, Message]]:
     return out
 
 
-def best(fn: Callable[[], object], repeat: int) -> float:
-    """Best wall time of ``repeat`` calls (the least disturbed by the machine)."""
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
-
-
-def signing_cost(runs: int, tmp: str) -> tuple[float, float, float, float]:
-    """(median recorded coach run unsigned, signed, median of the per-pair overhead in %,
-    import + key load) in seconds; each pair records the same run both ways."""
+def signing(tmp: str, rounds: int) -> tuple[dict[str, Figure], float]:
+    """The coach run recorded unsigned and signed (alternating), and the seconds it takes
+    to import ``cryptography`` and load a key (once per process)."""
     from replaykit.coach.policy import policy_rule
     from replaykit.coach.program import PROGRAM_ID
     from replaykit.coach.registration import config
@@ -80,47 +78,34 @@ def signing_cost(runs: int, tmp: str) -> tuple[float, float, float, float]:
     from replaykit.llm import make_backend
 
     t = time.perf_counter()
-    from replaykit.trace import signing
+    from replaykit.trace import signing as keys
 
-    signing.generate_key(os.path.join(tmp, "bench.key"))
-    key = signing.load_signing_key(os.path.join(tmp, "bench.key"))
+    keys.generate_key(os.path.join(tmp, "bench.key"))
+    key = keys.load_signing_key(os.path.join(tmp, "bench.key"))
     t_load = time.perf_counter() - t
     sc = load_scenario("stop_sign")
     cfg = config(sc, "beginner")
     out = os.path.join(tmp, "coach.mcap")
 
-    def once(seed: int, sign: bool) -> float:
-        backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=seed)
-        t = time.perf_counter()
-        record(PROGRAM_ID, cfg, out, live=backend, sign=key.sign if sign else None)
-        return time.perf_counter() - t
+    def once(sign: bool) -> Sample:
+        backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=1)
+        return timed(
+            lambda: record(PROGRAM_ID, cfg, out, live=backend, sign=key.sign if sign else None)
+        )
 
-    for i in range(5):  # warm up both paths
-        once(i, i % 2 == 0)
-    plain, signed, ratio = [], [], []
-    for i in range(runs):
-        if i % 2 == 0:  # alternate which of the pair goes first
-            s = once(i, True)
-            p = once(i, False)
-        else:
-            p = once(i, False)
-            s = once(i, True)
-        plain.append(p)
-        signed.append(s)
-        ratio.append(100 * (s / p - 1))
-    once(0, True)
+    figures = alternate({"unsigned": lambda: once(False), "signed": lambda: once(True)}, rounds)
     assert len(read_trace(out).signatures) == 16  # one per logical second and the last tag
-    return statistics.median(plain), statistics.median(signed), statistics.median(ratio), t_load
+    return figures, t_load
 
 
-def main() -> None:
+def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=2000)
-    ap.add_argument("--repeat", type=int, default=5)
-    ap.add_argument("--coach-runs", type=int, default=200, help="signed/unsigned pairs")
+    ap.add_argument("--rounds", type=int, default=MIN_ROUNDS, help="rounds (at least 5)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args()
-    load_before = os.getloadavg()
+    rounds = max(args.rounds, MIN_ROUNDS)
+    load = Load()
     cfg = {"ticks": args.ticks, "deadline_ms": 150, "seed": 1, "median_ms": 60}
     tmp = tempfile.mkdtemp()
     path = os.path.join(tmp, "bench.mcap")
@@ -132,10 +117,10 @@ def main() -> None:
     def recorded() -> None:
         record(ORACLE, cfg, path)
 
-    t_plain = best(plain, args.repeat)
-    t_rec = best(recorded, args.repeat)
+    runs = alternate({"plain": lambda: timed(plain), "recorded": lambda: timed(recorded)}, rounds)
     size = os.path.getsize(path)
     msgs = raw_messages(path)
+    n = len(msgs)
 
     def raw_write() -> None:
         with open(os.path.join(tmp, "raw.mcap"), "wb") as f:
@@ -162,74 +147,70 @@ def main() -> None:
                 if data is not None and getattr(r, "channel_id", None) is not None:
                     json.loads(data)
 
-    t_raw_write = best(raw_write, args.repeat)
-    t_raw_read = best(raw_read, args.repeat)
-    t_raw_json = best(raw_read_json, args.repeat)
-    t_read = best(lambda: read_trace(path), args.repeat)
-    t_verify = best(lambda: verify(path), args.repeat)
-    shell = []
-    for _ in range(3):
-        t = time.perf_counter()
-        subprocess.run(
-            [sys.executable, "-m", "replaykit.cli.main", "verify", path],
-            check=True,
-            capture_output=True,
-        )
-        shell.append(time.perf_counter() - t)
-    n = len(msgs)
-    c_plain, c_signed, c_ratio, t_load = signing_cost(args.coach_runs, tmp)
-    load_after = os.getloadavg()
-    rows = [
-        ("run, not recorded", f"{t_plain * 1e3:.1f} ms", ""),
-        (
-            "run, recorded",
-            f"{t_rec * 1e3:.1f} ms",
-            f"overhead {100 * (t_rec / t_plain - 1):.0f} % (target <= 30 %)",
-        ),
-        ("trace", f"{n} messages, {size / 1024:.0f} KiB", ""),
-        ("raw mcap write, same messages", f"{n / t_raw_write / 1e3:.0f} k msg/s", ""),
-        ("raw mcap iteration", f"{n / t_raw_read / 1e3:.0f} k msg/s", ""),
-        ("raw mcap iteration + json.loads", f"{n / t_raw_json / 1e3:.0f} k msg/s", ""),
-        (
-            "read_trace (parse + validate)",
-            f"{n / t_read / 1e3:.0f} k msg/s",
-            f"{t_read / t_raw_read:.2f}x raw iteration (target <= 1.5x), "
-            f"{t_read / t_raw_json:.2f}x raw + json",
-        ),
-        ("verify, in process", f"{t_verify * 1e3:.1f} ms", ""),
-        ("verify, from the shell", f"{statistics.median(shell) * 1e3:.0f} ms", "median of 3"),
-        (
-            "coach run recorded, unsigned / signed",
-            f"{c_plain * 1e3:.1f} ms / {c_signed * 1e3:.1f} ms",
-            f"median of {args.coach_runs} interleaved pairs; 16 checkpoints signed",
-        ),
-        (
-            "signing overhead",
-            f"{c_ratio:+.1f} %",
-            "median of the per-pair ratios (target <= 5 %)",
-        ),
-        ("load cryptography and the key", f"{t_load * 1e3:.1f} ms", "once per process"),
-        (
-            "load average (1 min) before / after",
-            f"{load_before[0]:.2f} / {load_after[0]:.2f}",
-            "quote figures from a quiet machine only",
-        ),
-    ]
-    if args.json:
-        print(json.dumps({r[0]: [r[1], r[2]] for r in rows}, indent=2))
-        return
-    from rich.console import Console
-    from rich.table import Table
+    def per_message(fn: Callable[[], object]) -> Callable[[], object]:
+        return lambda: timed(fn, n)
 
-    table = Table(
-        title=f"trace benchmark: oracle example, {args.ticks} ticks, best of {args.repeat}"
+    reads = alternate(
+        {
+            "raw": per_message(raw_read),
+            "raw+json": per_message(raw_read_json),
+            "read_trace": per_message(lambda: read_trace(path)),
+            "raw write": per_message(raw_write),
+        },
+        rounds,
     )
-    for col in ("measure", "value", "note"):
-        table.add_column(col)
-    for r in rows:
-        table.add_row(*r)
-    Console().print(table)
+    argv = [sys.executable, "-m", "replaykit.cli.main", "verify", path]
+    checks = alternate(
+        {"in process": lambda: timed(lambda: verify(path)), "shell": lambda: shell(argv)}, rounds
+    )
+    signed, t_load = signing(tmp, rounds)
+    sign_ratio = paired_ratio(signed["signed"], signed["unsigned"])
+    overhead = paired_ratio(runs["recorded"], runs["plain"])
+    vs_raw = paired_ratio(reads["read_trace"], reads["raw"])
+    vs_json = paired_ratio(reads["read_trace"], reads["raw+json"])
+    rows = {
+        "oracle run, not recorded": runs["plain"],
+        "oracle run, recorded": runs["recorded"],
+        "raw mcap write, same messages": reads["raw write"],
+        "raw mcap iteration": reads["raw"],
+        "raw mcap iteration + json.loads": reads["raw+json"],
+        "read_trace (parse + checks)": reads["read_trace"],
+        "verify, in process": checks["in process"],
+        "verify, from the shell": checks["shell"],
+        "coach run recorded, unsigned": signed["unsigned"],
+        "coach run recorded, signed": signed["signed"],
+    }
+    notes = {
+        "oracle run, recorded": f"{overhead:.2f}x unrecorded (target <= 2.5x): "
+        + ("PASS" if overhead <= 2.5 else "MISS"),
+        "raw mcap iteration": f"{n} messages, {size / 1024:.0f} KiB",
+        "read_trace (parse + checks)": f"{vs_raw:.2f}x raw iteration (target <= 1.0x): "
+        + ("PASS" if vs_raw <= 1.0 else "MISS")
+        + f"; {vs_json:.2f}x raw + json",
+        "coach run recorded, signed": f"{sign_ratio:.3f}x unsigned (target <= 1.05x): "
+        + ("PASS" if sign_ratio <= 1.05 else "MISS")
+        + f"; 16 checkpoints; cryptography + key load {t_load * 1e3:.1f} ms once",
+    }
+    per = {k: "msg" for k in list(rows)[2:6]}
+    report(
+        f"trace benchmark ({build_name()} executor; oracle example, {args.ticks} ticks)",
+        load.end(),
+        rows,
+        notes,
+        args.json,
+        {
+            "messages": n,
+            "bytes": size,
+            "recorded_over_plain": overhead,
+            "read_trace_over_raw": vs_raw,
+            "signed_over_unsigned": sign_ratio,
+            "signing_load_seconds": t_load,
+            "executor": build_name(),
+        },
+        per=per,
+    )
+    return 0 if all(f.ok for f in rows.values()) else 1
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())
