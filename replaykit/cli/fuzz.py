@@ -200,8 +200,6 @@ def _trace_spec(args: argparse.Namespace) -> Any:
     from dataclasses import replace
 
     from .. import programs
-    from ..fuzz import properties as props
-    from ..fuzz.campaign import CampaignSpec
     from ..fuzz.target import prepare, trace_target
     from ..journal.canonical import encode
     from ..replay.verify import Unverified, proven
@@ -224,16 +222,38 @@ def _trace_spec(args: argparse.Namespace) -> Any:
     prep = prepare(target)
     coach = prep.scenario is not None
     kind = prep.kind
+    if args.properties:
+        names = list(args.properties)
+    elif coach:
+        names = None
+    else:
+        names = ["robustness", "determinism-memory"]
+    scenario = prep.scenario.name if coach else None
+    return _campaign(args, target, names, scenario, kind, coach, coach, "the program of this trace")
+
+
+def _campaign(
+    args: argparse.Namespace,
+    target: Any,
+    names: list[str] | None,
+    scenario: str | None,
+    kind: str,
+    coach: bool,
+    driver: bool,
+    where: str,
+) -> Any:
+    """The campaign on ``target`` checking ``names`` (None: the scenario's properties),
+    each of which must apply to ``where``."""
+    from ..fuzz import properties as props
+    from ..fuzz.campaign import CampaignSpec
+
     try:
-        if args.properties:
-            names = list(args.properties)
-        elif coach:
-            names = [p.name for p in props.for_scenario(prep.scenario.name, kind)]
-        else:
-            names = ["robustness", "determinism-memory"]
+        if names is None:
+            assert scenario is not None  # only a coach program has scenario properties
+            names = [p.name for p in props.for_scenario(scenario, kind)]
         for n in names:
             if not props.applicable(props.get(n), kind, coach):
-                raise FuzzOptionError(f"property {n} does not apply to the program of this trace")
+                raise FuzzOptionError(f"property {n} does not apply to {where}")
     except props.UnknownProperty as e:
         raise FuzzOptionError(str(e.args[0])) from None
     return CampaignSpec(
@@ -243,15 +263,13 @@ def _trace_spec(args: argparse.Namespace) -> Any:
         args.runs,
         args.max_calls,
         not args.no_replies,
-        coach,
+        driver,
         min_calls=args.min_calls,
     )
 
 
 def _spec(args: argparse.Namespace) -> Any:
     from ..coach.scenario import load_scenario
-    from ..fuzz import properties as props
-    from ..fuzz.campaign import CampaignSpec
     from ..fuzz.target import coach_target
 
     if args.scenario.endswith(".lf"):
@@ -272,25 +290,15 @@ def _spec(args: argparse.Namespace) -> Any:
             f"({', '.join(scenario.models)}); give --deadline too"
         )
     target = coach_target(scenario, args.driver, args.model, deadline)
-    try:
-        names = args.properties or [
-            p.name for p in props.for_scenario(scenario.name, scenario.kind)
-        ]
-        for n in names:
-            p = props.get(n)
-            if not props.applicable(p, scenario.kind, True):
-                raise FuzzOptionError(f"property {n} does not apply to a {scenario.kind} scenario")
-    except props.UnknownProperty as e:
-        raise FuzzOptionError(str(e.args[0])) from None
-    return CampaignSpec(
+    return _campaign(
+        args,
         target,
-        tuple(names),
-        args.seed,
-        args.runs,
-        args.max_calls,
-        not args.no_replies,
+        args.properties or None,
+        scenario.name,
+        scenario.kind,
+        True,
         not args.no_driver,
-        min_calls=args.min_calls,
+        f"a {scenario.kind} scenario",
     )
 
 
