@@ -16,19 +16,20 @@ proves it.
 
 from __future__ import annotations
 
-import io
+import functools
+import gc
 import json
 import mmap
+import operator
 import os
 import stat
 import struct
 import zlib
 from collections import Counter
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
-from mcap.data_stream import ReadDataStream
-from mcap.records import Attachment, Channel, Chunk, Header, Metadata, Schema
 from pydantic import BaseModel, ValidationError
 
 from ..errors import ReplayKitError
@@ -67,6 +68,7 @@ MAX_CHUNK_BYTES = 4 * MAX_RECORD_BYTES
 #: Most records (of any kind, inside chunks included) a trace may have: about 50 minutes of
 #: the driving coach, and a bound any file reaches within seconds and a few hundred MB.
 MAX_RECORDS = 300_000
+_TOO_MANY = f"more than {MAX_RECORDS} records (the limit a trace may have)"
 
 # MCAP opcodes.
 _HEADER, _FOOTER, _SCHEMA, _CHANNEL, _MESSAGE, _CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
@@ -76,6 +78,8 @@ _INDEXES = frozenset({0x07, 0x08, _ATTACHMENT_INDEX, 0x0B, 0x0D, 0x0E})
 #: channel id (2), sequence (4), log time (8), publish time (8).
 _MESSAGE_HEADER = 22
 _message_header = struct.Struct("<HIQQ").unpack_from
+_u16 = struct.Struct("<H").unpack_from
+_u32 = struct.Struct("<I").unpack_from
 _u64 = struct.Struct("<Q").unpack_from
 
 
@@ -108,8 +112,7 @@ class TraceAttachment(NamedTuple):
     data: bytes
 
 
-@dataclass
-class RecordedOutput:
+class RecordedOutput(NamedTuple):
     """One recorded output: the parsed record and its exact bytes."""
 
     record: PortRecord
@@ -186,10 +189,17 @@ def read_trace(
         raise TraceError(path, f"{len(raw)} bytes is over the {MAX_TRACE_BYTES} byte limit")
     if raw[: len(MAGIC)] != MAGIC:
         raise TraceError(path, "not an MCAP file (wrong magic bytes)")
+    # A read makes a few objects per message, none of them in a cycle: the cyclic
+    # collector would only walk them over and over (a sixth of the time of a read).
+    collecting = gc.isenabled()
+    gc.disable()
     try:
         return _Reader(path, raw, tolerate_truncation, version).read()
     except MemoryError:
         raise TraceError(path, "not enough memory to read it") from None
+    finally:
+        if collecting:
+            gc.enable()
 
 
 def _check_file(path: str) -> None:
@@ -238,15 +248,134 @@ _NAMES = {
 }
 
 
-class _Exact(ReadDataStream):
-    """A record's fields, each read whole: a length field claiming more than the record
-    holds is damage (mcap's stream would hand back a shorter read)."""
+class _Fields:
+    """The fields of one record, ``data[pos:end]``, read in order, each whole.
 
-    def read(self, length: int) -> bytes:
-        data = super().read(length)
-        if len(data) != length:
+    A field that starts where the record ends is a record shorter than its fields; one that
+    starts inside it but claims more than is left is a length field claiming too much.
+    Strings must be UTF-8. Nothing is copied but the fields asked for.
+    """
+
+    __slots__ = ("data", "end", "pos", "what")
+
+    def __init__(self, what: str, data: bytes | mmap.mmap, pos: int, end: int) -> None:
+        self.what = what
+        self.data = data
+        self.pos = pos
+        self.end = end
+
+    def _take(self, n: int) -> int:
+        start = self.pos
+        left = self.end - start
+        if n > left:
+            if left == 0:
+                raise _Broken(f"a {self.what} record is shorter than its fields (corrupt data)")
             raise _Broken("a length field inside a record claims more than the record holds")
-        return data
+        self.pos = start + n
+        return start
+
+    def u16(self) -> int:
+        return int(_u16(self.data, self._take(2))[0])
+
+    def u32(self) -> int:
+        return int(_u32(self.data, self._take(4))[0])
+
+    def u64(self) -> int:
+        return int(_u64(self.data, self._take(8))[0])
+
+    def raw(self, n: int) -> bytes:
+        start = self._take(n)
+        return self.data[start : start + n]
+
+    def string(self) -> str:
+        try:
+            return self.raw(self.u32()).decode()
+        except UnicodeDecodeError:
+            raise _Broken(
+                f"a {self.what} record is shorter than its fields (corrupt data)"
+            ) from None
+
+    def strings(self) -> dict[str, str]:
+        """A map of strings: its byte length, then key and value pairs (the last pair may
+        run past the length, as mcap's own reader allows; the record's length still holds)."""
+        stop = self.u32() + self.pos
+        out: dict[str, str] = {}
+        while self.pos < stop:
+            key = self.string()
+            out[key] = self.string()
+        return out
+
+    def done(self) -> None:
+        if self.pos != self.end:
+            raise _Broken(f"a {self.what} record's fields do not fill its length (corrupt data)")
+
+
+#: Integers in a trace are nanoseconds, counts and indexes: they fit MCAP's 64 bits.
+_INT_RANGE = range(-(2**63), 2**63)
+_INT_MIN, _INT_END = -(2**63), 2**63
+
+
+class _Plan(NamedTuple):
+    """Where a model's fields may hold an integer: the integer fields (read at once) and
+    the fields of any type."""
+
+    ints: Callable[[dict[str, Any]], tuple[int, ...]]
+    anys: tuple[str, ...]
+
+
+@functools.cache
+def _plan(model: type[BaseModel]) -> _Plan:
+    ints = [n for n, f in model.model_fields.items() if f.annotation is int]
+    anys = tuple(n for n, f in model.model_fields.items() if f.annotation is Any)
+    # Every model has two integer fields at least (time and microstep, or level and line),
+    # so the getter returns a tuple.
+    return _Plan(operator.itemgetter(*ints), anys)
+
+
+def _check_fields(topic: str, parsed: BaseModel) -> None:
+    """What the models' types do not say: 64-bit integers, a port record's value present.
+
+    An integer past 64 bits would overflow float arithmetic on the clock; a port record
+    without ``value`` would validate (it defaults to None) while its bytes lack the field
+    every consumer of the raw record reads.
+    """
+    for name, value in parsed.__dict__.items():  # the fields (pydantic's iterator is slow)
+        if type(value) is int and value not in _INT_RANGE:
+            raise _Refused(
+                f"message on {topic} violates its schema: {name}: outside the 64-bit range"
+            )
+    if isinstance(parsed, FoxgloveLog):
+        stamp = parsed.timestamp
+        if stamp.sec * 1_000_000_000 + stamp.nsec not in _INT_RANGE:
+            raise _Refused(
+                f"message on {topic} violates its schema: timestamp: outside the 64-bit range"
+            )
+    if isinstance(parsed, PortRecord) and "value" not in parsed.model_fields_set:
+        raise _Refused(f"message on {topic} violates its schema: value: Field required")
+
+
+def _big(names: tuple[str, ...], fields: dict[str, Any]) -> bool:
+    """Whether a field of any type (a reply, a port's value) holds an integer past 64 bits."""
+    for name in names:
+        value = fields[name]
+        if type(value) is int and value not in _INT_RANGE:
+            return True
+    return False
+
+
+class _Channel(NamedTuple):
+    """A declared channel: its topic, its model's validator and fields to check, and the
+    list of the trace its records go to."""
+
+    topic: str
+    validate: Callable[..., Any]
+    #: The values of the model's integer fields, and the names of its fields of any type.
+    ints: Callable[[dict[str, Any]], tuple[int, ...]]
+    anys: tuple[str, ...]
+    keep: Callable[[Any], None]
+    #: 1 a port (its records keep their bytes and must have a value), 2 ``/foxglove/log``
+    #: (a timestamp in 64 bits), 0 any other.
+    kind: int
 
 
 class _Reader:
@@ -258,8 +387,8 @@ class _Reader:
         self.raw = raw
         self.tolerate = tolerate
         self.records = 0
-        self.schemas: dict[int, Schema] = {}
-        self.channels: dict[int, tuple[str, type[BaseModel]]] = {}
+        self.schemas: dict[int, tuple[str, bytes]] = {}
+        self.channels: dict[int, _Channel] = {}
         self.port_schemas: dict[str, tuple[str, bytes]] = {}
         self.manifest: Manifest | None = None
         self.summary: Summary | None = None
@@ -295,6 +424,7 @@ class _Reader:
                 hint = " (if the recording was cut short, try `replay recover`)"
                 raise self.fail(e.problem + hint) from None
             truncated = e.problem
+        self.counts.update(map(_topic, self.messages))
         if self.manifest is None:
             raise self.fail("no replaykit manifest: not a replaykit trace, or cut before it")
         lists = self.trace_lists
@@ -317,10 +447,10 @@ class _Reader:
             port_schemas=self.port_schemas,
         )
 
-    def _count(self, n: int = 1) -> None:
-        self.records += n
+    def _count(self) -> None:
+        self.records += 1
         if self.records > MAX_RECORDS:
-            raise _Refused(f"more than {MAX_RECORDS} records (the limit a trace may have)")
+            raise _Refused(_TOO_MANY)
 
     def _walk(self) -> None:
         raw = self.raw
@@ -341,13 +471,14 @@ class _Reader:
                 )
             if end > n:
                 raise _Broken("trace is cut short (truncated record)")
-            self._count()
             if not self.header and op != _HEADER:
                 raise _Refused("the file does not start with an MCAP header")
+            if op != _MESSAGE:  # a message is counted with the records of chunks
+                self._count()
             if op in (_CHUNK, _SCHEMA, _CHANNEL, _MESSAGE):
                 self.defined = True
             if op == _CHUNK:
-                self._chunk(body, end, pos)
+                self._chunk(body, end)
             elif op == _FOOTER:
                 if raw[end:] != MAGIC:
                     raise _Broken("the file does not end with the MCAP magic after its footer")
@@ -364,56 +495,65 @@ class _Reader:
                 if not self.data_ended:  # the summary section repeats them: proven by verify
                     self._definition(op, raw, body, end)
             elif op == _MESSAGE:
-                self._message(raw, body, end)
+                self._inner(raw[pos:end])
             elif op == _ATTACHMENT:
                 self._attachment(body, end)
             else:
                 raise _Refused(f"a record of unknown type {op:#04x} at byte {pos}")
             pos = end
 
-    def _stream(self, body: int, end: int) -> ReadDataStream:
-        return _Exact(io.BytesIO(self.raw[body:end]))
-
-    def _parse(self, what: str, body: int, end: int, read: Any) -> Any:
-        stream = self._stream(body, end)
-        try:
-            record = read(stream)
-        except (MemoryError, _Broken):
-            raise
-        except Exception:  # struct.error, UnicodeDecodeError, mcap's EndOfFile...
-            raise _Broken(f"a {what} record is shorter than its fields (corrupt data)") from None
-        if stream.count != end - body:
-            raise _Broken(f"a {what} record's fields do not fill its length (corrupt data)")
-        return record
-
     def _header(self, body: int, end: int) -> None:
         if self.header:
             raise _Refused("a second MCAP header")
-        header: Header = self._parse("header", body, end, Header.read)
-        if header.profile != PROFILE:
-            raise _Refused(f"MCAP profile {header.profile[:40]!r}: not a replaykit trace")
+        fields = _Fields("header", self.raw, body, end)
+        profile = fields.string()
+        fields.string()  # the library: any
+        fields.done()
+        if profile != PROFILE:
+            raise _Refused(f"MCAP profile {profile[:40]!r}: not a replaykit trace")
         self.header = True
 
-    def _chunk(self, body: int, end: int, at: int) -> None:
+    def _chunk(self, body: int, end: int) -> None:
         if self.data_ended:
             raise _Refused("a chunk after the data section")
         if self.summary is not None and self.version >= 2:
             raise _Refused("records after the summary")
-        chunk: Chunk = self._parse("chunk", body, end, Chunk.read)
-        if chunk.compression != "":
+        fields = _Fields("chunk", self.raw, body, end)
+        fields.u64()  # message start and end time: proven by verify's byte comparison
+        fields.u64()
+        size = fields.u64()
+        crc = fields.u32()
+        compression = fields.string()
+        data = fields.raw(fields.u64())
+        fields.done()
+        if compression != "":
             raise _Refused(
-                f"a {chunk.compression[:20]!r}-compressed chunk: the replaykit format stores "
+                f"a {compression[:20]!r}-compressed chunk: the replaykit format stores "
                 "chunks uncompressed"
             )
-        data = chunk.data
-        if chunk.uncompressed_size != len(data):
+        if size != len(data):
             raise _Broken("a chunk's size field disagrees with its data (corrupt data)")
-        if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+        if crc != 0 and zlib.crc32(data) != crc:
             raise _Broken("a chunk fails its CRC check (corrupt data)")
-        self._inner(bytes(data))
+        self._inner(data)
 
     def _inner(self, data: bytes) -> None:
+        """The records of a chunk (or one message outside any): messages, schemas, channels.
+
+        The loop every message of a trace passes through, so it keeps what it needs in
+        locals; a message is validated by its model in pydantic's strict mode and its
+        integers are checked at once, field by field only when one is out of range.
+        """
         pos, n = 0, len(data)
+        channels = self.channels
+        keep_message = self.messages.append
+        # No record of a chunk can change these (metadata and data end are top level).
+        if self.manifest is None:
+            refusal: str | None = "a message before the manifest"
+        elif self.data_ended or (self.summary is not None and self.version >= 2):
+            refusal = "records after the summary"
+        else:
+            refusal = None
         while pos < n:
             if n - pos < 9:
                 raise _Broken("a record in a chunk is cut short (corrupt data)")
@@ -422,79 +562,89 @@ class _Reader:
             body, end = pos + 9, pos + 9 + length
             if end > n:
                 raise _Broken("a record in a chunk claims more bytes than the chunk has")
-            self._count()
-            if op == _MESSAGE:
-                self._message(data, body, end)
-            elif op in (_SCHEMA, _CHANNEL):
-                self._definition(op, data, body, end)
-            else:
-                name = _NAMES.get(op, f"unknown type {op:#04x}")
-                raise _Refused(f"a {name} record inside a chunk")
+            self.records += 1
+            if self.records > MAX_RECORDS:
+                raise _Refused(_TOO_MANY)
             pos = end
+            if op != _MESSAGE:
+                if op not in (_SCHEMA, _CHANNEL):
+                    name = _NAMES.get(op, f"unknown type {op:#04x}")
+                    raise _Refused(f"a {name} record inside a chunk")
+                self._definition(op, data, body, end)
+                continue
+            if length < _MESSAGE_HEADER:
+                raise _Broken(f"a message record of {length} bytes (corrupt data)")
+            if refusal is not None:
+                raise _Refused(refusal)
+            channel_id, sequence, log_time, publish_time = _message_header(data, body)
+            channel = channels.get(channel_id)
+            if channel is None:
+                raise _Refused(f"message on undeclared channel id {channel_id}")
+            topic = channel.topic
+            if length - _MESSAGE_HEADER > MAX_RECORD_BYTES:
+                raise _Refused(f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
+            payload = data[body + _MESSAGE_HEADER : end]
+            try:
+                parsed = channel.validate(payload, strict=True)
+            except ValidationError as e:
+                err = e.errors()[0]
+                loc = ".".join(str(x) for x in err["loc"]) or "message"
+                raise _Refused(
+                    f"message on {topic} violates its schema: {loc}: {err['msg']}"
+                ) from None
+            kind = channel.kind
+            fields = parsed.__dict__
+            ints = channel.ints(fields)
+            if (
+                max(ints) >= _INT_END
+                or min(ints) < _INT_MIN
+                or kind == 2
+                or (kind == 1 and "value" not in parsed.model_fields_set)
+                or (channel.anys and _big(channel.anys, fields))
+            ):
+                _check_fields(topic, parsed)  # the exact check, naming the field
+            keep_message(_new(RawMessage, (topic, log_time, publish_time, sequence, payload)))
+            channel.keep(_new(RecordedOutput, (parsed, payload)) if kind == 1 else parsed)
 
     def _definition(self, op: int, data: bytes | mmap.mmap, body: int, end: int) -> None:
-        stream = _Exact(io.BytesIO(data[body:end]))
-        what = "schema" if op == _SCHEMA else "channel"
-        try:
-            record = Schema.read(stream) if op == _SCHEMA else Channel.read(stream)
-        except (MemoryError, _Broken):
-            raise
-        except Exception:  # struct.error, UnicodeDecodeError, mcap's EndOfFile...
-            raise _Broken(f"a {what} record is shorter than its fields (corrupt data)") from None
-        if stream.count != end - body:
-            raise _Broken(f"a {what} record's fields do not fill its length (corrupt data)")
-        if isinstance(record, Schema):
-            self.schemas[record.id] = record
+        if op == _SCHEMA:
+            fields = _Fields("schema", data, body, end)
+            schema_id = fields.u16()
+            name = fields.string()
+            fields.string()  # the encoding: proven by verify's byte comparison
+            text = fields.raw(fields.u32())
+            fields.done()
+            self.schemas[schema_id] = (name, text)
             return
-        model = model_for(record.topic)
+        fields = _Fields("channel", data, body, end)
+        channel_id = fields.u16()
+        schema_id = fields.u16()
+        topic = fields.string()
+        encoding = fields.string()
+        fields.strings()  # the channel's metadata: proven by verify's byte comparison
+        fields.done()
+        model = model_for(topic)
         if model is None:
-            raise _Refused(f"unknown channel {record.topic[:80]!r}: not a replaykit trace")
-        if record.message_encoding != "json":
-            raise _Refused(f"channel {record.topic[:80]!r} is not JSON-encoded")
-        self.channels[record.id] = (record.topic, model)
-        schema = self.schemas.get(record.schema_id)
-        if schema is not None and record.topic.startswith(PORT_PREFIX):
-            self.port_schemas[record.topic] = (schema.name, bytes(schema.data))
+            raise _Refused(f"unknown channel {topic[:80]!r}: not a replaykit trace")
+        if encoding != "json":
+            raise _Refused(f"channel {topic[:80]!r} is not JSON-encoded")
+        port = topic.startswith(PORT_PREFIX)
+        kind = 1 if port else 2 if model is FoxgloveLog else 0
+        validate = model.__pydantic_validator__.validate_json
+        keep = self._keep(topic).append
+        self.channels[channel_id] = _Channel(topic, validate, *_plan(model), keep, kind)
+        schema = self.schemas.get(schema_id)
+        if schema is not None and port:
+            self.port_schemas[topic] = schema
 
-    def _message(self, data: bytes | mmap.mmap, body: int, end: int) -> None:
-        if end - body < _MESSAGE_HEADER:
-            raise _Broken(f"a message record of {end - body} bytes (corrupt data)")
-        if self.manifest is None:
-            raise _Refused("a message before the manifest")
-        if self.data_ended or (self.summary is not None and self.version >= 2):
-            raise _Refused("records after the summary")
-        channel_id, sequence, log_time, publish_time = _message_header(data, body)
-        payload = data[body + _MESSAGE_HEADER : end]
-        known = self.channels.get(channel_id)
-        if known is None:
-            raise _Refused(f"message on undeclared channel id {channel_id}")
-        topic, model = known
-        if len(payload) > MAX_RECORD_BYTES:
-            raise _Refused(f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
-        try:
-            parsed = model.model_validate_json(payload, strict=True)
-        except ValidationError as e:
-            err = e.errors()[0]
-            loc = ".".join(str(x) for x in err["loc"]) or "message"
-            raise _Refused(f"message on {topic} violates its schema: {loc}: {err['msg']}") from None
-        _check_fields(topic, parsed)
-        self.counts[topic] += 1
-        self.messages.append(RawMessage(topic, log_time, publish_time, sequence, payload))
+    def _keep(self, topic: str) -> list[Any]:
+        """The list of the trace a topic's records go to."""
         lists = self.trace_lists
         if topic.startswith(PORT_PREFIX):
-            lists["ports"].append(RecordedOutput(parsed, payload))  # type: ignore[arg-type]
-        elif topic.startswith("/journal/"):
-            lists["entries"].append(parsed)
-        elif topic == DIGEST:
-            lists["digests"].append(parsed)
-        elif topic == "/events/deadline":
-            lists["deadlines"].append(parsed)
-        elif topic == "/events/mode":
-            lists["modes"].append(parsed)
-        elif topic == "/foxglove/log":
-            lists["logs"].append(parsed)
-        elif topic == SIGNATURE:
-            lists["signatures"].append(parsed)
+            return lists["ports"]
+        if topic.startswith("/journal/"):
+            return lists["entries"]
+        return lists[_LISTS[topic]]
 
     def _attachment(self, body: int, end: int) -> None:
         """A program file the recorder writes right after the manifest: bounded, kept as
@@ -503,69 +653,65 @@ class _Reader:
             raise _Refused("an attachment outside its place (right after the manifest)")
         if len(self.attachments) == MAX_ATTACHMENTS:
             raise _Refused(f"more than {MAX_ATTACHMENTS} attachments (the limit a trace may have)")
-        record: Attachment = self._parse("attachment", body, end, Attachment.read)
-        (crc,) = struct.unpack_from("<I", self.raw, end - 4)
+        fields = _Fields("attachment", self.raw, body, end)
+        fields.u64()  # log and create time: proven by verify's byte comparison
+        fields.u64()
+        name = fields.string()
+        media_type = fields.string()
+        data = fields.raw(fields.u64())
+        crc = fields.u32()
+        fields.done()
         if crc != 0 and zlib.crc32(self.raw[body : end - 4]) != crc:
             raise _Broken("an attachment fails its CRC check (corrupt data)")
-        self.attachment_bytes += len(record.data)
+        self.attachment_bytes += len(data)
         if self.attachment_bytes > MAX_ATTACHMENT_BYTES:
             raise _Refused(
                 f"attachments over {MAX_ATTACHMENT_BYTES} bytes in all (the limit a trace may have)"
             )
-        for what, text in (("name", record.name), ("media type", record.media_type)):
+        for what, text in (("name", name), ("media type", media_type)):
             if not text or len(text) > MAX_ATTACHMENT_NAME:
                 raise _Refused(
                     f"an attachment {what} that is empty or over {MAX_ATTACHMENT_NAME} characters"
                 )
-        self.attachments.append(TraceAttachment(record.name, record.media_type, bytes(record.data)))
+        self.attachments.append(TraceAttachment(name, media_type, data))
 
     def _metadata(self, body: int, end: int) -> None:
-        record: Metadata = self._parse("metadata", body, end, Metadata.read)
+        fields = _Fields("metadata", self.raw, body, end)
+        name = fields.string()
+        metadata = fields.strings()
+        fields.done()
         if self.data_ended:
             raise _Refused("metadata after the data section")
-        if record.name == MANIFEST:
+        if name == MANIFEST:
             if self.manifest is not None:
                 raise _Refused("a second manifest")
             if self.records != 2:  # the header, then this
                 raise _Refused("the manifest is not the first record after the header")
-            self.manifest = _parse_manifest(self.path, record.metadata, self.version)
+            self.manifest = _parse_manifest(self.path, metadata, self.version)
             self.version = self.manifest.format_version
-        elif record.name == SUMMARY:
+        elif name == SUMMARY:
             if self.summary is not None:
                 raise _Refused("a second summary")
             if self.manifest is None:
                 raise _Refused("a summary before the manifest")
-            summary: Summary = _parse_json_model(self.path, record.metadata, "summary", Summary)
+            summary: Summary = _parse_json_model(self.path, metadata, "summary", Summary)
             _check_summary(self.path, summary)
             self.summary = summary
         else:
-            raise _Refused(f"metadata {record.name[:40]!r}: not part of the replaykit format")
+            raise _Refused(f"metadata {name[:40]!r}: not part of the replaykit format")
 
 
-#: Integers in a trace are nanoseconds, counts and indexes: they fit MCAP's 64 bits.
-_INT_RANGE = range(-(2**63), 2**63)
-
-
-def _check_fields(topic: str, parsed: BaseModel) -> None:
-    """What the models' types do not say: 64-bit integers, a port record's value present.
-
-    An integer past 64 bits would overflow float arithmetic on the clock; a port record
-    without ``value`` would validate (it defaults to None) while its bytes lack the field
-    every consumer of the raw record reads.
-    """
-    for name, value in parsed.__dict__.items():  # the fields (pydantic's iterator is slow)
-        if type(value) is int and value not in _INT_RANGE:
-            raise _Refused(
-                f"message on {topic} violates its schema: {name}: outside the 64-bit range"
-            )
-    if isinstance(parsed, FoxgloveLog):
-        stamp = parsed.timestamp
-        if stamp.sec * 1_000_000_000 + stamp.nsec not in _INT_RANGE:
-            raise _Refused(
-                f"message on {topic} violates its schema: timestamp: outside the 64-bit range"
-            )
-    if isinstance(parsed, PortRecord) and "value" not in parsed.model_fields_set:
-        raise _Refused(f"message on {topic} violates its schema: value: Field required")
+#: The fixed topics' lists in a :class:`Trace` (ports and journal entries go by prefix).
+_LISTS = {
+    DIGEST: "digests",
+    "/events/deadline": "deadlines",
+    "/events/mode": "modes",
+    "/foxglove/log": "logs",
+    SIGNATURE: "signatures",
+}
+_topic = operator.itemgetter(0)
+#: A named tuple made without its Python-level ``__new__`` (one per message).
+_new = tuple.__new__
 
 
 def _check_summary(path: str, summary: Summary) -> None:
