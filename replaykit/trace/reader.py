@@ -269,7 +269,7 @@ class _Fields:
         left = self.end - start
         if n > left:
             if left == 0:
-                raise _Broken(f"a {self.what} record is shorter than its fields (corrupt data)")
+                raise _Broken(f"{self.what} record is shorter than its fields (corrupt data)")
             raise _Broken("a length field inside a record claims more than the record holds")
         self.pos = start + n
         return start
@@ -288,12 +288,11 @@ class _Fields:
         return self.data[start : start + n]
 
     def string(self) -> str:
+        raw = self.raw(self.u32())
         try:
-            return self.raw(self.u32()).decode()
+            return raw.decode()
         except UnicodeDecodeError:
-            raise _Broken(
-                f"a {self.what} record is shorter than its fields (corrupt data)"
-            ) from None
+            raise _Broken(f"{self.what} record is not UTF-8 text (corrupt data)") from None
 
     def strings(self) -> dict[str, str]:
         """A map of strings: its byte length, then key and value pairs (the last pair may
@@ -307,7 +306,7 @@ class _Fields:
 
     def done(self) -> None:
         if self.pos != self.end:
-            raise _Broken(f"a {self.what} record's fields do not fill its length (corrupt data)")
+            raise _Broken(f"{self.what} record's fields do not fill its length (corrupt data)")
 
 
 #: Integers in a trace are nanoseconds, counts and indexes: they fit MCAP's 64 bits.
@@ -505,7 +504,7 @@ class _Reader:
     def _header(self, body: int, end: int) -> None:
         if self.header:
             raise _Refused("a second MCAP header")
-        fields = _Fields("header", self.raw, body, end)
+        fields = _Fields("a header", self.raw, body, end)
         profile = fields.string()
         fields.string()  # the library: any
         fields.done()
@@ -518,7 +517,7 @@ class _Reader:
             raise _Refused("a chunk after the data section")
         if self.summary is not None and self.version >= 2:
             raise _Refused("records after the summary")
-        fields = _Fields("chunk", self.raw, body, end)
+        fields = _Fields("a chunk", self.raw, body, end)
         fields.u64()  # message start and end time: proven by verify's byte comparison
         fields.u64()
         size = fields.u64()
@@ -608,7 +607,7 @@ class _Reader:
 
     def _definition(self, op: int, data: bytes | mmap.mmap, body: int, end: int) -> None:
         if op == _SCHEMA:
-            fields = _Fields("schema", data, body, end)
+            fields = _Fields("a schema", data, body, end)
             schema_id = fields.u16()
             name = fields.string()
             fields.string()  # the encoding: proven by verify's byte comparison
@@ -616,7 +615,7 @@ class _Reader:
             fields.done()
             self.schemas[schema_id] = (name, text)
             return
-        fields = _Fields("channel", data, body, end)
+        fields = _Fields("a channel", data, body, end)
         channel_id = fields.u16()
         schema_id = fields.u16()
         topic = fields.string()
@@ -653,7 +652,7 @@ class _Reader:
             raise _Refused("an attachment outside its place (right after the manifest)")
         if len(self.attachments) == MAX_ATTACHMENTS:
             raise _Refused(f"more than {MAX_ATTACHMENTS} attachments (the limit a trace may have)")
-        fields = _Fields("attachment", self.raw, body, end)
+        fields = _Fields("an attachment", self.raw, body, end)
         fields.u64()  # log and create time: proven by verify's byte comparison
         fields.u64()
         name = fields.string()
@@ -676,7 +675,7 @@ class _Reader:
         self.attachments.append(TraceAttachment(name, media_type, data))
 
     def _metadata(self, body: int, end: int) -> None:
-        fields = _Fields("metadata", self.raw, body, end)
+        fields = _Fields("a metadata", self.raw, body, end)
         name = fields.string()
         metadata = fields.strings()
         fields.done()

@@ -1,0 +1,554 @@
+"""The reader's own framing, record by record: each hostile record gets its one line.
+
+Traces here are built from raw records (the oracle trace's header and manifest, then the
+records under test, then a footer), so every field of every record can be wrong on its own.
+The exact problem each one gets is asserted, through :func:`read_trace` and, for a few,
+through the command line (exit 2, one line on stderr).
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import struct
+import zlib
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from replaykit.cli.main import main
+from replaykit.journal.entries import MAX_RECORD_BYTES
+from replaykit.trace import reader
+from replaykit.trace.reader import MAX_CHUNK_BYTES, TraceError, read_trace
+from replaykit.trace.recording import RunResult
+
+MAGIC = b"\x89MCAP0\r\n"
+HINT = " (if the recording was cut short, try `replay recover`)"
+
+
+def rec(op: int, content: bytes) -> bytes:
+    return bytes([op]) + struct.pack("<Q", len(content)) + content
+
+
+def s(text: str | bytes) -> bytes:
+    raw = text.encode() if isinstance(text, str) else text
+    return struct.pack("<I", len(raw)) + raw
+
+
+def strings(pairs: dict[str, str]) -> bytes:
+    body = b"".join(s(k) + s(v) for k, v in pairs.items())
+    return struct.pack("<I", len(body)) + body
+
+
+def header(profile: str = "replaykit", library: str = "replaykit") -> bytes:
+    return rec(0x01, s(profile) + s(library))
+
+
+def schema(sid: int = 1, name: str = "n", text: bytes = b"{}") -> bytes:
+    return rec(0x03, struct.pack("<H", sid) + s(name) + s("jsonschema") + s(text))
+
+
+def channel(cid: int, topic: str, sid: int = 1, encoding: str = "json") -> bytes:
+    return rec(0x04, struct.pack("<HH", cid, sid) + s(topic) + s(encoding) + strings({}))
+
+
+def message(cid: int, data: bytes, log_time: int = 0, sequence: int = 0) -> bytes:
+    return rec(0x05, struct.pack("<HIQQ", cid, sequence, log_time, log_time) + data)
+
+
+def chunk(
+    records: bytes, *, size: int | None = None, crc: int | None = None, compression: str = ""
+) -> bytes:
+    size = len(records) if size is None else size
+    crc = zlib.crc32(records) if crc is None else crc
+    return rec(0x06, struct.pack("<QQQI", 0, 0, size, crc) + s(compression) + s_u64(records))
+
+
+def s_u64(data: bytes) -> bytes:
+    return struct.pack("<Q", len(data)) + data
+
+
+def metadata(name: str, pairs: dict[str, str]) -> bytes:
+    return rec(0x0C, s(name) + strings(pairs))
+
+
+def attachment(name: str = "a.lf", media: str = "text/plain", data: bytes = b"x") -> bytes:
+    body = struct.pack("<QQ", 0, 0) + s(name) + s(media) + s_u64(data)
+    return rec(0x09, body + struct.pack("<I", zlib.crc32(body)))
+
+
+FOOTER = rec(0x02, bytes(20)) + MAGIC
+
+
+@pytest.fixture
+def head(oracle_trace: RunResult) -> bytes:
+    """The oracle trace's first two records: its header and its manifest."""
+    raw = Path(oracle_trace.path).read_bytes()
+    pos = len(MAGIC)
+    for _ in range(2):
+        pos += 9 + struct.unpack_from("<Q", raw, pos + 1)[0]
+    return raw[:pos]
+
+
+@pytest.fixture
+def manifest(oracle_trace: RunResult) -> dict[str, object]:
+    raw = Path(oracle_trace.path).read_bytes()
+    (length,) = struct.unpack_from("<Q", raw, len(MAGIC) + 1)
+    pos = len(MAGIC) + 9 + length
+    name_len = struct.unpack_from("<I", raw, pos + 9)[0]
+    body = raw[pos + 9 + 4 + name_len + 4 :]
+    (klen,) = struct.unpack_from("<I", body, 0)
+    (vlen,) = struct.unpack_from("<I", body, 4 + klen)
+    out: dict[str, object] = json.loads(body[8 + klen : 8 + klen + vlen])
+    return out
+
+
+def write(tmp_path: Path, data: bytes) -> str:
+    path = tmp_path / "t.mcap"
+    path.write_bytes(data)
+    return str(path)
+
+
+def refused(path: str, problem: str, *, tolerate: bool = False) -> None:
+    with pytest.raises(TraceError) as e:
+        read_trace(path, tolerate_truncation=tolerate)
+    assert e.value.problem == problem
+    assert str(e.value) == f"{path}: {problem}"
+
+
+CLOCK = {
+    "time": 5,
+    "microstep": 0,
+    "reaction": "r",
+    "index": 0,
+    "kind": "clock",
+    "reason": "read",
+    "value": 7,
+    "lag_ns": 2,
+}
+PORT = {"time": 5, "microstep": 0, "seq": 0, "reaction": "r", "port": "p", "value": 1}
+
+
+def j(value: object) -> bytes:
+    return json.dumps(value).encode()
+
+
+def test_a_trace_of_raw_records_reads(head: bytes, tmp_path: Path) -> None:
+    clock = j(CLOCK)
+    port = j(PORT)
+    inner = (
+        schema(1, "s", b'{"a":1}')
+        + channel(1, "/journal/clock")
+        + channel(2, "/port/x.y", sid=1)
+        + channel(3, "/port/x.z", sid=9)
+        + message(1, clock, 5, 3)
+        + message(2, port, 5, 4)
+    )
+    top = message(1, clock, 6, 7)
+    path = write(tmp_path, head + chunk(inner) + top + FOOTER)
+    t = read_trace(path)
+    assert [tuple(m) for m in t.messages] == [
+        ("/journal/clock", 5, 5, 3, clock),
+        ("/port/x.y", 5, 5, 4, port),
+        ("/journal/clock", 6, 6, 7, clock),
+    ]
+    assert dict(t.counts) == {"/journal/clock": 2, "/port/x.y": 1}
+    assert [e.model_dump() for e in t.entries] == [CLOCK, CLOCK]
+    assert [(p.record.model_dump(), p.data) for p in t.ports] == [(PORT, port)]
+    assert t.port_schemas == {"/port/x.y": ("s", b'{"a":1}')}  # schema 9 is not declared
+    assert t.digests == t.deadlines == t.modes == t.logs == t.signatures == []
+    assert t.attachments == [] and t.summary is None and t.truncated is None
+
+
+def test_each_fixed_topic_has_its_list(head: bytes, tmp_path: Path) -> None:
+    records = {
+        "/digest": {"time": 1, "microstep": 0, "digest": "d", "records": 2},
+        "/events/deadline": {
+            "time": 1,
+            "microstep": 0,
+            "reaction": "r",
+            "deadline_ns": 3,
+            "lag_ns": 4,
+            "where": "start",
+        },
+        "/events/mode": {
+            "time": 1,
+            "microstep": 0,
+            "reactor": "a",
+            "previous": "",
+            "mode": "m",
+            "history": False,
+        },
+        "/foxglove/log": {
+            "timestamp": {"sec": 1, "nsec": 2},
+            "level": 1,
+            "message": "m",
+            "name": "n",
+            "file": "f",
+            "line": 3,
+        },
+        "/signature": {
+            "time": 1,
+            "microstep": 0,
+            "digest": "d",
+            "manifest_digest": "m",
+            "algorithm": "ed25519",
+            "public_key": "k",
+            "signature": "s",
+        },
+        "/journal/call": {
+            "time": 1,
+            "microstep": 0,
+            "reaction": "r",
+            "index": 0,
+            "kind": "call",
+            "name": "llm",
+            "request_digest": "x",
+            "request": {"a": [1]},
+            "reply": 2**70 * 0 + 5,
+            "duration_ns": 3,
+            "source": "live",
+        },
+        "/journal/random": {
+            "time": 1,
+            "microstep": 0,
+            "reaction": "r",
+            "index": 0,
+            "kind": "random",
+            "name": "n",
+            "value": 0.5,
+        },
+        "/journal/physical": {"time": 1, "microstep": 0, "kind": "physical", "action": "a"},
+    }
+    inner = schema()
+    for cid, (topic, body) in enumerate(records.items(), 1):
+        inner += channel(cid, topic) + message(cid, j(body))
+    t = read_trace(write(tmp_path, head + chunk(inner) + FOOTER))
+    got: dict[str, list[Any]] = {
+        "/digest": t.digests,
+        "/events/deadline": t.deadlines,
+        "/events/mode": t.modes,
+        "/foxglove/log": t.logs,
+        "/signature": t.signatures,
+    }
+    for topic, models in got.items():
+        assert [m.model_dump() for m in models] == [records[topic]], topic
+    assert [e.kind for e in t.entries] == ["call", "random", "physical"]
+    assert t.entries[0].model_dump() == records["/journal/call"]
+    assert t.entries[2].model_dump()["value"] is None  # a physical action's may be left out
+
+
+@pytest.mark.parametrize(
+    ("body", "problem"),
+    [
+        ({**CLOCK, "value": 2**63}, "value: outside the 64-bit range"),
+        ({**CLOCK, "value": 2**63 - 1}, None),
+        ({**CLOCK, "value": -(2**63)}, None),
+        ({**CLOCK, "value": -(2**63) - 1}, "value: outside the 64-bit range"),
+        ({**CLOCK, "lag_ns": 2**64, "value": 2**64}, "value: outside the 64-bit range"),
+        ({**CLOCK, "time": 2**63}, "time: outside the 64-bit range"),
+        ({**CLOCK, "time": -1}, "time: Input should be greater than or equal to 0"),
+        ({**CLOCK, "value": "7"}, "value: Input should be a valid integer"),
+        ({**CLOCK, "value": 7.0}, "value: Input should be a valid integer"),
+        ({**CLOCK, "extra": 1}, "extra: Extra inputs are not permitted"),
+        ("[]", "message: Input should be an object"),
+    ],
+)
+def test_clock_entry_fields(head: bytes, tmp_path: Path, body: object, problem: str | None) -> None:
+    data = body.encode() if isinstance(body, str) else j(body)
+    path = write(
+        tmp_path, head + chunk(schema() + channel(1, "/journal/clock") + message(1, data)) + FOOTER
+    )
+    if problem is None:
+        assert isinstance(body, dict)
+        assert read_trace(path).entries[0].model_dump()["value"] == body["value"]
+    else:
+        refused(path, f"message on /journal/clock violates its schema: {problem}")
+
+
+@pytest.mark.parametrize(
+    ("topic", "body", "problem"),
+    [
+        ("/port/a", {**PORT, "value": 2**63}, "value: outside the 64-bit range"),
+        ("/port/a", {**PORT, "value": -(2**63) - 1}, "value: outside the 64-bit range"),
+        ("/port/a", {**PORT, "value": [2**64]}, None),  # only a top-level integer is bounded
+        ("/port/a", {**PORT, "value": None}, None),
+        ("/port/a", {k: v for k, v in PORT.items() if k != "value"}, "value: Field required"),
+        ("/port/a", {**PORT, "seq": 2**63}, "seq: outside the 64-bit range"),
+        (
+            "/journal/call",
+            {
+                "time": 1,
+                "microstep": 0,
+                "reaction": "r",
+                "index": 0,
+                "kind": "call",
+                "name": "n",
+                "request_digest": "x",
+                "request": 1,
+                "reply": 2**63,
+                "duration_ns": 0,
+            },
+            "reply: outside the 64-bit range",
+        ),
+        (
+            "/foxglove/log",
+            {
+                "timestamp": {"sec": 9223372036, "nsec": 854775808},
+                "level": 1,
+                "message": "m",
+                "name": "n",
+                "file": "f",
+                "line": 3,
+            },
+            "timestamp: outside the 64-bit range",
+        ),
+        (
+            "/foxglove/log",
+            {
+                "timestamp": {"sec": 9223372036, "nsec": 854775807},
+                "level": 1,
+                "message": "m",
+                "name": "n",
+                "file": "f",
+                "line": 2**63,
+            },
+            "line: outside the 64-bit range",
+        ),
+        (
+            "/foxglove/log",
+            {
+                "timestamp": {"sec": 9223372036, "nsec": 854775807},
+                "level": 1,
+                "message": "m",
+                "name": "n",
+                "file": "f",
+                "line": 3,
+            },
+            None,
+        ),
+    ],
+)
+def test_other_fields(
+    head: bytes, tmp_path: Path, topic: str, body: dict[str, object], problem: str | None
+) -> None:
+    path = write(
+        tmp_path, head + chunk(schema() + channel(1, topic) + message(1, j(body))) + FOOTER
+    )
+    if problem is None:
+        t = read_trace(path)
+        assert [m.data for m in t.messages] == [j(body)]
+    else:
+        refused(path, f"message on {topic} violates its schema: {problem}")
+
+
+def test_message_refusals(head: bytes, tmp_path: Path) -> None:
+    ok = j(CLOCK)
+    decl = schema() + channel(1, "/journal/clock")
+    big = b" " * (MAX_RECORD_BYTES - len(ok) + 1) + ok
+    cases = {
+        "message on undeclared channel id 2": chunk(decl + message(2, ok)),
+        f"message on /journal/clock exceeds {MAX_RECORD_BYTES} bytes": chunk(
+            decl + message(1, big)
+        ),
+        "message on /journal/clock violates its schema: message: Invalid JSON: EOF while "
+        "parsing a value at line 1 column 0": chunk(decl + message(1, b"")),
+        "unknown channel '/other': not a replaykit trace": chunk(schema() + channel(1, "/other")),
+        "channel '/journal/clock' is not JSON-encoded": chunk(
+            schema() + channel(1, "/journal/clock", encoding="cbor")
+        ),
+        "a header record inside a chunk": chunk(header()),
+        "a chunk record inside a chunk": chunk(rec(0x06, b"")),
+        "a metadata record inside a chunk": chunk(rec(0x0C, b"")),
+        "a unknown type 0x42 record inside a chunk": chunk(rec(0x42, b"")),
+        "message on /journal/clock violates its schema: value: outside the 64-bit range": decl
+        + message(1, j({**CLOCK, "value": 2**63})),
+    }
+    for problem, records in cases.items():
+        refused(write(tmp_path, head + records + FOOTER), problem)
+    # The largest message there may be is read.
+    exact = b" " * (MAX_RECORD_BYTES - len(ok)) + ok
+    path = write(tmp_path, head + chunk(decl + message(1, exact)) + FOOTER)
+    assert read_trace(path).messages[0].data == exact
+
+
+def test_messages_out_of_their_place(
+    head: bytes, tmp_path: Path, manifest: dict[str, object]
+) -> None:
+    decl = chunk(schema() + channel(1, "/journal/clock"))
+    msg = chunk(message(1, j(CLOCK)))
+    summary = metadata(
+        "replaykit.summary",
+        {
+            "summary": json.dumps(
+                {
+                    "complete": True,
+                    "end_time": 0,
+                    "end_microstep": 0,
+                    "tags": 0,
+                    "final_digest": "",
+                    "outputs": 0,
+                    "entries": 0,
+                    "deadline_misses": 0,
+                }
+            )
+        },
+    )
+    only_header = header()
+    cases = {
+        "records after the summary": head + decl + summary + msg,
+        "a chunk after the data section": head + rec(0x0F, b"") + decl,
+        "records after the summary ": head + decl + summary + message(1, j(CLOCK)),
+        "metadata after the data section": head + rec(0x0F, b"") + summary,
+    }
+    for problem, data in cases.items():
+        refused(write(tmp_path, data + FOOTER), problem.strip())
+    # A message before the manifest, in a chunk and outside one.
+    m = metadata("replaykit.manifest", {"manifest": json.dumps(manifest)})
+    for early in (chunk(schema() + channel(1, "/journal/clock") + message(1, j(CLOCK))),):
+        refused(
+            write(tmp_path, MAGIC + only_header + early + m + FOOTER),
+            "a message before the manifest",
+        )
+    # Schemas and channels after the data end are the summary's copies: passed over.
+    after = head + decl + msg + rec(0x0F, b"") + schema() + channel(1, "/other")
+    assert len(read_trace(write(tmp_path, after + FOOTER)).messages) == 1
+
+
+def test_fields_of_top_level_records(head: bytes, tmp_path: Path) -> None:
+    cases = {
+        # A field starting where the record ends, or one claiming more than is left.
+        "a header record is shorter than its fields (corrupt data)": MAGIC + rec(0x01, s("x")),
+        "a length field inside a record claims more than the record holds": MAGIC
+        + rec(0x01, s("replaykit") + struct.pack("<I", 5) + b"ab"),
+        "a header record is not UTF-8 text (corrupt data)": MAGIC + rec(0x01, s(b"\xff") + s("")),
+        "a header record's fields do not fill its length (corrupt data)": MAGIC
+        + rec(0x01, s("replaykit") + s("l") + b"z"),
+        "a chunk record is shorter than its fields (corrupt data)": head
+        + rec(0x06, struct.pack("<QQ", 0, 0)),
+        "a length field inside a record claims more than the record holds ": head
+        + rec(0x06, struct.pack("<QQQI", 0, 0, 0, 0) + s("") + struct.pack("<Q", 9) + b"abc"),
+        "a chunk record's fields do not fill its length (corrupt data)": head
+        + rec(0x06, struct.pack("<QQQI", 0, 0, 0, 0) + s("") + s_u64(b"") + b"z"),
+        "a schema record's fields do not fill its length (corrupt data)": head
+        + chunk(rec(0x03, struct.pack("<H", 1) + s("n") + s("e") + s("") + b"z")),
+        "a channel record is shorter than its fields (corrupt data)": head
+        + chunk(rec(0x04, struct.pack("<HH", 1, 1) + s("/journal/clock") + s("json"))),
+        "a metadata record's fields do not fill its length (corrupt data)": head
+        + rec(0x0C, s("replaykit.summary") + strings({}) + b"z"),
+        "an attachment record is shorter than its fields (corrupt data)": head
+        + rec(0x09, struct.pack("<QQ", 0, 0) + s("a") + s("b") + s_u64(b"x")),
+    }
+    for problem, data in cases.items():
+        refused(write(tmp_path, data + FOOTER), problem.strip() + HINT)
+
+
+def test_chunk_and_record_framing(head: bytes, tmp_path: Path) -> None:
+    decl = schema() + channel(1, "/journal/clock")
+    cases = {
+        "a record in a chunk is cut short (corrupt data)": chunk(decl + b"\x05\x00"),
+        "a record in a chunk claims more bytes than the chunk has": chunk(
+            decl + b"\x05" + struct.pack("<Q", 100)
+        ),
+        "a message record of 21 bytes (corrupt data)": chunk(decl + rec(0x05, bytes(21))),
+        "a chunk's size field disagrees with its data (corrupt data)": chunk(decl, size=1),
+        "a chunk fails its CRC check (corrupt data)": chunk(decl, crc=1),
+        f"a record claims an impossible length: {MAX_CHUNK_BYTES + 1} bytes, over the "
+        f"{MAX_CHUNK_BYTES} byte limit (corrupt data)": b"\x06"
+        + struct.pack("<Q", MAX_CHUNK_BYTES + 1),
+        "trace is cut short (truncated record)": b"\x06" + struct.pack("<Q", 100),
+        "trace is cut short (truncated record) ": b"\x06\x00",
+    }
+    for problem, data in cases.items():
+        tail = b"" if problem.startswith("trace is cut") else FOOTER
+        refused(write(tmp_path, head + data + tail), problem.strip() + HINT)
+    # A chunk without a CRC (0) is not checked; a compressed one is refused.
+    assert read_trace(write(tmp_path, head + chunk(decl, crc=0) + FOOTER)).messages == []
+    refused(
+        write(tmp_path, head + chunk(decl, compression="lz4") + FOOTER),
+        "a 'lz4'-compressed chunk: the replaykit format stores chunks uncompressed",
+    )
+    # The largest record there may be is framed (then refused for what it is).
+    refused(
+        write(tmp_path, head + rec(0x42, bytes(MAX_CHUNK_BYTES)) + FOOTER),
+        f"a record of unknown type 0x42 at byte {len(head)}",
+    )
+
+
+def test_tolerated_damage_keeps_what_came_before(head: bytes, tmp_path: Path) -> None:
+    decl = schema() + channel(1, "/journal/clock")
+    good = chunk(decl + message(1, j(CLOCK), 5))
+    cut = chunk(message(1, j(CLOCK), 6) + b"\x05\x00")
+    path = write(tmp_path, head + good + cut)
+    t = read_trace(path, tolerate_truncation=True)
+    assert t.truncated == "a record in a chunk is cut short (corrupt data)"
+    assert [m.log_time for m in t.messages] == [5, 6]
+    assert t.counts["/journal/clock"] == 2
+    # A refusal is never tolerated.
+    path = write(tmp_path, head + good + chunk(message(2, j(CLOCK))))
+    refused(path, "message on undeclared channel id 2", tolerate=True)
+
+
+def test_attachments(head: bytes, tmp_path: Path) -> None:
+    a = attachment("prog.lf", "text/x-lf", b"main reactor {}")
+    t = read_trace(write(tmp_path, head + a + a + FOOTER))
+    assert [tuple(x) for x in t.attachments] == [("prog.lf", "text/x-lf", b"main reactor {}")] * 2
+    bad_crc = a[:-4] + struct.pack("<I", 1)
+    no_crc = a[:-4] + struct.pack("<I", 0)
+    assert len(read_trace(write(tmp_path, head + no_crc + FOOTER)).attachments) == 1
+    cases = {
+        "an attachment fails its CRC check (corrupt data)" + HINT: head + bad_crc,
+        "an attachment name that is empty or over 1024 characters": head + attachment(""),
+        "an attachment media type that is empty or over 1024 characters": head
+        + attachment(media="m" * 1025),
+        "more than 64 attachments (the limit a trace may have)": head + attachment() * 65,
+        "attachments over 8388608 bytes in all (the limit a trace may have)": head
+        + attachment(data=bytes(4 * 2**20))
+        + attachment(data=bytes(4 * 2**20 + 1)),
+        "an attachment outside its place (right after the manifest)": head + chunk(schema()) + a,
+    }
+    for problem, data in cases.items():
+        refused(write(tmp_path, data + FOOTER), problem)
+    # The bounds themselves are allowed.
+    edge = attachment("n" * 1024, "m" * 1024, bytes(4 * 2**20)) + attachment(
+        data=bytes(4 * 2**20 - 62)
+    )
+    t = read_trace(write(tmp_path, head + edge + attachment() * 62 + FOOTER))
+    assert len(t.attachments) == 64 and sum(len(x.data) for x in t.attachments) == 8 * 2**20
+
+
+def test_a_read_restores_the_collector(oracle_trace: RunResult, tmp_path: Path) -> None:
+    assert gc.isenabled()
+    read_trace(oracle_trace.path)
+    assert gc.isenabled()
+    with pytest.raises(TraceError):
+        read_trace(write(tmp_path, MAGIC + header("ros2") + FOOTER))
+    assert gc.isenabled()
+    gc.disable()
+    try:
+        read_trace(oracle_trace.path)
+        assert not gc.isenabled()  # a caller's choice stays
+    finally:
+        gc.enable()
+
+
+def test_the_command_line_says_one_line(head: bytes, tmp_path: Path, capsys: object) -> None:
+    path = write(tmp_path, head + chunk(schema() + channel(1, "/journal/clock") + message(1, b"{")))
+    assert main(["info", path]) == 2
+    err = capsys.readouterr().err  # type: ignore[attr-defined]
+    assert err.splitlines() == [
+        f"replay: error: {path}: message on /journal/clock violates its schema: message: "
+        "Invalid JSON: EOF while parsing an object at line 1 column 1"
+    ]
+
+
+def test_plan_reads_every_integer_field() -> None:
+    from replaykit.journal.entries import CallEntry, FoxgloveLog, PortRecord
+
+    fields = {n: i for i, n in enumerate(CallEntry.model_fields)}
+    plan = reader._plan(CallEntry)
+    assert plan.ints(fields) == (0, 1, 3, 9)  # time, microstep, index, duration_ns
+    assert plan.anys == ("request", "reply")
+    assert reader._plan(PortRecord).anys == ("value",)
+    assert reader._plan(FoxgloveLog).ints({"level": 1, "line": 2}) == (1, 2)
