@@ -26,7 +26,6 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import IO, Any, Literal, cast
 
-from mcap.data_stream import ReadDataStream
 from mcap.opcode import Opcode
 from mcap.records import (
     Attachment,
@@ -43,7 +42,7 @@ from mcap.records import (
 )
 from mcap.stream_reader import CRCValidationError, StreamReader
 
-from .reader import MAGIC, MAX_CHUNK_BYTES, _check_file
+from .reader import MAGIC, MAX_CHUNK_BYTES, _Broken, _check_file, _Fields
 
 # Reading any MCAP file (compressed chunks included) under the trace reader's limits: the
 # replaykit reader itself never inflates a chunk, since its format has none compressed.
@@ -96,32 +95,55 @@ def _chunk_records(chunk: Chunk) -> list[McapRecord]:
 
     Replaces mcap's ``breakup_chunk``, which inflates a compressed chunk to whatever size
     it expands to (a few kilobytes of zstd can claim gigabytes) and reads a message whose
-    length is shorter than its header as the whole rest of the chunk.
+    length is shorter than its header as the whole rest of the chunk. Each record's fields
+    are read inside its own length (bytes past them are skipped, as MCAP lets records grow).
     """
     data = _inflate(chunk)
     if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
         raise CRCValidationError(chunk.uncompressed_crc, zlib.crc32(data), chunk)
-    stream = ReadDataStream(io.BytesIO(data))
     out: list[McapRecord] = []
-    while stream.count < len(data):
-        opcode = stream.read1()
-        length = stream.read8()
-        if length > len(data) - stream.count:
+    pos, n = 0, len(data)
+    while pos < n:
+        if n - pos < 9:
+            raise _ImpossibleLength("a record in a chunk is cut short")
+        opcode = data[pos]
+        (length,) = struct.unpack_from("<Q", data, pos + 1)
+        body, end = pos + 9, pos + 9 + length
+        if end > n:
             raise _ImpossibleLength(f"a record in a chunk claims {length} bytes")
-        start = stream.count
         if opcode == Opcode.CHANNEL:
-            out.append(Channel.read(stream))
+            f = _Fields("a channel", data, body, end)
+            cid, sid = f.u16(), f.u16()
+            topic, encoding = f.string(), f.string()
+            out.append(
+                Channel(
+                    id=cid,
+                    topic=topic,
+                    message_encoding=encoding,
+                    metadata=f.strings(),
+                    schema_id=sid,
+                )
+            )
         elif opcode == Opcode.SCHEMA:
-            out.append(Schema.read(stream))
+            f = _Fields("a schema", data, body, end)
+            sid = f.u16()
+            name, encoding = f.string(), f.string()
+            out.append(Schema(id=sid, name=name, encoding=encoding, data=f.raw(f.u32())))
         elif opcode == Opcode.MESSAGE:
             if length < _MESSAGE_HEADER:
                 raise _ImpossibleLength(f"a message record of {length} bytes")
-            out.append(Message.read(stream, length))
-        if stream.count - start > length:
-            raise _ImpossibleLength("a record in a chunk is longer than its length says")
-        skip = length - (stream.count - start)
-        if skip:
-            stream.read(skip)
+            cid, sequence, log_time, publish_time = struct.unpack_from("<HIQQ", data, body)
+            payload = data[body + _MESSAGE_HEADER : end]
+            out.append(
+                Message(
+                    channel_id=cid,
+                    log_time=log_time,
+                    data=payload,
+                    publish_time=publish_time,
+                    sequence=sequence,
+                )
+            )
+        pos = end
     return out
 
 
@@ -173,6 +195,8 @@ def _describe_break(e: BaseException) -> str:
         return "a record claims an impossible length (corrupt data)"
     if isinstance(e, _Unsupported):
         return str(e)
+    if isinstance(e, _Broken):  # a record's own fields (see the trace reader)
+        return e.problem
     if "CRC" in name:
         return "a chunk fails its CRC check (corrupt data)"
     if "RecordLength" in name:

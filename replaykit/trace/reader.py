@@ -553,57 +553,60 @@ class _Reader:
             refusal = "records after the summary"
         else:
             refusal = None
-        while pos < n:
-            if n - pos < 9:
-                raise _Broken("a record in a chunk is cut short (corrupt data)")
-            op = data[pos]
-            (length,) = _u64(data, pos + 1)
-            body, end = pos + 9, pos + 9 + length
-            if end > n:
-                raise _Broken("a record in a chunk claims more bytes than the chunk has")
-            self.records += 1
-            if self.records > MAX_RECORDS:
-                raise _Refused(_TOO_MANY)
-            pos = end
-            if op != _MESSAGE:
-                if op not in (_SCHEMA, _CHANNEL):
-                    name = _NAMES.get(op, f"unknown type {op:#04x}")
-                    raise _Refused(f"a {name} record inside a chunk")
-                self._definition(op, data, body, end)
-                continue
-            if length < _MESSAGE_HEADER:
-                raise _Broken(f"a message record of {length} bytes (corrupt data)")
-            if refusal is not None:
-                raise _Refused(refusal)
-            channel_id, sequence, log_time, publish_time = _message_header(data, body)
-            channel = channels.get(channel_id)
-            if channel is None:
-                raise _Refused(f"message on undeclared channel id {channel_id}")
-            topic = channel.topic
-            if length - _MESSAGE_HEADER > MAX_RECORD_BYTES:
-                raise _Refused(f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
-            payload = data[body + _MESSAGE_HEADER : end]
-            try:
-                parsed = channel.validate(payload, strict=True)
-            except ValidationError as e:
-                err = e.errors()[0]
-                loc = ".".join(str(x) for x in err["loc"]) or "message"
-                raise _Refused(
-                    f"message on {topic} violates its schema: {loc}: {err['msg']}"
-                ) from None
-            kind = channel.kind
-            fields = parsed.__dict__
-            ints = channel.ints(fields)
-            if (
-                max(ints) >= _INT_END
-                or min(ints) < _INT_MIN
-                or kind == 2
-                or (kind == 1 and "value" not in parsed.model_fields_set)
-                or (channel.anys and _big(channel.anys, fields))
-            ):
-                _check_fields(topic, parsed)  # the exact check, naming the field
-            keep_message(_new(RawMessage, (topic, log_time, publish_time, sequence, payload)))
-            channel.keep(_new(RecordedOutput, (parsed, payload)) if kind == 1 else parsed)
+        records = self.records  # counted in a local, kept in the reader however it ends
+        try:
+            while pos < n:
+                if n - pos < 9:
+                    raise _Broken("a record in a chunk is cut short (corrupt data)")
+                op = data[pos]
+                (length,) = _u64(data, pos + 1)
+                body, end = pos + 9, pos + 9 + length
+                if end > n:
+                    raise _Broken("a record in a chunk claims more bytes than the chunk has")
+                records += 1
+                if records > MAX_RECORDS:
+                    raise _Refused(_TOO_MANY)
+                pos = end
+                if op != _MESSAGE:
+                    if op not in (_SCHEMA, _CHANNEL):
+                        name = _NAMES.get(op, f"unknown type {op:#04x}")
+                        raise _Refused(f"a {name} record inside a chunk")
+                    self._definition(op, data, body, end)
+                    continue
+                if length < _MESSAGE_HEADER:
+                    raise _Broken(f"a message record of {length} bytes (corrupt data)")
+                if refusal is not None:
+                    raise _Refused(refusal)
+                channel_id, sequence, log_time, publish_time = _message_header(data, body)
+                channel = channels.get(channel_id)
+                if channel is None:
+                    raise _Refused(f"message on undeclared channel id {channel_id}")
+                topic, validate, integers, anys, keep, kind = channel
+                if length - _MESSAGE_HEADER > MAX_RECORD_BYTES:
+                    raise _Refused(f"message on {topic} exceeds {MAX_RECORD_BYTES} bytes")
+                payload = data[body + _MESSAGE_HEADER : end]
+                try:
+                    parsed = validate(payload, strict=True)
+                except ValidationError as e:
+                    err = e.errors()[0]
+                    loc = ".".join(str(x) for x in err["loc"]) or "message"
+                    raise _Refused(
+                        f"message on {topic} violates its schema: {loc}: {err['msg']}"
+                    ) from None
+                fields = parsed.__dict__
+                ints = integers(fields)
+                if (
+                    max(ints) >= _INT_END
+                    or min(ints) < _INT_MIN
+                    or kind == 2
+                    or (kind == 1 and "value" not in parsed.model_fields_set)
+                    or (anys and _big(anys, fields))
+                ):
+                    _check_fields(topic, parsed)  # the exact check, naming the field
+                keep_message(_new(RawMessage, (topic, log_time, publish_time, sequence, payload)))
+                keep(_new(RecordedOutput, (parsed, payload)) if kind == 1 else parsed)
+        finally:
+            self.records = records
 
     def _definition(self, op: int, data: bytes | mmap.mmap, body: int, end: int) -> None:
         if op == _SCHEMA:

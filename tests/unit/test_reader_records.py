@@ -552,3 +552,38 @@ def test_plan_reads_every_integer_field() -> None:
     assert plan.anys == ("request", "reply")
     assert reader._plan(PortRecord).anys == ("value",)
     assert reader._plan(FoxgloveLog).ints({"level": 1, "line": 2}) == (1, 2)
+
+
+def test_scan_reads_a_chunks_records_inside_their_lengths(head: bytes, tmp_path: Path) -> None:
+    from replaykit.trace.mcapscan import scan
+
+    inner = (
+        schema(1, "s", b"{}")
+        + channel(1, "/journal/clock")
+        + rec(
+            0x04, struct.pack("<HH", 2, 1) + s("/port/a") + s("json") + strings({"k": "v"}) + b"+"
+        )
+        + message(1, j(CLOCK), 5, 9)
+    )
+    sc = scan(write(tmp_path, head + chunk(inner) + FOOTER))
+    assert (sc.schemas[1].name, sc.schemas[1].encoding, sc.schemas[1].data) == (
+        "s",
+        "jsonschema",
+        b"{}",
+    )
+    assert [(c.topic, c.metadata, c.messages) for c in sc.channels.values()] == [
+        ("/journal/clock", {}, 1),
+        ("/port/a", {"k": "v"}, 0),  # a byte past the fields is skipped
+    ]
+    assert (sc.messages, sc.start_time, sc.end_time) == (1, 5, 5)
+    for records, problem in (
+        (
+            rec(0x04, struct.pack("<HH", 1, 1) + s("/x")),
+            "a channel record is shorter than its fields",
+        ),
+        (rec(0x05, bytes(21)), "a record claims an impossible length"),
+        (b"\x05" + struct.pack("<Q", 9), "a record claims an impossible length"),
+        (b"\x05\x00", "a record claims an impossible length"),
+    ):
+        sc = scan(write(tmp_path, head + chunk(records) + FOOTER))
+        assert [i.message for i in sc.errors][:1] == [f"chunk 1: {problem} (corrupt data)"]
