@@ -587,3 +587,115 @@ def test_scan_reads_a_chunks_records_inside_their_lengths(head: bytes, tmp_path:
     ):
         sc = scan(write(tmp_path, head + chunk(records) + FOOTER))
         assert [i.message for i in sc.errors][:1] == [f"chunk 1: {problem} (corrupt data)"]
+
+
+SUMMARY = {
+    "complete": True,
+    "end_time": 0,
+    "end_microstep": 0,
+    "tags": 0,
+    "final_digest": "",
+    "outputs": 0,
+    "entries": 0,
+    "deadline_misses": 0,
+}
+
+
+def manifest_record(value: object) -> bytes:
+    return metadata("replaykit.manifest", {"manifest": json.dumps(value)})
+
+
+@pytest.mark.parametrize(
+    ("summary", "problem"),
+    [
+        ({**SUMMARY, "tags": 2**63 - 1, "end_time": 5}, None),
+        ({**SUMMARY, "tags": 2**63}, "summary.tags: not a non-negative 64-bit integer"),
+        ({**SUMMARY, "end_time": -1}, "summary.end_time: not a non-negative 64-bit integer"),
+        ({**SUMMARY, "outputs": 2**64}, "summary.outputs: not a non-negative 64-bit integer"),
+        ({**SUMMARY, "complete": 1}, "summary.complete: Input should be a valid boolean"),
+        ({**SUMMARY, "stopped_by": 3}, "summary.stopped_by: Input should be a valid string"),
+        ([], "summary.summary: Input should be an object"),
+    ],
+)
+def test_summary_fields(head: bytes, tmp_path: Path, summary: object, problem: str | None) -> None:
+    path = write(
+        tmp_path, head + metadata("replaykit.summary", {"summary": json.dumps(summary)}) + FOOTER
+    )
+    if problem is None:
+        t = read_trace(path)
+        assert t.summary is not None and t.summary.tags == 2**63 - 1
+        assert t.end_tag == (5, 0)
+    else:
+        refused(path, problem)
+
+
+def test_metadata_refusals(head: bytes, tmp_path: Path, manifest: dict[str, object]) -> None:
+    summary = metadata("replaykit.summary", {"summary": json.dumps(SUMMARY)})
+    deep = "[" * 101 + "]" * 101
+    cases = {
+        "summary metadata has no 'summary' field": head + metadata("replaykit.summary", {}),
+        "summary is not valid JSON": head + metadata("replaykit.summary", {"summary": "{"}),
+        "summary nests deeper than 100 levels": head
+        + metadata("replaykit.summary", {"summary": deep}),
+        "summary holds a lone surrogate (\\ud800-\\udfff): not text": head
+        + metadata("replaykit.summary", {"summary": '{"stopped_by": "\\ud800"}'}),
+        "a summary before the manifest": MAGIC + header() + summary,
+        "manifest metadata has no 'manifest' field": MAGIC
+        + header()
+        + metadata("replaykit.manifest", {}),
+        "manifest is not a JSON object": MAGIC + header() + manifest_record([1]),
+        "manifest.format_version: Input should be a valid integer": MAGIC
+        + header()
+        + manifest_record({**manifest, "format_version": True}),
+        "manifest.program: Input should be an object": MAGIC
+        + header()
+        + manifest_record({**manifest, "program": 1}),
+        "trace format version 4 is newer than this replaykit reads (up to 3); upgrade "
+        "replaykit": MAGIC + header() + manifest_record({**manifest, "format_version": 4}),
+        "no replaykit manifest: not a replaykit trace, or cut before it": MAGIC + header(),
+        "MCAP profile '': not a replaykit trace": MAGIC + header(""),
+    }
+    for problem, data in cases.items():
+        refused(write(tmp_path, data + FOOTER), problem)
+    # The summary may stand anywhere after the manifest; the deepest metadata accepted.
+    deepest: list[tuple[int, str | None]] = [
+        (98, None),
+        (99, "manifest nests deeper than 100 levels"),
+    ]
+    for depth, too_deep in deepest:
+        # The manifest is one level and its config another.
+        cfg = {**manifest, "config": {"x": json.loads("[" * depth + "]" * depth)}}
+        path = write(tmp_path, MAGIC + header() + manifest_record(cfg) + summary + FOOTER)
+        if too_deep is None:
+            assert read_trace(path).summary is not None
+        else:
+            refused(path, too_deep)
+
+
+def test_older_and_other_versions(head: bytes, tmp_path: Path, manifest: dict[str, object]) -> None:
+    def trace(version: int) -> str:
+        name = tmp_path / f"v{version}.mcap"
+        name.write_bytes(
+            MAGIC + header() + manifest_record({**manifest, "format_version": version}) + FOOTER
+        )
+        return str(name)
+
+    for version, why in (
+        (1, "its digests do not cover the inputs"),
+        (2, "its schemas are not the ones this replaykit writes (Foxglove could not read them)"),
+        (0, "it is older than this replaykit reads"),
+    ):
+        path = trace(version)
+        refused(
+            path,
+            f"trace format version {version}: {why}, so it cannot be proven; convert it with "
+            f"`replay upgrade v{version}.mcap -o NEW.mcap` (which replays and re-records it)",
+        )
+    with pytest.raises(TraceError) as e:
+        read_trace(trace(2), version=1)
+    assert e.value.problem == "trace format version 2, not 1"
+    assert read_trace(trace(1), version=1).manifest.format_version == 1
+    assert read_trace(trace(2), version=reader.OLDER).manifest.format_version == 2
+    with pytest.raises(TraceError) as e:
+        read_trace(trace(3), version=reader.OLDER)
+    assert e.value.problem == "trace format version 3 is current: no upgrade"
