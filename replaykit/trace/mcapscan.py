@@ -196,7 +196,7 @@ def _describe_break(e: BaseException) -> str:
     if isinstance(e, _Unsupported):
         return str(e)
     if isinstance(e, _Broken):  # a record's own fields (see the trace reader)
-        return e.problem
+        return str(e)
     if "CRC" in name:
         return "a chunk fails its CRC check (corrupt data)"
     if "RecordLength" in name:

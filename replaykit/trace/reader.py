@@ -225,10 +225,6 @@ def _check_file(path: str) -> None:
 class _Broken(Exception):
     """The framing is damaged (or cut short) here."""
 
-    def __init__(self, problem: str) -> None:
-        super().__init__(problem)
-        self.problem = problem
-
 
 class _Refused(Exception):
     """Well-formed MCAP that is not the replaykit format (never tolerated)."""
@@ -421,8 +417,8 @@ class _Reader:
         except _Broken as e:
             if not self.tolerate:
                 hint = " (if the recording was cut short, try `replay recover`)"
-                raise self.fail(e.problem + hint) from None
-            truncated = e.problem
+                raise self.fail(f"{e}{hint}") from None
+            truncated = str(e)
         self.counts.update(map(_topic, self.messages))
         if self.manifest is None:
             raise self.fail("no replaykit manifest: not a replaykit trace, or cut before it")
