@@ -699,3 +699,65 @@ def test_older_and_other_versions(head: bytes, tmp_path: Path, manifest: dict[st
     with pytest.raises(TraceError) as e:
         read_trace(trace(3), version=reader.OLDER)
     assert e.value.problem == "trace format version 3 is current: no upgrade"
+
+
+def test_check_fields_passes_a_whole_record() -> None:
+    from replaykit.journal.entries import FoxgloveLog, PortRecord
+
+    reader._check_fields("/port/a", PortRecord.model_validate(PORT))  # what the doctor asks
+    log = {"timestamp": {"sec": 1, "nsec": 2}, "level": 1, "message": "", "name": "", "file": ""}
+    reader._check_fields("/foxglove/log", FoxgloveLog.model_validate({**log, "line": 0}))
+    no_value = PortRecord.model_validate({k: v for k, v in PORT.items() if k != "value"})
+    with pytest.raises(reader._Refused) as e:
+        reader._check_fields("/port/a", no_value)
+    assert str(e.value) == "message on /port/a violates its schema: value: Field required"
+
+
+def test_records_after_the_summary_by_version(tmp_path: Path, manifest: dict[str, object]) -> None:
+    summary = metadata("replaykit.summary", {"summary": json.dumps(SUMMARY)})
+    decl = chunk(schema() + channel(1, "/journal/clock"))
+    late = message(1, j(CLOCK))
+    for version, read_as in ((2, reader.OLDER), (3, 3)):
+        m = manifest_record({**manifest, "format_version": version})
+        path = write(tmp_path, MAGIC + header() + m + decl + summary + late + FOOTER)
+        with pytest.raises(TraceError) as e:
+            read_trace(path, version=read_as)
+        assert e.value.problem == "records after the summary", version
+    # Format 1 wrote its summary where it pleased: a record after it is read.
+    m = manifest_record({**manifest, "format_version": 1})
+    path = write(tmp_path, MAGIC + header() + m + decl + summary + chunk(late) + late + FOOTER)
+    assert len(read_trace(path, version=1).messages) == 2
+    # After the data section, no message in any version.
+    path = write(tmp_path, MAGIC + header() + m + decl + rec(0x0F, b"") + late + FOOTER)
+    with pytest.raises(TraceError) as e:
+        read_trace(path, version=1)
+    assert e.value.problem == "records after the summary"
+
+
+def test_the_record_count_bound_is_exact(head: bytes, tmp_path: Path) -> None:
+    limit = reader.MAX_RECORDS
+    tiny = schema(1, "", b"")
+    # header, manifest, chunk and footer are records too
+    inside = chunk(tiny * (limit - 4))
+    assert len(read_trace(write(tmp_path, head + inside + FOOTER)).messages) == 0
+    over = chunk(tiny * (limit - 3))
+    refused(
+        write(tmp_path, head + over + FOOTER),
+        f"more than {limit} records (the limit a trace may have)",
+    )
+    # The same at the top level (index records, which the reader passes over), and across
+    # chunks and the records around them.
+    index = rec(0x07, b"")
+    assert read_trace(write(tmp_path, head + index * (limit - 3) + FOOTER)).messages == []
+    refused(
+        write(tmp_path, head + index * (limit - 2) + FOOTER),
+        f"more than {limit} records (the limit a trace may have)",
+    )
+    half = (limit - 6) // 2
+    split = chunk(tiny * half) + index + chunk(tiny * (limit - 6 - half))
+    assert read_trace(write(tmp_path, head + split + FOOTER)).messages == []
+    split = chunk(tiny * half) + index + chunk(tiny * (limit - 5 - half))
+    refused(
+        write(tmp_path, head + split + FOOTER),
+        f"more than {limit} records (the limit a trace may have)",
+    )
