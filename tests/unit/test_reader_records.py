@@ -761,3 +761,107 @@ def test_the_record_count_bound_is_exact(head: bytes, tmp_path: Path) -> None:
         write(tmp_path, head + split + FOOTER),
         f"more than {limit} records (the limit a trace may have)",
     )
+
+
+def test_the_exact_field_check_runs_only_on_suspicion(
+    head: bytes, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every message's integers are checked at once; the field-by-field check (which names
+    the field) runs only for a message that may fail it, and for every Foxglove log (its
+    timestamp is two fields)."""
+    asked: list[str] = []
+    check = reader._check_fields
+
+    def counted(topic: str, parsed: Any) -> None:
+        asked.append(topic)
+        check(topic, parsed)
+
+    monkeypatch.setattr(reader, "_check_fields", counted)
+    edge = {**CLOCK, "value": -(2**63), "lag_ns": 2**63 - 1}
+    call = {
+        "time": 1,
+        "microstep": 0,
+        "reaction": "r",
+        "index": 0,
+        "kind": "call",
+        "name": "n",
+        "request_digest": "x",
+        "request": 2**63 - 1,
+        "reply": -(2**63),
+        "duration_ns": 0,
+    }
+    log = {
+        "timestamp": {"sec": 1, "nsec": 2},
+        "level": 1,
+        "message": "m",
+        "name": "n",
+        "file": "f",
+        "line": 3,
+    }
+    inner = schema()
+    for cid, (topic, body) in enumerate(
+        (
+            ("/journal/clock", edge),
+            ("/journal/call", call),
+            ("/port/a", {**PORT, "value": 2**63 - 1}),
+            ("/port/b", {**PORT, "value": "text"}),
+            ("/foxglove/log", log),
+        ),
+        1,
+    ):
+        inner += channel(cid, topic) + message(cid, j(body))
+    t = read_trace(write(tmp_path, head + chunk(inner) + FOOTER))
+    assert len(t.messages) == 5
+    assert asked == ["/foxglove/log"]
+    # A port record without its value, and an integer out of range, are suspects.
+    for topic, body in (
+        ("/port/a", {k: v for k, v in PORT.items() if k != "value"}),
+        ("/journal/call", {**call, "reply": 2**63}),
+        ("/journal/clock", {**CLOCK, "value": -(2**63) - 1}),
+    ):
+        asked.clear()
+        path = write(
+            tmp_path, head + chunk(schema() + channel(1, topic) + message(1, j(body))) + FOOTER
+        )
+        with pytest.raises(TraceError):
+            read_trace(path)
+        assert asked == [topic]
+
+
+def test_long_names_are_cut_in_refusals(head: bytes, tmp_path: Path) -> None:
+    topic = "/" + "x" * 99
+    cases = {
+        f"unknown channel {topic[:80]!r}: not a replaykit trace": chunk(
+            schema() + channel(1, topic)
+        ),
+        f"channel {'/port/' + 'y' * 74!r} is not JSON-encoded": chunk(
+            schema() + channel(1, "/port/" + "y" * 99, encoding="cbor")
+        ),
+        f"MCAP profile {'p' * 40!r}: not a replaykit trace": header("p" * 41),
+        f"metadata {'m' * 40!r}: not part of the replaykit format": metadata("m" * 41, {}),
+        f"a {'z' * 20!r}-compressed chunk: the replaykit format stores chunks uncompressed": chunk(
+            b"", compression="z" * 21
+        ),
+    }
+    for problem, data in cases.items():
+        start = MAGIC if data.startswith(b"\x01") else head
+        refused(write(tmp_path, start + data + FOOTER), problem)
+
+
+def test_a_nested_field_is_named_by_its_path(head: bytes, tmp_path: Path) -> None:
+    log = {
+        "timestamp": {"sec": 1, "nsec": 10**9},
+        "level": 1,
+        "message": "m",
+        "name": "n",
+        "file": "f",
+        "line": 3,
+    }
+    path = write(
+        tmp_path, head + chunk(schema() + channel(1, "/foxglove/log") + message(1, j(log))) + FOOTER
+    )
+    refused(
+        path,
+        "message on /foxglove/log violates its schema: timestamp.nsec: Input should be less "
+        "than 1000000000",
+    )
