@@ -650,6 +650,9 @@ def test_metadata_refusals(head: bytes, tmp_path: Path, manifest: dict[str, obje
         "manifest.program: Input should be an object": MAGIC
         + header()
         + manifest_record({**manifest, "program": 1}),
+        "manifest.program.id: Input should be a valid string": MAGIC
+        + header()
+        + manifest_record({**manifest, "program": {"id": 1, "source_digest": ""}}),
         "trace format version 4 is newer than this replaykit reads (up to 3); upgrade "
         "replaykit": MAGIC + header() + manifest_record({**manifest, "format_version": 4}),
         "no replaykit manifest: not a replaykit trace, or cut before it": MAGIC + header(),
@@ -719,10 +722,11 @@ def test_records_after_the_summary_by_version(tmp_path: Path, manifest: dict[str
     late = message(1, j(CLOCK))
     for version, read_as in ((2, reader.OLDER), (3, 3)):
         m = manifest_record({**manifest, "format_version": version})
-        path = write(tmp_path, MAGIC + header() + m + decl + summary + late + FOOTER)
-        with pytest.raises(TraceError) as e:
-            read_trace(path, version=read_as)
-        assert e.value.problem == "records after the summary", version
+        for after in (late, chunk(late)):
+            path = write(tmp_path, MAGIC + header() + m + decl + summary + after + FOOTER)
+            with pytest.raises(TraceError) as e:
+                read_trace(path, version=read_as)
+            assert e.value.problem == "records after the summary", version
     # Format 1 wrote its summary where it pleased: a record after it is read.
     m = manifest_record({**manifest, "format_version": 1})
     path = write(tmp_path, MAGIC + header() + m + decl + summary + chunk(late) + late + FOOTER)
