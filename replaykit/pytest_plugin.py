@@ -24,7 +24,7 @@ import contextlib
 import fnmatch
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -72,16 +72,21 @@ class TraceFailure(Exception):
 
 
 @contextlib.contextmanager
-def _time_limit(seconds: float, path: Path) -> Iterator[None]:
-    """Fail the item if verifying ``path`` takes longer than ``seconds`` (main thread)."""
+def time_limit(seconds: float, expired: Callable[[], BaseException]) -> Iterator[None]:
+    """Raise ``expired()`` in the main thread if the block runs longer than ``seconds``.
+
+    A SIGALRM interval timer, so only in the main thread (elsewhere, and for ``seconds <= 0``,
+    no limit); the previous handler is restored. The trace items use it, and so do the
+    campaigns in ``tools/campaigns/`` (their watchdog): one timer, one place.
+    """
     if seconds <= 0 or threading.current_thread() is not threading.main_thread():
         yield
         return
 
-    def expired(signum: int, frame: FrameType | None) -> None:
-        raise TraceFailure(f"verifying took longer than {seconds:g} s (replaykit_timeout)")
+    def fire(signum: int, frame: FrameType | None) -> None:
+        raise expired()
 
-    old = signal.signal(signal.SIGALRM, expired)
+    old = signal.signal(signal.SIGALRM, fire)
     signal.setitimer(signal.ITIMER_REAL, seconds)
     try:
         yield
@@ -95,7 +100,8 @@ class TraceItem(pytest.Item):
 
     def runtest(self) -> None:
         limit = float(self.config.getini("replaykit_timeout") or 0)
-        with _time_limit(limit, self.path):
+        message = f"verifying took longer than {limit:g} s (replaykit_timeout)"
+        with time_limit(limit, lambda: TraceFailure(message)):
             self._check()
 
     def _check(self) -> None:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import contextlib
 import io
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -22,7 +21,8 @@ import tracemalloc
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from types import FrameType
+
+from replaykit.pytest_plugin import time_limit
 
 ROOT = Path(__file__).resolve().parents[2]
 TRACEBACK = "Traceback (most recent call last)"
@@ -54,20 +54,9 @@ class Outcome:
         return self.failure or f"exit {self.code}"
 
 
-@contextlib.contextmanager
-def watchdog(seconds: float) -> Iterator[None]:
+def watchdog(seconds: float) -> contextlib.AbstractContextManager[None]:
     """Raise :class:`Hang` in the main thread if the block runs longer than ``seconds``."""
-
-    def fire(signum: int, frame: FrameType | None) -> None:
-        raise Hang(f"still running after {seconds:g} s")
-
-    old = signal.signal(signal.SIGALRM, fire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        signal.signal(signal.SIGALRM, old)
+    return time_limit(seconds, lambda: Hang(f"still running after {seconds:g} s"))
 
 
 def judge(out: Outcome, memory_limit: int | None = None) -> Outcome:
