@@ -110,9 +110,9 @@ def write(tmp_path: Path, data: bytes) -> str:
     return str(path)
 
 
-def refused(path: str, problem: str, *, tolerate: bool = False) -> None:
+def refused(path: str, problem: str, *, tolerate: bool = False, version: int = 3) -> None:
     with pytest.raises(TraceError) as e:
-        read_trace(path, tolerate_truncation=tolerate)
+        read_trace(path, tolerate_truncation=tolerate, version=version)
     assert e.value.problem == problem
     assert str(e.value) == f"{path}: {problem}"
 
@@ -637,6 +637,9 @@ def test_metadata_refusals(head: bytes, tmp_path: Path, manifest: dict[str, obje
         "summary is not valid JSON": head + metadata("replaykit.summary", {"summary": "{"}),
         "summary nests deeper than 100 levels": head
         + metadata("replaykit.summary", {"summary": deep}),
+        # deeper than json.loads itself goes
+        "summary nests deeper than 100 levels ": head
+        + metadata("replaykit.summary", {"summary": "[" * 200_000 + "]" * 200_000}),
         "summary holds a lone surrogate (\\ud800-\\udfff): not text": head
         + metadata("replaykit.summary", {"summary": '{"stopped_by": "\\ud800"}'}),
         "a summary before the manifest": MAGIC + header() + summary,
@@ -659,7 +662,7 @@ def test_metadata_refusals(head: bytes, tmp_path: Path, manifest: dict[str, obje
         "MCAP profile '': not a replaykit trace": MAGIC + header(""),
     }
     for problem, data in cases.items():
-        refused(write(tmp_path, data + FOOTER), problem)
+        refused(write(tmp_path, data + FOOTER), problem.strip())
     # The summary may stand anywhere after the manifest; the deepest metadata accepted.
     deepest: list[tuple[int, str | None]] = [
         (98, None),
@@ -694,14 +697,10 @@ def test_older_and_other_versions(head: bytes, tmp_path: Path, manifest: dict[st
             f"trace format version {version}: {why}, so it cannot be proven; convert it with "
             f"`replay upgrade v{version}.mcap -o NEW.mcap` (which replays and re-records it)",
         )
-    with pytest.raises(TraceError) as e:
-        read_trace(trace(2), version=1)
-    assert e.value.problem == "trace format version 2, not 1"
+    refused(trace(2), "trace format version 2, not 1", version=1)
     assert read_trace(trace(1), version=1).manifest.format_version == 1
     assert read_trace(trace(2), version=reader.OLDER).manifest.format_version == 2
-    with pytest.raises(TraceError) as e:
-        read_trace(trace(3), version=reader.OLDER)
-    assert e.value.problem == "trace format version 3 is current: no upgrade"
+    refused(trace(3), "trace format version 3 is current: no upgrade", version=reader.OLDER)
 
 
 def test_check_fields_passes_a_whole_record() -> None:
