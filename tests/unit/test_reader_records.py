@@ -868,3 +868,33 @@ def test_a_nested_field_is_named_by_its_path(head: bytes, tmp_path: Path) -> Non
         "message on /foxglove/log violates its schema: timestamp.nsec: Input should be less "
         "than 1000000000",
     )
+
+
+def test_what_changes_between_stat_and_map(
+    oracle_trace: RunResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A file that changes after it was checked, or memory that runs out, is still one line
+    naming the file (each staged here: a race the tests cannot win on their own)."""
+    path = oracle_trace.path
+
+    def fails(error: Exception) -> Any:
+        def raise_(*args: object, **kwargs: object) -> None:
+            raise error
+
+        return raise_
+
+    with monkeypatch.context() as m:
+        m.setattr(reader.mmap, "mmap", fails(OSError(13, "Permission denied")))
+        refused(path, "cannot read: Permission denied")
+    with monkeypatch.context() as m:
+        m.setattr(reader.mmap, "mmap", fails(ValueError("cannot mmap an empty file")))
+        refused(path, "cannot read: cannot mmap an empty file")
+    size = Path(path).stat().st_size
+    with monkeypatch.context() as m:  # grown past the limit after the check
+        m.setattr(reader, "_check_file", lambda path: None)
+        m.setattr(reader, "MAX_TRACE_BYTES", size - 1)
+        refused(path, f"{size} bytes is over the {size - 1} byte limit")
+    with monkeypatch.context() as m:
+        m.setattr(reader._Reader, "read", fails(MemoryError()))
+        refused(path, "not enough memory to read it")
+    assert gc.isenabled()
