@@ -898,3 +898,29 @@ def test_what_changes_between_stat_and_map(
         m.setattr(reader._Reader, "read", fails(MemoryError()))
         refused(path, "not enough memory to read it")
     assert gc.isenabled()
+
+
+def test_files_the_reader_cannot_open(
+    tmp_path: Path, oracle_trace: RunResult, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    long = str(tmp_path / ("x" * 300))
+    refused(long, "cannot read: File name too long")
+    loop = tmp_path / "loop.mcap"
+    loop.symlink_to(loop)
+    refused(str(loop), "cannot read: Too many levels of symbolic links")
+    size = Path(oracle_trace.path).stat().st_size
+    monkeypatch.setattr(reader, "MAX_TRACE_BYTES", size)
+    assert read_trace(oracle_trace.path).path == oracle_trace.path  # at the bound: read
+    monkeypatch.setattr(reader, "MAX_TRACE_BYTES", size - 1)
+    refused(oracle_trace.path, f"{size} bytes is over the {size - 1} byte limit")
+
+
+def test_a_file_ending_after_a_record(head: bytes, tmp_path: Path) -> None:
+    for tail, problem in (
+        (rec(0x0F, b""), "trace is cut short (no footer)"),
+        (rec(0x0F, b"")[:8], "trace is cut short (truncated record)"),
+        (rec(0x0F, b"x")[:9], "trace is cut short (truncated record)"),
+    ):
+        refused(write(tmp_path, head + tail), problem + HINT)
+        t = read_trace(write(tmp_path, head + tail), tolerate_truncation=True)
+        assert t.truncated == problem and t.path == str(tmp_path / "t.mcap")
