@@ -6,12 +6,18 @@ bound, an unknown or older or newer format, a record the format does not have, a
 that violates its channel's schema (checked in pydantic's strict mode: no string for a
 number, no float for an integer). Nothing in a trace is executed, imported or used as a path.
 
-The reader walks the MCAP framing itself, so every bound holds for the whole file: its
-size, the number of records, chunk sizes, attachments; chunks are never decompressed (the
-format stores them uncompressed), so no record can inflate. An attachment (an LF program's
-source, for people to read) is kept as bytes to show, never parsed, run or opened. What
-the reader accepts is still only what the trace *says*: :mod:`replaykit.replay.verify`
-proves it.
+The reader walks the MCAP framing itself, reading each record's fields with ``struct``, so
+every bound holds for the whole file: its size, the number of records, chunk sizes,
+attachments; chunks are never decompressed (the format stores them uncompressed), so no
+record can inflate. An attachment (an LF program's source, for people to read) is kept as
+bytes to show, never parsed, run or opened. What the reader accepts is still only what the
+trace *says*: :mod:`replaykit.replay.verify` proves it.
+
+Every message passes through one loop (:meth:`_Reader._inner`): its channel's pydantic
+validator in strict mode, then its integer fields checked against 64 bits at once; the
+check that names the field runs only for a message that may fail it. The cyclic garbage
+collector is paused during a read: nothing a read makes is cyclic, and walking the records
+made so far again and again was a sixth of its time.
 """
 
 from __future__ import annotations
