@@ -9,12 +9,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from rich.table import Table
-from rich.text import Text
-
 from ..errors import ReplayKitError
 from ..outputs import check_output
-from ..reactor.tag import format_time
 from . import render
 from .keys import add_key_option, claimed_signature, signature_rows, signed_by, trusted_keys
 
@@ -61,6 +57,8 @@ def add_verify(sub: Sub) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
+    from rich.text import Text
+
     from ..replay.verify import verify
 
     trusted = trusted_keys(args.key)
@@ -140,7 +138,10 @@ def add_info(sub: Sub) -> None:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from rich.table import Table
+
     from ..errors import ReplayKitError
+    from ..reactor.tag import format_time
     from ..replay.verify import check
     from ..trace.reader import TraceError, read_trace
 
@@ -292,6 +293,9 @@ def add_diff(sub: Sub) -> None:
 
 
 def cmd_diff(args: argparse.Namespace) -> int:
+    from rich.table import Table
+    from rich.text import Text
+
     from ..replay.diff import diff
     from ..trace.reader import read_trace
 
@@ -427,7 +431,7 @@ def cmd_upgrade(args: argparse.Namespace) -> int:
 
 
 def _lazy(module: str, function: str) -> Callable[[Sub], None]:
-    """Register a command whose module is imported only when the parser is built."""
+    """Register a command whose module is imported only when its parser is built."""
 
     def register(sub: Sub) -> None:
         import importlib
@@ -437,24 +441,27 @@ def _lazy(module: str, function: str) -> Callable[[Sub], None]:
     return register
 
 
-REGISTRARS: list[Callable[[Sub], None]] = [
-    _lazy(".run", "add_run"),
-    add_verify,
-    add_diff,
-    add_info,
-    _lazy(".doctor", "add_doctor"),
-    add_recover,
-    add_upgrade,
-    _lazy(".forensics", "add_explain"),
-    _lazy(".forensics", "add_whatif"),
-    _lazy(".forensics", "add_sweep"),
-    _lazy(".forensics", "add_timeline"),
-    _lazy(".plot", "add_plot"),
-    _lazy(".calibrate", "add_calibrate"),
-    _lazy(".fuzz", "add_fuzz"),
-    _lazy(".fuzz", "add_shrink"),
-    _lazy(".programs", "add_programs"),
-    _lazy(".importer", "add_import"),
-    _lazy(".tamper", "add_tamper"),
-    _lazy(".keys", "add_keygen"),
-]
+#: Every command, in the order ``replay --help`` lists them, with what registers it. A
+#: command line that names one builds only that one's parser (and imports only its module):
+#: start-up is the time to import what the command needs, not every command's modules.
+COMMANDS: dict[str, Callable[[Sub], None]] = {
+    "run": _lazy(".run", "add_run"),
+    "verify": add_verify,
+    "diff": add_diff,
+    "info": add_info,
+    "doctor": _lazy(".doctor", "add_doctor"),
+    "recover": add_recover,
+    "upgrade": add_upgrade,
+    "explain": _lazy(".forensics", "add_explain"),
+    "whatif": _lazy(".forensics", "add_whatif"),
+    "sweep": _lazy(".forensics", "add_sweep"),
+    "timeline": _lazy(".forensics", "add_timeline"),
+    "plot": _lazy(".plot", "add_plot"),
+    "calibrate": _lazy(".calibrate", "add_calibrate"),
+    "fuzz": _lazy(".fuzz", "add_fuzz"),
+    "shrink": _lazy(".fuzz", "add_shrink"),
+    "programs": _lazy(".programs", "add_programs"),
+    "import": _lazy(".importer", "add_import"),
+    "tamper": _lazy(".tamper", "add_tamper"),
+    "keygen": _lazy(".keys", "add_keygen"),
+}

@@ -29,8 +29,20 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(EXIT_INPUT)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full command-line parser (also used to check docs/cli.md)."""
+def invoked(argv: Sequence[str]) -> str | None:
+    """The command ``argv`` names, if it names one (the top level has only flags)."""
+    for arg in argv:
+        if arg == "--":
+            return None
+        if not arg.startswith("-"):
+            return arg if arg in commands.COMMANDS else None
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The command-line parser: with ``argv`` naming a command, only that command's (its
+    module alone is imported); otherwise every command's, as ``replay --help`` lists them
+    (also used to check docs/cli.md)."""
     parser = _Parser(
         prog="replay",
         description="Record, replay and verify reactor programs with an LLM in the loop.",
@@ -42,8 +54,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"replaykit {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for register in commands.REGISTRARS:
-        register(sub)
+    command = invoked(argv) if argv is not None else None
+    for name, register in commands.COMMANDS.items():
+        if command is None or name == command:
+            register(sub)
     from ..lf.cli import add_source_option
 
     add_source_option(sub)
@@ -52,7 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit code."""
-    parser = build_parser()
+    if argv is None:
+        argv = sys.argv[1:]
+    parser = build_parser(argv)
     try:
         args = parser.parse_args(argv)
     except SystemExit as e:  # --help, --version, or a bad option (exit 2, already printed)

@@ -14,14 +14,13 @@ import json
 import re
 import sys
 from collections.abc import Iterator
-from typing import Any
-
-from rich.console import Console
-from rich.markup import escape
-from rich.table import Table
-from rich.text import Text
+from typing import TYPE_CHECKING, Any
 
 from ..reactor.tag import Tag, format_time
+
+if TYPE_CHECKING:  # rich is imported where it draws (start-up: README "Performance")
+    from rich.console import Console
+    from rich.text import Text
 
 #: ESC sequences: CSI (``ESC [ ... final``), OSC/DCS/APC/PM/SOS strings (to BEL or ST), and
 #: two-character escapes; then C1 controls spelled as single code points (CSI is U+009B).
@@ -75,11 +74,15 @@ def clean(value: Any) -> str:
 
 def text(value: Any, style: str = "") -> Text:
     """Untrusted text as a rich Text: cleaned, never parsed as markup."""
+    from rich.text import Text
+
     return Text(clean(value), style=style)
 
 
 def esc(value: Any) -> str:
     """Untrusted text to put inside a markup string: cleaned and markup-escaped."""
+    from rich.markup import escape
+
     return escape(clean(value))
 
 
@@ -95,6 +98,8 @@ PIPE_WIDTH = 10_000
 def console(stderr: bool = False) -> Console:
     """A console for stdout (or stderr). On a terminal: rich, wrapped to its width. Piped to
     a file or a program: plain text, never wrapped, no colour or other escape codes."""
+    from rich.console import Console
+
     stream = sys.stderr if stderr else sys.stdout
     if stream.isatty():
         return Console(stderr=stderr, highlight=False, soft_wrap=False, emoji=False)
@@ -123,6 +128,8 @@ def tag_text(tag: Any) -> str:
 
 def short(value: Any, width: int = 48) -> str:
     """A value in at most ``width`` characters, safe to print and to put in markup."""
+    from rich.markup import escape
+
     s = json.dumps(value, sort_keys=True) if not isinstance(value, str) else repr(value)
     s = clean(s)
     return escape(s if len(s) <= width else s[: width - 3] + "...")
@@ -130,6 +137,8 @@ def short(value: Any, width: int = 48) -> str:
 
 def divergence(con: Console, path: str, div: dict[str, Any]) -> None:
     """Hypothesis-style: what differed, ``...`` for what agreed, and the inputs consumed."""
+    from rich.table import Table
+
     con.print(text(f"✗ {path}: diverges at tag {tag_text(div['tag'])}", "bold red"))
     con.print(text(f"  {div['message']}"))
     if div.get("reaction"):

@@ -21,7 +21,6 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from ..reactor.tag import parse_time
-from .world import WorldOptionError, parse_maps
 
 Sub = Any
 
@@ -74,6 +73,8 @@ def register_sources(args: argparse.Namespace) -> None:
 def register_files(paths: Iterable[str]) -> None:
     """Allow the LF programs of ``paths`` (files the user named), in this process: the
     command line's, and a fuzz campaign's worker process for the files its parent got."""
+    if not paths:  # nothing to load: LF's parser and builder stay unimported
+        return
     from .registration import register_source
 
     for path in paths:
@@ -85,7 +86,7 @@ def prepare(
 ) -> tuple[str, dict[str, Any], Any, dict[str, Any], int, Callable[[], Any] | None]:
     """(program id, config, live world, backend identity, horizon, no outcome)."""
     from .registration import config, register_source, registered
-    from .world import LiveWorld, make_backend
+    from .world import LiveWorld, WorldOptionError, make_backend, parse_maps
 
     spec = register_source(args.scenario)
     program = registered(spec.id)
