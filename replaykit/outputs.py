@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from collections.abc import Iterator
 
 from .errors import ReplayKitError
@@ -34,6 +33,8 @@ def ensure_dir(path: str, what: str = "output folder") -> str:
     except OSError as e:
         raise OutputError(f"cannot create {what} {path!r}: {_reason(e)}") from None
     try:
+        import tempfile  # here: start-up of commands that write nothing
+
         with tempfile.TemporaryFile(dir=path or "."):
             pass
     except OSError as e:
@@ -62,6 +63,8 @@ def atomic_output(path: str) -> Iterator[str]:
     folder = os.path.dirname(os.path.abspath(path))
     stem, ext = os.path.splitext(os.path.basename(path))
     try:
+        import tempfile
+
         fd, tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".partial{ext}", dir=folder)
         os.close(fd)
     except OSError as e:

@@ -57,12 +57,9 @@ def add_verify(sub: Sub) -> None:
 
 
 def cmd_verify(args: argparse.Namespace) -> int:
-    from rich.text import Text
-
     from ..replay.verify import verify
 
     trusted = trusted_keys(args.key)
-    con = render.console()
     worst = 0
     reports = []
     for path in args.trace:
@@ -85,21 +82,18 @@ def cmd_verify(args: argparse.Namespace) -> int:
         if rep.identical:
             if not args.json:
                 prefix = " (recovered prefix)" if rep.truncated else ""
-                con.print(
-                    Text.assemble(
-                        ("✓", "green"),
-                        render.clean(
-                            f" {path}: identical{prefix}: {rep.tags} tags, "
-                            f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
-                            + signed_by(rep.signature)
-                        ),
-                    )
+                render.mark_line(
+                    "✓",
+                    "green",
+                    f" {path}: identical{prefix}: {rep.tags} tags, "
+                    f"{rep.outputs} outputs, digest {rep.final_digest[:16]}"
+                    + signed_by(rep.signature),
                 )
         else:
             worst = max(worst, 1)
             assert rep.divergence is not None
             if not args.json:
-                render.divergence(con, path, rep.divergence.to_json())
+                render.divergence(render.console(), path, rep.divergence.to_json())
             tag = render.tag_text(rep.divergence.tag)
             print(
                 render.error_line(

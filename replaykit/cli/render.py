@@ -114,6 +114,18 @@ def console(stderr: bool = False) -> Console:
     )
 
 
+def mark_line(symbol: str, style: str, message: str) -> None:
+    """``symbol message`` on stdout, the symbol in ``style`` on a terminal. Elsewhere it is
+    written as the plain text a piped :func:`console` would print, without importing rich:
+    a script's ``replay verify`` pays only for what it prints (README "Performance")."""
+    if sys.stdout.isatty():
+        from rich.text import Text
+
+        console().print(Text.assemble((symbol, style), clean(message)))
+    else:
+        sys.stdout.write(f"{symbol}{clean(message)}\n")
+
+
 def print_json(data: Any) -> None:
     """Machine output for ``--json`` (ASCII: every control character is escaped)."""
     sys.stdout.write(json.dumps(data, indent=2, sort_keys=True, default=str) + "\n")
