@@ -3,9 +3,11 @@
 A :class:`CampaignSpec` is plain data (target, properties, seed, number of runs, which
 inputs to fuzz). Run ``i`` draws its case from ``(seed, i)`` alone (:func:`.engine.draw`),
 so the verdicts are the same however the runs are spread: in this process, in a pool of
-local worker processes (spawn-safe: a worker receives the spec as JSON and rebuilds
-everything; nothing is shared), or as Ray tasks on a cluster. Results are merged by run
-index, never by arrival order.
+local worker processes (started from a fork server, :func:`_start_method`; a worker
+receives the spec as JSON and rebuilds everything; nothing is shared), or as Ray tasks on
+a cluster. Results are merged by run index, never by arrival order. A run is recorded as
+digests only unless a property reads its records (:class:`.target.DigestRecorder`): a
+failure is run again from its case, recorded in full, to be shrunk and saved.
 
 Afterwards the parent reports every failing property (any failing run is a failure, shrunk
 or not), shrinks its first failing runs (lowest index; ``shrink_limit`` per property) with
@@ -127,12 +129,14 @@ class RunVerdict:
 
 
 def check(
-    target: FuzzTarget, case: FuzzCase, names: Sequence[str]
+    target: FuzzTarget, case: FuzzCase, names: Sequence[str], records: bool = True
 ) -> tuple[FuzzRun, list[tuple[str, str]]]:
-    """Run ``case`` under the checkers of ``names``; (the run, its failures)."""
+    """Run ``case`` under the checkers of ``names``; (the run, its failures). With
+    ``records`` False the run is recorded as digests only, unless a property reads the
+    records (a campaign's runs and shrink steps: only their verdicts and digests count)."""
     chosen = [props.get(n) for n in names]
     checkers = [p.checker() for p in chosen]
-    run = run_case(target, case, checkers)
+    run = run_case(target, case, checkers, records or any(p.records for p in chosen))
     failures = []
     for p, c in zip(chosen, checkers):
         try:
@@ -152,7 +156,7 @@ def case_of(spec: CampaignSpec, index: int) -> FuzzCase:
 def execute(spec: CampaignSpec, index: int) -> RunVerdict:
     """Draw, run and judge run ``index``."""
     case = case_of(spec, index)
-    run, failures = check(spec.target, case, spec.properties)
+    run, failures = check(spec.target, case, spec.properties, records=False)
     return RunVerdict(index, tuple(failures), run.recorder.final_digest, run.model.llm_calls)
 
 
@@ -283,10 +287,7 @@ def run_campaign(
                 break
             take(execute_batch(spec_json, indices))
     else:
-        import multiprocessing
-
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=_start_method()) as pool:
             pending: set[Future[list[list[Any]]]] = set()
             todo = _batches(spec.runs, batch)
             while True:
@@ -304,6 +305,32 @@ def run_campaign(
     while n in out:
         n += 1
     return [out[i] for i in range(n)]
+
+
+#: What a local worker's fork server imports once, before it forks any worker: the
+#: campaign machinery and the coach (the built-in program; another program's modules are
+#: imported by each worker's first run, :func:`.target.prepare`).
+PRELOAD = ["replaykit.fuzz.campaign", "replaykit.coach.registration"]
+
+
+def _start_method() -> Any:
+    """How local workers start: from a fork server with :data:`PRELOAD` imported, where
+    the platform has one (Linux, macOS), else spawned.
+
+    A worker forked from a fork server starts in milliseconds with the modules loaded
+    (spawning imports everything in every worker: about 1 s each on the 2-core machine),
+    and, unlike a fork of this process, is safe whatever threads run here (the progress
+    bar's refresh thread, a recorder's writer thread): the server is a fresh process that
+    runs none. The server starts once per process and serves every later campaign.
+    Workers receive the spec as JSON either way, so the verdicts are the same.
+    """
+    import multiprocessing
+
+    if "forkserver" not in multiprocessing.get_all_start_methods():
+        return multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(PRELOAD)
+    return ctx
 
 
 def _run_ray(
@@ -343,7 +370,7 @@ def shrink_failure(
     prep = prepare(spec.target)
 
     def fails(case: FuzzCase) -> bool:
-        return any(n == name for n, _ in check(spec.target, case, (name,))[1])
+        return any(n == name for n, _ in check(spec.target, case, (name,), records=False)[1])
 
     case, spent = engine.shrink(
         case_of(spec, index),
@@ -352,7 +379,7 @@ def shrink_failure(
         floor_ns=floor_latency(prep.latency),
         max_runs=max_runs,
     )
-    _, failures = check(spec.target, case, (name,))
+    _, failures = check(spec.target, case, (name,), records=False)
     message = next((m for n, m in failures if n == name), "")
     return case, message, spent
 

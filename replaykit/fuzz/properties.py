@@ -76,6 +76,11 @@ class Property:
     kinds: tuple[str, ...] = ()
     #: Needs a coach program (binds to its reactors).
     coach: bool = True
+    #: Reads the run's records (``run.recorder``'s messages or journal), not only its
+    #: observations and final digest. A campaign whose properties all say False records
+    #: its runs as digests only (:class:`~.target.DigestRecorder`); a property registered
+    #: without saying is given the records.
+    records: bool = True
 
 
 # -------------------------------------------------------------------- checkers
@@ -405,19 +410,26 @@ for _p in (
         "no reply or timing makes the program raise or exit with a failing status",
         Robustness,
         coach=False,
+        records=False,
     ),
     Property(
-        "liveness", "when the LLM misses its deadline the fallback reaches the planner", Liveness
+        "liveness",
+        "when the LLM misses its deadline the fallback reaches the planner",
+        Liveness,
+        records=False,
     ),
     Property(
         "safety",
         "stopped before the sign, or actuated within 300 ms of s <= 25 m and v > 2.5 m/s",
         StopSafety,
         kinds=("stop",),
+        records=False,
     ),
-    Property("timeliness", "the deadline is not below the latency floor", Timeliness),
-    Property("throttle", "at most one spoken warning per throttle period", Throttle),
-    Property("tokens", "control tokens are always NONE, WARNING or ACTUATE", Tokens),
+    Property(
+        "timeliness", "the deadline is not below the latency floor", Timeliness, records=False
+    ),
+    Property("throttle", "at most one spoken warning per throttle period", Throttle, records=False),
+    Property("tokens", "control tokens are always NONE, WARNING or ACTUATE", Tokens, records=False),
 ):
     register(_p)
 

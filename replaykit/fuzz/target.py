@@ -30,7 +30,7 @@ from .. import programs
 from ..journal.boundary import JournalBoundary, ModelSource
 from ..llm.latency import LATENCY_MODELS, LatencyModel, canonical_model_name
 from ..llm.protocol import ChatRequest
-from ..reactor import Environment, Observer, Observers, SimulatedClock
+from ..reactor import Environment, Observer, Observers, SimulatedClock, Tag
 from ..trace.recorder import MemoryRecorder
 from .case import CaseModel, FuzzCase, Policy, Rule
 from .jitter import JitterBoundary
@@ -281,16 +281,36 @@ class FuzzRun:
     observers: list[Observer] = field(default_factory=list)
 
 
+class DigestRecorder(MemoryRecorder):
+    """A :class:`MemoryRecorder` that keeps the digest chain and the summary but lets each
+    ended tag's records go: the same encoding, so the same final digest as the full
+    recording. A campaign's passing run needs no more; a failure is re-run from its case
+    with the full recorder to be shrunk and saved (:func:`~.campaign.fuzz`)."""
+
+    def tag_ended(self, tag: Tag) -> None:
+        self.enc.end(tag)
+
+    def save(self, path: str, manifest: Any, attachments: Sequence[Any] = ()) -> None:
+        """Refused: there are no records to write (re-run the case with ``records``)."""
+        raise TypeError("a run recorded as digests only cannot be saved as a trace")
+
+
 def _no_rule(request: ChatRequest) -> str:
     raise KeyError("this target has no policy rule to answer LLM calls")
 
 
-def run_case(target: FuzzTarget, case: FuzzCase, observers: Sequence[Observer] = ()) -> FuzzRun:
-    """Execute ``case`` against ``target``, recording in memory. Never raises for a failure
-    of the program: the exception is kept in :attr:`FuzzRun.error` (robustness)."""
+def run_case(
+    target: FuzzTarget,
+    case: FuzzCase,
+    observers: Sequence[Observer] = (),
+    records: bool = True,
+) -> FuzzRun:
+    """Execute ``case`` against ``target``, recording in memory (with ``records`` False,
+    as digests only: :class:`DigestRecorder`). Never raises for a failure of the program:
+    the exception is kept in :attr:`FuzzRun.error` (robustness)."""
     prep = prepare(target)
     built = prep.spec.build(target.config, None)
-    rec = MemoryRecorder(prep.spec.log_ports)
+    rec = (MemoryRecorder if records else DigestRecorder)(prep.spec.log_ports)
     model = CaseModel(
         case,
         prep.rule or _no_rule,
