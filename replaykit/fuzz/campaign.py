@@ -160,10 +160,13 @@ def execute(spec: CampaignSpec, index: int) -> RunVerdict:
     return RunVerdict(index, tuple(failures), run.recorder.final_digest, run.model.llm_calls)
 
 
-def execute_batch(spec_json: str, indices: Sequence[int]) -> list[list[Any]]:
-    """Worker entry point (picklable, spawn-safe): verdicts of ``indices`` as plain data."""
+def execute_batch(spec_json: str, indices: Sequence[int]) -> tuple[float, list[list[Any]]]:
+    """Worker entry point (picklable, spawn-safe): the CPU seconds the batch took where it
+    ran, and the verdicts of ``indices`` as plain data."""
+    cpu = time.process_time()
     spec = CampaignSpec.from_json(json.loads(spec_json))
-    return [execute(spec, i).to_json() for i in indices]
+    verdicts = [execute(spec, i).to_json() for i in indices]
+    return time.process_time() - cpu, verdicts
 
 
 @dataclass
@@ -257,10 +260,13 @@ def run_campaign(
     time_budget: float | None = None,
     progress: Progress | None = None,
     batch: int = 8,
+    cpu: list[float] | None = None,
 ) -> list[RunVerdict]:
     """Execute every run of ``spec``; verdicts in run-index order.
 
-    ``progress(done, failures)`` is called as runs complete.
+    ``progress(done, failures)`` is called as runs complete. ``cpu``, if given, receives
+    each batch's CPU seconds in the process that ran it (a worker's CPU time is not this
+    process's, nor its waited-for children's: a fork server's workers are the server's).
     """
     started = time.perf_counter()
     out: dict[int, RunVerdict] = {}
@@ -269,8 +275,11 @@ def run_campaign(
     def over() -> bool:
         return time_budget is not None and time.perf_counter() - started >= time_budget
 
-    def take(items: list[list[Any]]) -> None:
+    def take(result: tuple[float, list[list[Any]]]) -> None:
         nonlocal failing
+        seconds, items = result
+        if cpu is not None:
+            cpu.append(seconds)
         for raw in items:
             v = RunVerdict.from_json(raw)
             out[v.index] = v
@@ -288,7 +297,7 @@ def run_campaign(
             take(execute_batch(spec_json, indices))
     else:
         with ProcessPoolExecutor(max_workers=workers, mp_context=_start_method()) as pool:
-            pending: set[Future[list[list[Any]]]] = set()
+            pending: set[Future[tuple[float, list[list[Any]]]]] = set()
             todo = _batches(spec.runs, batch)
             while True:
                 while len(pending) < 2 * workers and not over():
@@ -338,7 +347,7 @@ def _run_ray(
     runs: int,
     batch: int,
     address: str,
-    take: Callable[[list[list[Any]]], None],
+    take: Callable[[tuple[float, list[list[Any]]]], None],
     over: Callable[[], bool],
 ) -> None:
     try:

@@ -1,9 +1,12 @@
 """Benchmark: fuzzed full stop-sign runs per second, and determinism at scale.
 
 - throughput: campaigns of ``--runs`` fuzzed runs (latencies, replies and driver actions
-  drawn by (seed, run index); recorded in memory; robustness checked) with 1 and 2 workers,
-  alternating round by round, and the scaling between them (target >= 200 runs/s with 2
-  workers, including recording); CPU time includes the workers' (``RUSAGE_CHILDREN``);
+  drawn by (seed, run index); robustness checked, which reads no records, so each run is
+  recorded as its digest chain only, the same final digest as a full recording) with 1
+  and 2 workers, alternating round by round, and the scaling between them (target >= 200
+  runs/s with 2 workers, including recording); CPU time includes the workers' (each
+  batch's CPU time in its worker, as the campaign reports it: workers start from a fork
+  server, so they are not this process's children);
 - determinism: ``--determinism-runs`` fuzzed runs, each replayed from its own journal
   (in-memory ReplaySource over MemoryRecorder.journal(), every tag digest compared), with
   the number that were bit-identical (one campaign: a count, not a timing to quote).
@@ -27,10 +30,12 @@ from replaykit.reactor.native import build_name
 
 
 def campaign(spec: CampaignSpec, workers: int) -> Sample:
-    """One campaign; ok if no run failed."""
-    with Stopwatch(children=True) as sw:
-        verdicts = run_campaign(spec, workers=workers)
-    return Sample(len(verdicts), sw.wall, sw.cpu, not any(v.failures for v in verdicts))
+    """One campaign; ok if no run failed. CPU: this process's, and the workers' batches."""
+    batches: list[float] = []
+    with Stopwatch() as sw:
+        verdicts = run_campaign(spec, workers=workers, cpu=batches)
+    cpu = sw.cpu + (sum(batches) if workers > 1 else 0.0)  # one worker: this process
+    return Sample(len(verdicts), sw.wall, cpu, not any(v.failures for v in verdicts))
 
 
 def main() -> int:
