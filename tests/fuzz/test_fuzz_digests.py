@@ -1,13 +1,15 @@
-"""A campaign's passing runs are recorded as digests only; failures get the full recorder."""
+"""Fuzzing throughput: a campaign's passing runs are recorded as digests only (failures
+get the full recorder), and its workers start from a fork server."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import pytest
 
 from replaykit.fuzz import properties as props
-from replaykit.fuzz.campaign import CampaignSpec, case_of, check, execute, fuzz
+from replaykit.fuzz.campaign import CampaignSpec, case_of, check, execute, fuzz, run_campaign
 from replaykit.fuzz.target import DigestRecorder, coach_target, run_case
 from replaykit.replay.verify import verify
 from replaykit.trace.recorder import MemoryRecorder
@@ -57,3 +59,16 @@ def test_a_failure_found_by_digest_is_saved_as_a_full_verifiable_trace(tmp_path:
     assert report.failures and report.failures[0].trace
     rep = verify(report.failures[0].trace)
     assert rep.identical and rep.tags > 0 and rep.outputs > 0
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="Linux has a fork server")
+def test_workers_start_from_a_fork_server_and_report_their_cpu_time() -> None:
+    from replaykit.fuzz.campaign import PRELOAD, _start_method
+
+    assert _start_method().get_start_method() == "forkserver"
+    assert "replaykit.fuzz.campaign" in PRELOAD
+    spec = _spec(("robustness",), runs=20)
+    batches: list[float] = []
+    two = run_campaign(spec, workers=2, cpu=batches)
+    assert [v.digest for v in two] == [v.digest for v in run_campaign(spec, workers=1)]
+    assert len(batches) == 3 and all(s > 0 for s in batches)  # batches of 8, 8 and 4 runs
