@@ -30,9 +30,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def invoked(argv: Sequence[str]) -> str | None:
-    """The command ``argv`` names, if it names one (the top level has only flags)."""
+    """The command ``argv`` names, if it names one (the top level has only flags; its own
+    ``--help`` lists every command, so it needs them all)."""
     for arg in argv:
-        if arg == "--":
+        if arg in ("--", "-h", "--help"):
             return None
         if not arg.startswith("-"):
             return arg if arg in commands.COMMANDS else None

@@ -40,10 +40,23 @@ def test_a_command_line_builds_that_command_alone_with_the_same_help(name: str) 
 def test_invoked_reads_the_command_past_top_level_flags_only() -> None:
     assert invoked(["verify", "a.mcap"]) == "verify"
     assert invoked(["--version"]) is None
-    assert invoked(["-h", "info"]) == "info"
+    assert invoked(["info", "-h"]) == "info"
+    assert invoked(["-h", "info"]) is None  # the top level's help: every command
     assert invoked(["nosuch", "verify"]) is None  # an unknown command: the full parser
     assert invoked(["--", "verify"]) is None
     assert invoked([]) is None
+
+
+def test_the_top_level_help_before_a_command_still_lists_every_command() -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "replaykit.cli.main", "--help", "verify"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    assert all(f"    {name}" in r.stdout for name in commands.COMMANDS)
 
 
 def test_an_unknown_command_is_refused_with_every_choice() -> None:
