@@ -83,11 +83,12 @@ def timed(fn: Callable[[], Any], work: float = 1) -> Sample:
     return Sample(work, sw.wall, sw.cpu)
 
 
-def shell(argv: list[str], work: float = 1) -> Sample:
-    """A sample of one command run to completion: the wall clock, and the CPU time of the
-    child (``RUSAGE_CHILDREN``; this process only waits). It must exit 0."""
+def shell(argv: list[str], work: float = 1, env: Mapping[str, str] | None = None) -> Sample:
+    """A sample of one command run to completion (in ``env``, default this process's): the
+    wall clock, and the CPU time of the child (``RUSAGE_CHILDREN``; this process only
+    waits). It must exit 0."""
     with Stopwatch(children=True) as sw:
-        done = subprocess.run(argv, capture_output=True, check=False)
+        done = subprocess.run(argv, capture_output=True, check=False, env=env)
     return Sample(work, sw.wall, sw.cpu, done.returncode == 0)
 
 

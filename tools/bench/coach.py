@@ -5,7 +5,8 @@
 - the same run recorded to MCAP, alternating round by round with the unrecorded run
   (target: <= 1.3x the unrecorded run, the median of per-round CPU-time ratios);
 - ``replay verify`` of a golden trace in process, and end to end from the shell (target
-  <= 0.3 s wall, <= 0.2 s CPU: the child's CPU time).
+  <= 0.3 s wall, <= 0.2 s CPU: the child's CPU time; the child starts from bytecode
+  caches, as an installed package does).
 
 How it measures: ``_harness.py`` (CPU and wall, median and min of >= 5 rounds, load).
 
@@ -15,6 +16,7 @@ How it measures: ``_harness.py`` (CPU and wall, median and min of >= 5 rounds, l
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import tempfile
 from pathlib import Path
@@ -74,7 +76,12 @@ def main() -> int:
         return Sample(1, sw.wall, sw.cpu, ok)
 
     argv = [sys.executable, "-m", "replaykit.cli.main", "verify", str(GOLDEN)]
-    checks = alternate({"in process": verify_once, "shell": lambda: shell(argv)}, rounds)
+    # As an installed package starts: from its bytecode caches. With PYTHONDONTWRITEBYTECODE
+    # (this workplace sets it) every module edited since its cache was written would be
+    # compiled again in every process; one untimed run writes the caches.
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    shell(argv, env=env)
+    checks = alternate({"in process": verify_once, "shell": lambda: shell(argv, env=env)}, rounds)
     ratio = paired_ratio(runs["recorded"], runs["unrecorded"])
     run_ms = runs["unrecorded"].per_work() * 1e3
     sh = checks["shell"]
