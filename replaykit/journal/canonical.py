@@ -40,12 +40,11 @@ def to_plain(value: Any) -> Any:
     if t is list or t is tuple:
         return [to_plain(v) for v in value]
     if t is dict:
-        out = {}
-        for k, v in value.items():
+        for k in value:
             if type(k) is not str:
                 raise CanonicalError(f"dict key {k!r} is not a string")
-            out[k] = to_plain(v)
-        return out
+        # In sorted key order, as the encoding writes it and a replay decodes it.
+        return {k: to_plain(value[k]) for k in sorted(value)}
     if isinstance(value, enum.Enum):
         return value.name
     if isinstance(value, bool | int | str):  # subclasses of the scalars
@@ -74,12 +73,14 @@ def to_plain(value: Any) -> Any:
     raise CanonicalError(f"{type(value).__name__} value has no canonical encoding: {value!r:.60}")
 
 
+# No circular check: to_plain has already built a tree (a cyclic value never gets here).
 _dumps = json.JSONEncoder(
-    sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+    sort_keys=True,
+    separators=(",", ":"),
+    ensure_ascii=False,
+    allow_nan=False,
+    check_circular=False,
 ).encode
-
-
-_loads = json.JSONDecoder().decode
 
 
 def string(text: str) -> str:
@@ -89,6 +90,15 @@ def string(text: str) -> str:
 
 def encode(value: Any) -> bytes:
     """Canonical bytes of ``value``."""
+    t = type(value)
+    # The commonest port values, as the JSON encoder writes them (float.__repr__ and
+    # int.__repr__ are what it calls), without its per-call set-up.
+    if t is float and math.isfinite(value):
+        return float.__repr__(value).encode()
+    if t is int:
+        return int.__repr__(value).encode()
+    if t is str:
+        return _dumps(value).encode()
     return _dumps(to_plain(value)).encode()
 
 
@@ -120,6 +130,7 @@ def roundtrip(value: Any) -> tuple[Any, bytes]:
     A live run hands the program this form, not the original object, so that live and
     replay cannot differ by a tuple that came back as a list.
     """
-    text = _dumps(to_plain(value))
-    # Decoding the text, not the bytes: json.loads(bytes) first detects their encoding.
-    return _loads(text), text.encode()
+    # The plain form is what decoding the bytes gives (dicts in sorted key order, lists
+    # for tuples, floats that round-trip exactly), without decoding them.
+    plain = to_plain(value)
+    return plain, _dumps(plain).encode()

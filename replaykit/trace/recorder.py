@@ -427,7 +427,17 @@ _STOP = object()
 
 
 class Recorder(Observer):
-    """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink."""
+    """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink.
+
+    With ``background`` (a run on the real clock) the reaction thread only encodes and
+    enqueues, and a writer thread writes. Without it (a run on the simulated clock, where
+    writing cannot delay what the program observes) the same encoder and writer run on the
+    reaction thread at each tag's end: the same bytes, without the queue and the thread
+    switches that cost more than the writing under the GIL. A crash either way loses at
+    most the logical second since the last checkpoint. An exception other than an error
+    (Ctrl-C) that interrupts a write on the reaction thread leaves the file cut at its last
+    checkpoint, as a crash would (``replay recover``): the writer's state is then unknown.
+    """
 
     def __init__(
         self,
@@ -436,6 +446,7 @@ class Recorder(Observer):
         log_ports: frozenset[str] = frozenset(),
         sign: Signer | None = None,
         attachments: Sequence[Attachment] = (),
+        background: bool = True,
     ) -> None:
         self.path = path
         self.attachments = attachments
@@ -446,35 +457,91 @@ class Recorder(Observer):
             self._stream: IO[bytes] = open(path, "wb")  # noqa: SIM115 (the writer closes it)
         except OSError as e:
             raise RecordingError(f"cannot write trace {path}: {e.strerror}") from None
-        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.summary: Summary | None = None
         self.error: BaseException | None = None
         self._stopped = "end"
-        self._thread = threading.Thread(
-            target=self._write_loop, name="replaykit-recorder", daemon=True
-        )
-        self._thread.start()
+        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._thread: threading.Thread | None = None
+        self._enc: TagEncoder | None = None
+        self._out: TraceWriter | None = None
+        #: Whether the file is closed (finished, or abandoned after a failed write).
+        self._closed = False
+        if background:
+            self._thread = threading.Thread(
+                target=self._write_loop, name="replaykit-recorder", daemon=True
+            )
+            self._thread.start()
+        else:
+            try:
+                self._enc, self._out = self._open()
+            except BaseException as e:
+                self._abandon(e)
 
-    # ----------------------------------- reaction-thread side: encode and enqueue only
+    def _open(self) -> tuple[TagEncoder, TraceWriter]:
+        # The header, manifest and channels reach the disk at once: a crash at any later
+        # moment leaves a file that identifies its program.
+        enc = TagEncoder(self.log_ports, genesis(self.manifest))
+        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments, enc.schemas)
+        return enc, out
+
+    def _fail(self, error: BaseException) -> None:
+        """A write failed: keep the error for :meth:`finish`, close the file as it is."""
+        self.error = error
+        self._enc = self._out = None
+        self._closed = True
+        try:
+            self._stream.close()
+        except OSError:
+            pass
+
+    def _abandon(self, error: BaseException) -> None:
+        """A write on the reaction thread failed. An error is :meth:`finish`'s to report
+        (the run goes on unrecorded, as with a failed writer thread); anything else (Ctrl-C)
+        goes on stopping the run, and the file stays cut at its last checkpoint."""
+        self._fail(error)
+        if not isinstance(error, Exception):
+            self.error = None
+            raise error
+
+    # ----------------------------------- reaction-thread side: encode (and enqueue)
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
         """Journal sink: one nondeterministic input, already in canonical form."""
-        self._q.put(("entry", topic, time, data))
+        if self._thread is not None:
+            self._q.put(("entry", topic, time, data))
+        elif self._enc is not None:
+            self._enc.entry(topic, time, data)
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         # Encoded now: the program may change a mutable value after setting it.
-        self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value), port.type))
+        if self._thread is not None:
+            self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value), port.type))
+        elif self._enc is not None:
+            self._enc.port(tag, reaction.fqn, port.fqn, encode(value), port.type)
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
-        self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
+        if self._thread is not None:
+            self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
+        elif self._enc is not None:
+            self._enc.deadline(tag, reaction.fqn, reaction.deadline, lag, where)
 
     def mode_changed(
         self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
     ) -> None:
-        self._q.put(("mode", tag, reactor.fqn, old.name if old else "", new.name, history))
+        previous = old.name if old else ""
+        if self._thread is not None:
+            self._q.put(("mode", tag, reactor.fqn, previous, new.name, history))
+        elif self._enc is not None:
+            self._enc.mode(tag, reactor.fqn, previous, new.name, history)
 
     def tag_ended(self, tag: Tag) -> None:
-        self._q.put(("end", tag))
+        if self._thread is not None:
+            self._q.put(("end", tag))
+        elif self._enc is not None and self._out is not None:
+            try:
+                self._out.write_tag(self._enc.end(tag))
+            except BaseException as e:
+                self._abandon(e)
 
     def stopped(self, env: Environment, error: BaseException | None) -> None:
         self._stopped = _stopped_by(error)
@@ -482,9 +549,18 @@ class Recorder(Observer):
 
     def finish(self) -> Summary | None:
         """Flush everything and close the file; safe to call more than once."""
-        if self._thread.is_alive():
+        if self._thread is not None and self._thread.is_alive():
             self._q.put((_STOP,))
             self._thread.join()
+        elif self._enc is not None and self._out is not None and not self._closed:
+            try:
+                self.summary = self._enc.summary(self._stopped)
+                self._out.finish(self.summary)
+                self._closed = True
+                self._stream.close()
+            except BaseException as e:
+                self.summary = None
+                self._abandon(e)
         if self.error is not None:
             err, self.error = self.error, None
             raise RecordingError(f"writing {self.path} failed: {err}") from err
@@ -496,20 +572,13 @@ class Recorder(Observer):
         try:
             self._write_all()
         except BaseException as e:  # reported by finish() on the main thread
-            self.error = e
-            try:
-                self._stream.close()
-            except OSError:
-                pass
+            self._fail(e)
             while True:  # keep draining so producers never block on a dead writer
                 if self._q.get()[0] is _STOP:
                     return
 
     def _write_all(self) -> None:
-        # The header, manifest and channels reach the disk at once: a crash at any later
-        # moment leaves a file that identifies its program.
-        enc = TagEncoder(self.log_ports, genesis(self.manifest))
-        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments, enc.schemas)
+        enc, out = self._open()
         get = self._q.get
         while True:
             item = get()
@@ -528,6 +597,7 @@ class Recorder(Observer):
                 break
         self.summary = enc.summary(self._stopped)
         out.finish(self.summary)
+        self._closed = True
         self._stream.close()
 
 

@@ -122,7 +122,12 @@ def record(
         **manifest_extra,
     )
     recorder = Recorder(
-        path, manifest, log_ports=spec.log_ports, attachments=spec.attachments(), sign=sign
+        path,
+        manifest,
+        log_ports=spec.log_ports,
+        attachments=spec.attachments(),
+        sign=sign,
+        background=not simulated,
     )
     boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
     obs: Observer = recorder if observer is None else Observers(recorder, observer)

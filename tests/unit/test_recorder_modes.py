@@ -1,0 +1,218 @@
+"""The recorder's two ways of writing (a writer thread on the real clock, the reaction
+thread on the simulated one) write the same file, and fail the same way; the canonical
+encoding's shortcuts give what its general path gives."""
+
+from __future__ import annotations
+
+import enum
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from replaykit import programs
+from replaykit.coach.policy import policy_rule
+from replaykit.coach.program import PROGRAM_ID
+from replaykit.coach.registration import config
+from replaykit.coach.scenario import load_scenario
+from replaykit.journal.boundary import JournalBoundary, LiveSource
+from replaykit.journal.canonical import CanonicalError, encode, roundtrip, to_plain
+from replaykit.journal.entries import Manifest
+from replaykit.llm import make_backend
+from replaykit.reactor import Environment, SimulatedClock, Tag
+from replaykit.replay.verify import verify
+from replaykit.trace import signing
+from replaykit.trace.reader import read_trace
+from replaykit.trace.recorder import Recorder, RecordingError, Signer
+from replaykit.trace.recording import make_manifest, record
+from replaykit.trace.recover import recover
+
+ORACLE = "replaykit.examples.oracle"
+
+
+def _coach() -> tuple[dict[str, Any], Any]:
+    sc = load_scenario("stop_sign")
+    backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=3)
+    return config(sc, "beginner"), backend
+
+
+def _run(
+    program_id: str,
+    cfg: dict[str, Any],
+    live: Any,
+    path: Path,
+    manifest: Manifest,
+    background: bool,
+    sign: Signer | None = None,
+) -> Recorder:
+    """What ``record`` does, with the manifest and the way of writing given."""
+    spec = programs.get(program_id)
+    built = spec.build(cfg, live)
+    rec = Recorder(
+        str(path),
+        manifest,
+        log_ports=spec.log_ports,
+        attachments=spec.attachments(),
+        sign=sign,
+        background=background,
+    )
+    env = Environment(
+        built.main,
+        timeout=built.timeout,
+        keepalive=built.keepalive,
+        clock=SimulatedClock(),
+        boundary=JournalBoundary(LiveSource(1), sink=rec.entry),
+        observer=rec,
+    )
+    env.run()
+    rec.finish()
+    return rec
+
+
+def _key(tmp_path: Path) -> signing.SigningKey:
+    signing.generate_key(str(tmp_path / "k"))
+    return signing.load_signing_key(str(tmp_path / "k"))
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_coach_run_written_on_the_reaction_thread_is_the_threaded_file(
+    tmp_path: Path, signed: bool
+) -> None:
+    # The coach run has calls, clock reads, deadline misses, mode changes, log messages
+    # and typed ports: every kind of record and every channel registration.
+    cfg, _ = _coach()
+    manifest = make_manifest(PROGRAM_ID, cfg, fast=False)
+    sign = _key(tmp_path).sign if signed else None
+    files = []
+    for background in (True, False):
+        _, backend = _coach()
+        path = tmp_path / f"{background}.mcap"
+        rec = _run(PROGRAM_ID, cfg, backend, path, manifest, background, sign)
+        assert rec.summary is not None and rec.summary.complete
+        files.append(path.read_bytes())
+    assert files[0] == files[1]
+    trace = read_trace(str(tmp_path / "False.mcap"))
+    topics = set(trace.counts)
+    assert {"/journal/call", "/events/deadline", "/events/mode", "/foxglove/log"} <= topics
+    assert len(trace.signatures) == (16 if signed else 0)
+
+
+def test_a_fast_recording_writes_on_the_reaction_thread_and_verifies(tmp_path: Path) -> None:
+    cfg, backend = _coach()
+    path = tmp_path / "fast.mcap"
+    result = record(PROGRAM_ID, cfg, str(path), live=backend)
+    rep = verify(str(path))
+    assert rep.identical, rep.divergence
+    assert rep.final_digest == result.summary.final_digest
+
+
+class _Failing:
+    """A signer that fails at its ``n``-th checkpoint with ``error``."""
+
+    def __init__(self, n: int, error: BaseException) -> None:
+        self.n = n
+        self.error = error
+
+    def __call__(self, tag: Tag, digest: str, manifest: str) -> bytes | None:
+        self.n -= 1
+        if self.n == 0:
+            raise self.error
+        return None
+
+
+@pytest.mark.parametrize("background", [True, False])
+def test_a_failed_write_is_reported_at_the_end_in_either_mode(
+    tmp_path: Path, background: bool
+) -> None:
+    cfg = {"ticks": 30, "deadline_ms": 150, "seed": 1}
+    manifest = make_manifest(ORACLE, cfg)
+    path = tmp_path / "t.mcap"
+    spec = programs.get(ORACLE)
+    built = spec.build(cfg, True)
+    rec = Recorder(
+        str(path), manifest, sign=_Failing(3, OSError("disk full")), background=background
+    )
+    env = Environment(
+        built.main,
+        clock=SimulatedClock(),
+        boundary=JournalBoundary(LiveSource(1), sink=rec.entry),
+        observer=rec,
+    )
+    with pytest.raises(RecordingError, match=r"writing .*t\.mcap failed: disk full"):
+        env.run()  # the run ends, then the recorder reports (stopped -> finish)
+    assert env.tag is not None and env.tag.time > 2_000_000_000  # the run went on to its end
+    assert rec.finish() is None  # reported once
+    # What reached the disk before the failure is recoverable and verifies.
+    kept = recover(str(path), str(tmp_path / "r.mcap"))
+    assert kept.end_tag.time == 1_000_000_000
+    assert verify(str(tmp_path / "r.mcap")).identical
+
+
+def test_ctrl_c_during_a_write_on_the_reaction_thread_leaves_a_recoverable_cut(
+    tmp_path: Path,
+) -> None:
+    cfg = {"ticks": 30, "deadline_ms": 150, "seed": 1}
+    path = tmp_path / "t.mcap"
+    with pytest.raises(KeyboardInterrupt):
+        record(ORACLE, cfg, str(path), sign=_Failing(3, KeyboardInterrupt()))
+    assert read_trace(str(path), tolerate_truncation=True).truncated is not None
+    kept = recover(str(path), str(tmp_path / "r.mcap"))
+    assert kept.end_tag.time == 1_000_000_000  # the last checkpoint before the interrupt
+    assert verify(str(tmp_path / "r.mcap")).identical
+
+
+# --------------------------------------------------------------- canonical shortcuts
+
+
+class _Gear(enum.Enum):
+    DRIVE = 1
+
+
+_GENERAL = json.JSONEncoder(
+    sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+).encode
+
+VALUES: list[Any] = [
+    0,
+    -7,
+    2**80,
+    True,
+    None,
+    0.1,
+    -0.0,
+    1e-7,
+    1e300,
+    5e-324,
+    float("nan"),
+    float("-inf"),
+    'quote " newline \n é \U0001f600',
+    (1, (2, 3)),
+    {"b": 1, "a": [2.5, {"z": None, "y": _Gear.DRIVE}], "É": (), "e": {}},
+    b"\x00\xff",
+    _Gear.DRIVE,
+]
+
+
+@pytest.mark.parametrize("value", VALUES, ids=repr)
+def test_encode_and_roundtrip_agree_with_the_general_encoder(value: Any) -> None:
+    plain, data = roundtrip(value)
+    assert data == _GENERAL(to_plain(value)).encode() == encode(value)
+    # What the program is handed is what a replay decodes from the bytes, key order too.
+    decoded = json.loads(data)
+    assert json.dumps(plain) == json.dumps(decoded)
+    assert type(plain) is type(decoded)
+
+
+def test_roundtrip_hands_back_no_container_of_the_value() -> None:
+    inner = [1, 2]
+    value = {"a": inner, "b": inner}
+    plain, _ = roundtrip(value)
+    assert plain["a"] is not inner and plain["a"] is not plain["b"]
+    inner.append(3)
+    assert plain == {"a": [1, 2], "b": [1, 2]}
+
+
+def test_a_non_string_key_is_refused_before_sorting() -> None:
+    with pytest.raises(CanonicalError, match="dict key 1 is not a string"):
+        roundtrip({"a": 0, 1: 0})
