@@ -1,7 +1,10 @@
 """Benchmark: the cost of recording, reading and verifying traces.
 
 - recording overhead: the same fast-mode oracle run with and without the recorder,
-  alternating round by round (target: recorded <= 2.5x unrecorded);
+  alternating round by round (target: recorded <= 2.5x unrecorded), split into the fixed
+  cost of a recording (manifest and source digest, file, header, schemas, summary and
+  index: a 1-tick run recorded less the same run unrecorded) and the cost per message (the
+  rest of the overhead of the full run, over its messages less the 1-tick run's);
 - MCAP write throughput of the raw ``mcap`` writer given the trace's messages;
 - reading: ``read_trace`` (parse + checks) against raw ``mcap`` record iteration of the
   same file, with and without ``json.loads`` of each message, alternating (target <= 1.0x
@@ -49,6 +52,13 @@ from replaykit.trace.reader import read_trace
 from replaykit.trace.recording import record
 
 ORACLE = "replaykit.examples.oracle"
+#: Runs per round of the 1-tick workloads (each is short: a round times this many).
+FIXED_REPEAT = 20
+
+
+def _times(fn: Callable[[], object], n: int = FIXED_REPEAT) -> None:
+    for _ in range(n):
+        fn()
 
 
 def raw_messages(path: str) -> list[tuple[str, Message]]:
@@ -107,20 +117,37 @@ def main() -> int:
     rounds = max(args.rounds, MIN_ROUNDS)
     load = Load()
     cfg = {"ticks": args.ticks, "deadline_ms": 150, "seed": 1, "median_ms": 60}
+    one = {**cfg, "ticks": 1}
     tmp = tempfile.mkdtemp()
     path = os.path.join(tmp, "bench.mcap")
+    short = os.path.join(tmp, "short.mcap")
 
-    def plain() -> None:
-        built = build(cfg, True)
-        Environment(built.main, clock=SimulatedClock()).run()
+    def plain(c: dict[str, int]) -> Callable[[], None]:
+        def run() -> None:
+            built = build(c, True)
+            Environment(built.main, clock=SimulatedClock()).run()
 
-    def recorded() -> None:
-        record(ORACLE, cfg, path)
+        return run
 
-    runs = alternate({"plain": lambda: timed(plain), "recorded": lambda: timed(recorded)}, rounds)
+    def recorded(c: dict[str, int], out: str) -> Callable[[], object]:
+        return lambda: record(ORACLE, c, out)
+
+    runs = alternate(
+        {
+            "plain": lambda: timed(plain(cfg)),
+            "recorded": lambda: timed(recorded(cfg, path)),
+            "plain 1": lambda: timed(lambda: _times(plain(one)), FIXED_REPEAT),
+            "recorded 1": lambda: timed(lambda: _times(recorded(one, short)), FIXED_REPEAT),
+        },
+        rounds,
+    )
     size = os.path.getsize(path)
     msgs = raw_messages(path)
     n = len(msgs)
+    n1 = len(raw_messages(short))
+    fixed = runs["recorded 1"].per_work() - runs["plain 1"].per_work()
+    overhead_s = runs["recorded"].per_work() - runs["plain"].per_work()
+    per_msg = (overhead_s - fixed) / (n - n1)
 
     def raw_write() -> None:
         with open(os.path.join(tmp, "raw.mcap"), "wb") as f:
@@ -147,7 +174,7 @@ def main() -> int:
                 if data is not None and getattr(r, "channel_id", None) is not None:
                     json.loads(data)
 
-    def per_message(fn: Callable[[], object]) -> Callable[[], object]:
+    def per_message(fn: Callable[[], object]) -> Callable[[], Sample]:
         return lambda: timed(fn, n)
 
     reads = alternate(
@@ -171,6 +198,8 @@ def main() -> int:
     rows = {
         "oracle run, not recorded": runs["plain"],
         "oracle run, recorded": runs["recorded"],
+        "oracle run, 1 tick, not recorded": runs["plain 1"],
+        "oracle run, 1 tick, recorded": runs["recorded 1"],
         "raw mcap write, same messages": reads["raw write"],
         "raw mcap iteration": reads["raw"],
         "raw mcap iteration + json.loads": reads["raw+json"],
@@ -183,6 +212,8 @@ def main() -> int:
     notes = {
         "oracle run, recorded": f"{overhead:.2f}x unrecorded (target <= 2.5x): "
         + ("PASS" if overhead <= 2.5 else "MISS"),
+        "oracle run, 1 tick, recorded": f"fixed cost of a recording {fixed * 1e3:.2f} ms; "
+        f"per message {per_msg * 1e6:.2f} us ({n - n1} messages more than 1 tick's {n1})",
         "raw mcap iteration": f"{n} messages, {size / 1024:.0f} KiB",
         "read_trace (parse + checks)": f"{vs_raw:.2f}x raw iteration (target <= 1.0x): "
         + ("PASS" if vs_raw <= 1.0 else "MISS")
@@ -191,7 +222,8 @@ def main() -> int:
         + ("PASS" if sign_ratio <= 1.05 else "MISS")
         + f"; 16 checkpoints; cryptography + key load {t_load * 1e3:.1f} ms once",
     }
-    per = {k: "msg" for k in list(rows)[2:6]}
+    per = {k: "msg" for k in list(rows)[4:8]}
+    per.update({k: "run" for k in list(rows)[2:4]})
     report(
         f"trace benchmark ({build_name()} executor; oracle example, {args.ticks} ticks)",
         load.end(),
@@ -202,6 +234,8 @@ def main() -> int:
             "messages": n,
             "bytes": size,
             "recorded_over_plain": overhead,
+            "recording_fixed_seconds": fixed,
+            "recording_per_message_seconds": per_msg,
             "read_trace_over_raw": vs_raw,
             "signed_over_unsigned": sign_ratio,
             "signing_load_seconds": t_load,
