@@ -8,10 +8,12 @@ least once per logical second, and at the end). So the same run written by any o
 the same file, byte for byte, and ``replay verify`` can re-record a replay and compare.
 
 - :class:`Recorder` writes a file while the run goes on. The reaction thread encodes each
-  value when it is set (a mutable value changed later must not change the record) and
-  enqueues bytes; one writer thread owns the MCAP writer, which is not thread-safe. A crash
-  loses at most the logical second since the last checkpoint, and :meth:`Recorder.stopped`
-  finishes the file on every exit path, Ctrl-C included.
+  value when it is set (a mutable value changed later must not change the record); on the
+  real clock it enqueues the bytes and one writer thread owns the MCAP writer (which is not
+  thread-safe), on the simulated clock it writes each ended tag itself. A crash loses at
+  most the logical second since the last checkpoint, and :meth:`Recorder.stopped`
+  finishes the file on every exit path, Ctrl-C included (on the simulated clock, a Ctrl-C
+  that lands inside a write leaves the file cut at its last checkpoint instead).
 - :class:`MemoryRecorder` keeps the trace in memory and writes it on request: fuzzing
   records every run but saves only the failures, and a what-if run knows its full manifest
   (every filled-in answer) only at the end.
@@ -331,12 +333,14 @@ class TraceWriter:
         """Write one ended tag; return whether it was a flush checkpoint."""
         add = self.w.add_message
         channels = self.channels
+        seq = self.seq
         for topic, time, data in records.messages:
             ch = channels.get(topic)
             if ch is None:
                 ch = channels[topic] = self._port_channel(topic)
-            add(ch, time, data, time, self.seq)
-            self.seq += 1
+            add(ch, time, data, time, seq)
+            seq += 1
+        self.seq = seq
         self.last = records
         self.checkpointed = False
         if records.tag.time >= self.next_checkpoint:
@@ -464,6 +468,7 @@ class Recorder(Observer):
         self._thread: threading.Thread | None = None
         self._enc: TagEncoder | None = None
         self._out: TraceWriter | None = None
+        self._held: list[TagRecords] = []
         #: Whether the file is closed (finished, or abandoned after a failed write).
         self._closed = False
         if background:
@@ -538,10 +543,21 @@ class Recorder(Observer):
         if self._thread is not None:
             self._q.put(("end", tag))
         elif self._enc is not None and self._out is not None:
-            try:
-                self._out.write_tag(self._enc.end(tag))
-            except BaseException as e:
-                self._abandon(e)
+            # Held until the next flush checkpoint and then written together: what reaches
+            # the disk, and when, is the same as tag by tag (the writer holds a chunk in
+            # memory until a checkpoint anyway), and long runs of the executor and of the
+            # writer cost less CPU than alternating at every tag.
+            self._held.append(self._enc.end(tag))
+            if tag.time >= self._out.next_checkpoint:
+                self._write_held(self._out)
+
+    def _write_held(self, out: TraceWriter) -> None:
+        try:
+            for records in self._held:
+                out.write_tag(records)
+            self._held.clear()
+        except BaseException as e:
+            self._abandon(e)
 
     def stopped(self, env: Environment, error: BaseException | None) -> None:
         self._stopped = _stopped_by(error)
@@ -553,6 +569,9 @@ class Recorder(Observer):
             self._q.put((_STOP,))
             self._thread.join()
         elif self._enc is not None and self._out is not None and not self._closed:
+            self._write_held(self._out)
+            if self._out is None:
+                return self.finish()  # the write failed: report it
             try:
                 self.summary = self._enc.summary(self._stopped)
                 self._out.finish(self.summary)
