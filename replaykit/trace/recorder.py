@@ -162,40 +162,37 @@ class TagEncoder:
             self.pending.append((topic, time, data))
 
     def deadline(self, tag: Tag, reaction: str, deadline: int | None, lag: int, where: str) -> None:
-        self.pending.append(
-            (
-                "/events/deadline",
-                tag.time,
-                encode(
-                    {
-                        "time": tag.time,
-                        "microstep": tag.microstep,
-                        "reaction": reaction,
-                        "deadline_ns": deadline,
-                        "lag_ns": lag,
-                        "where": where,
-                    }
-                ),
+        # Spliced in sorted key order: the canonical encoding of the DeadlineEvent's dict
+        # (a test checks), without building and encoding the dict.
+        if type(lag) is not int or not (deadline is None or type(deadline) is int):
+            data = encode(
+                {
+                    "time": tag.time,
+                    "microstep": tag.microstep,
+                    "reaction": reaction,
+                    "deadline_ns": deadline,
+                    "lag_ns": lag,
+                    "where": where,
+                }
             )
-        )
+            self.pending.append(("/events/deadline", tag.time, data))
+            return
+        bound = "null" if deadline is None else int.__repr__(deadline)
+        data = (
+            f'{{"deadline_ns":{bound},"lag_ns":{int.__repr__(lag)},'
+            f'"microstep":{tag.microstep},"reaction":{self._literal(reaction)},'
+            f'"time":{tag.time},"where":{self._literal(where)}}}'
+        ).encode()
+        self.pending.append(("/events/deadline", tag.time, data))
 
     def mode(self, tag: Tag, reactor: str, old: str, new: str, history: bool) -> None:
-        self.pending.append(
-            (
-                "/events/mode",
-                tag.time,
-                encode(
-                    {
-                        "time": tag.time,
-                        "microstep": tag.microstep,
-                        "reactor": reactor,
-                        "previous": old,
-                        "mode": new,
-                        "history": history,
-                    }
-                ),
-            )
-        )
+        # Spliced as deadline() is (the canonical encoding of the ModeEvent's dict).
+        data = (
+            f'{{"history":{"true" if history else "false"},"microstep":{tag.microstep},'
+            f'"mode":{self._literal(new)},"previous":{self._literal(old)},'
+            f'"reactor":{self._literal(reactor)},"time":{tag.time}}}'
+        ).encode()
+        self.pending.append(("/events/mode", tag.time, data))
 
     def end(self, tag: Tag) -> TagRecords:
         """Close ``tag``: its messages, ending with its digest record."""

@@ -24,7 +24,7 @@ from replaykit.reactor import Environment, SimulatedClock, Tag
 from replaykit.replay.verify import verify
 from replaykit.trace import signing
 from replaykit.trace.reader import read_trace
-from replaykit.trace.recorder import Recorder, RecordingError, Signer
+from replaykit.trace.recorder import Recorder, RecordingError, Signer, TagEncoder
 from replaykit.trace.recording import make_manifest, record
 from replaykit.trace.recover import recover
 
@@ -216,3 +216,48 @@ def test_roundtrip_hands_back_no_container_of_the_value() -> None:
 def test_a_non_string_key_is_refused_before_sorting() -> None:
     with pytest.raises(CanonicalError, match="dict key 1 is not a string"):
         roundtrip({"a": 0, 1: 0})
+
+
+@pytest.mark.parametrize(
+    ("deadline", "lag", "where"), [(None, 0, "start"), (10**12, 3, 'odd "where"\n'), (5, 2.5, "x")]
+)
+def test_spliced_event_records_are_the_canonical_encoding(
+    deadline: int | None, lag: Any, where: str
+) -> None:
+    enc = TagEncoder()
+    tag = Tag(7, 2)
+    enc.deadline(tag, "main.a", deadline, lag, where)
+    enc.mode(tag, "main.é", "", 'new "mode"', True)
+    enc.mode(tag, "main.r", "A", "B", False)
+    assert [d for _, _, d in enc.pending] == [
+        encode(
+            {
+                "time": 7,
+                "microstep": 2,
+                "reaction": "main.a",
+                "deadline_ns": deadline,
+                "lag_ns": lag,
+                "where": where,
+            }
+        ),
+        encode(
+            {
+                "time": 7,
+                "microstep": 2,
+                "reactor": "main.é",
+                "previous": "",
+                "mode": 'new "mode"',
+                "history": True,
+            }
+        ),
+        encode(
+            {
+                "time": 7,
+                "microstep": 2,
+                "reactor": "main.r",
+                "previous": "A",
+                "mode": "B",
+                "history": False,
+            }
+        ),
+    ]
