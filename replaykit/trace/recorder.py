@@ -8,12 +8,10 @@ least once per logical second, and at the end). So the same run written by any o
 the same file, byte for byte, and ``replay verify`` can re-record a replay and compare.
 
 - :class:`Recorder` writes a file while the run goes on. The reaction thread encodes each
-  value when it is set (a mutable value changed later must not change the record); on the
-  real clock it enqueues the bytes and one writer thread owns the MCAP writer (which is not
-  thread-safe), on the simulated clock it writes each ended tag itself. A crash loses at
-  most the logical second since the last checkpoint, and :meth:`Recorder.stopped`
-  finishes the file on every exit path, Ctrl-C included (on the simulated clock, a Ctrl-C
-  that lands inside a write leaves the file cut at its last checkpoint instead).
+  value when it is set (a mutable value changed later must not change the record) and
+  enqueues bytes; one writer thread owns the MCAP writer, which is not thread-safe. A crash
+  loses at most the logical second since the last checkpoint, and :meth:`Recorder.stopped`
+  finishes the file on every exit path, Ctrl-C included.
 - :class:`MemoryRecorder` keeps the trace in memory and writes it on request: fuzzing
   records every run but saves only the failures, and a what-if run knows its full manifest
   (every filled-in answer) only at the end.
@@ -428,17 +426,7 @@ _STOP = object()
 
 
 class Recorder(Observer):
-    """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink.
-
-    With ``background`` (a run on the real clock) the reaction thread only encodes and
-    enqueues, and a writer thread writes. Without it (a run on the simulated clock, where
-    writing cannot delay what the program observes) the same encoder and writer run on the
-    reaction thread at each tag's end: the same bytes, without the queue and the thread
-    switches that cost more than the writing under the GIL. A crash either way loses at
-    most the logical second since the last checkpoint. An exception other than an error
-    (Ctrl-C) that interrupts a write on the reaction thread leaves the file cut at its last
-    checkpoint, as a crash would (``replay recover``): the writer's state is then unknown.
-    """
+    """Observer and journal sink writing one trace file. Use :meth:`entry` as the sink."""
 
     def __init__(
         self,
@@ -447,7 +435,6 @@ class Recorder(Observer):
         log_ports: frozenset[str] = frozenset(),
         sign: Signer | None = None,
         attachments: Sequence[Attachment] = (),
-        background: bool = True,
     ) -> None:
         self.path = path
         self.attachments = attachments
@@ -458,103 +445,35 @@ class Recorder(Observer):
             self._stream: IO[bytes] = open(path, "wb")  # noqa: SIM115 (the writer closes it)
         except OSError as e:
             raise RecordingError(f"cannot write trace {path}: {e.strerror}") from None
+        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self.summary: Summary | None = None
         self.error: BaseException | None = None
         self._stopped = "end"
-        self._q: queue.SimpleQueue[Any] = queue.SimpleQueue()
-        self._thread: threading.Thread | None = None
-        self._enc: TagEncoder | None = None
-        self._out: TraceWriter | None = None
-        self._held: list[TagRecords] = []
-        #: Whether the file is closed (finished, or abandoned after a failed write).
-        self._closed = False
-        if background:
-            self._thread = threading.Thread(
-                target=self._write_loop, name="replaykit-recorder", daemon=True
-            )
-            self._thread.start()
-        else:
-            try:
-                self._enc, self._out = self._open()
-            except BaseException as e:
-                self._abandon(e)
+        self._thread = threading.Thread(
+            target=self._write_loop, name="replaykit-recorder", daemon=True
+        )
+        self._thread.start()
 
-    def _open(self) -> tuple[TagEncoder, TraceWriter]:
-        # The header, manifest and channels reach the disk at once: a crash at any later
-        # moment leaves a file that identifies its program.
-        enc = TagEncoder(self.log_ports, genesis(self.manifest))
-        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments, enc.schemas)
-        return enc, out
-
-    def _fail(self, error: BaseException) -> None:
-        """A write failed: keep the error for :meth:`finish`, close the file as it is."""
-        self.error = error
-        self._enc = self._out = None
-        self._closed = True
-        try:
-            self._stream.close()
-        except OSError:
-            pass
-
-    def _abandon(self, error: BaseException) -> None:
-        """A write on the reaction thread failed. An error is :meth:`finish`'s to report
-        (the run goes on unrecorded, as with a failed writer thread); anything else (Ctrl-C)
-        goes on stopping the run, and the file stays cut at its last checkpoint."""
-        self._fail(error)
-        if not isinstance(error, Exception):
-            self.error = None
-            raise error
-
-    # ----------------------------------- reaction-thread side: encode (and enqueue)
+    # ----------------------------------- reaction-thread side: encode and enqueue only
 
     def entry(self, topic: str, time: int, data: bytes) -> None:
         """Journal sink: one nondeterministic input, already in canonical form."""
-        if self._thread is not None:
-            self._q.put(("entry", topic, time, data))
-        elif self._enc is not None:
-            self._enc.entry(topic, time, data)
+        self._q.put(("entry", topic, time, data))
 
     def port_set(self, tag: Tag, reaction: Reaction, port: Port, value: Any) -> None:
         # Encoded now: the program may change a mutable value after setting it.
-        if self._thread is not None:
-            self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value), port.type))
-        elif self._enc is not None:
-            self._enc.port(tag, reaction.fqn, port.fqn, encode(value), port.type)
+        self._q.put(("port", tag, reaction.fqn, port.fqn, encode(value), port.type))
 
     def deadline_missed(self, tag: Tag, reaction: Reaction, lag: int, where: str) -> None:
-        if self._thread is not None:
-            self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
-        elif self._enc is not None:
-            self._enc.deadline(tag, reaction.fqn, reaction.deadline, lag, where)
+        self._q.put(("deadline", tag, reaction.fqn, reaction.deadline, lag, where))
 
     def mode_changed(
         self, tag: Tag, reactor: Reactor, old: Mode | None, new: Mode, history: bool
     ) -> None:
-        previous = old.name if old else ""
-        if self._thread is not None:
-            self._q.put(("mode", tag, reactor.fqn, previous, new.name, history))
-        elif self._enc is not None:
-            self._enc.mode(tag, reactor.fqn, previous, new.name, history)
+        self._q.put(("mode", tag, reactor.fqn, old.name if old else "", new.name, history))
 
     def tag_ended(self, tag: Tag) -> None:
-        if self._thread is not None:
-            self._q.put(("end", tag))
-        elif self._enc is not None and self._out is not None:
-            # Held until the next flush checkpoint and then written together: what reaches
-            # the disk, and when, is the same as tag by tag (the writer holds a chunk in
-            # memory until a checkpoint anyway), and long runs of the executor and of the
-            # writer cost less CPU than alternating at every tag.
-            self._held.append(self._enc.end(tag))
-            if tag.time >= self._out.next_checkpoint:
-                self._write_held(self._out)
-
-    def _write_held(self, out: TraceWriter) -> None:
-        try:
-            for records in self._held:
-                out.write_tag(records)
-            self._held.clear()
-        except BaseException as e:
-            self._abandon(e)
+        self._q.put(("end", tag))
 
     def stopped(self, env: Environment, error: BaseException | None) -> None:
         self._stopped = _stopped_by(error)
@@ -562,21 +481,9 @@ class Recorder(Observer):
 
     def finish(self) -> Summary | None:
         """Flush everything and close the file; safe to call more than once."""
-        if self._thread is not None and self._thread.is_alive():
+        if self._thread.is_alive():
             self._q.put((_STOP,))
             self._thread.join()
-        elif self._enc is not None and self._out is not None and not self._closed:
-            self._write_held(self._out)
-            if self._out is None:
-                return self.finish()  # the write failed: report it
-            try:
-                self.summary = self._enc.summary(self._stopped)
-                self._out.finish(self.summary)
-                self._closed = True
-                self._stream.close()
-            except BaseException as e:
-                self.summary = None
-                self._abandon(e)
         if self.error is not None:
             err, self.error = self.error, None
             raise RecordingError(f"writing {self.path} failed: {err}") from err
@@ -588,13 +495,20 @@ class Recorder(Observer):
         try:
             self._write_all()
         except BaseException as e:  # reported by finish() on the main thread
-            self._fail(e)
+            self.error = e
+            try:
+                self._stream.close()
+            except OSError:
+                pass
             while True:  # keep draining so producers never block on a dead writer
                 if self._q.get()[0] is _STOP:
                     return
 
     def _write_all(self) -> None:
-        enc, out = self._open()
+        # The header, manifest and channels reach the disk at once: a crash at any later
+        # moment leaves a file that identifies its program.
+        enc = TagEncoder(self.log_ports, genesis(self.manifest))
+        out = TraceWriter(self._stream, self.manifest, self.sign, self.attachments, enc.schemas)
         get = self._q.get
         while True:
             item = get()
@@ -613,7 +527,6 @@ class Recorder(Observer):
                 break
         self.summary = enc.summary(self._stopped)
         out.finish(self.summary)
-        self._closed = True
         self._stream.close()
 
 

@@ -122,12 +122,7 @@ def record(
         **manifest_extra,
     )
     recorder = Recorder(
-        path,
-        manifest,
-        log_ports=spec.log_ports,
-        attachments=spec.attachments(),
-        sign=sign,
-        background=not simulated,
+        path, manifest, log_ports=spec.log_ports, attachments=spec.attachments(), sign=sign
     )
     boundary = JournalBoundary(source or LiveSource(seed), sink=recorder.entry)
     obs: Observer = recorder if observer is None else Observers(recorder, observer)

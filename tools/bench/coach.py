@@ -68,7 +68,7 @@ def main() -> int:
 
     def empty_once(seed: int) -> None:
         # What a recording costs whatever the run: manifest, file, header, schemas, summary.
-        rec = Recorder(f"{tmp}/e.mcap", make_manifest(PROGRAM_ID, cfg), background=False)
+        rec = Recorder(f"{tmp}/e.mcap", make_manifest(PROGRAM_ID, cfg))
         rec.finish()
 
     def build_config_once(seed: int) -> None:

@@ -1,6 +1,6 @@
-"""The recorder's two ways of writing (a writer thread on the real clock, the reaction
-thread on the simulated one) write the same file, and fail the same way; the canonical
-encoding's shortcuts give what its general path gives."""
+"""The shortcuts of the canonical encoding and of the recorder's records give exactly what
+their general paths give; a write that fails is reported at the end of the run and loses
+nothing that reached the disk."""
 
 from __future__ import annotations
 
@@ -12,99 +12,15 @@ from typing import Any
 import pytest
 
 from replaykit import programs
-from replaykit.coach.policy import policy_rule
-from replaykit.coach.program import PROGRAM_ID
-from replaykit.coach.registration import config
-from replaykit.coach.scenario import load_scenario
 from replaykit.journal.boundary import JournalBoundary, LiveSource
 from replaykit.journal.canonical import CanonicalError, encode, roundtrip, to_plain
-from replaykit.journal.entries import Manifest
-from replaykit.llm import make_backend
 from replaykit.reactor import Environment, SimulatedClock, Tag
 from replaykit.replay.verify import verify
-from replaykit.trace import signing
-from replaykit.trace.reader import read_trace
-from replaykit.trace.recorder import Recorder, RecordingError, Signer, TagEncoder
-from replaykit.trace.recording import make_manifest, record
+from replaykit.trace.recorder import Recorder, RecordingError, TagEncoder
+from replaykit.trace.recording import make_manifest
 from replaykit.trace.recover import recover
 
 ORACLE = "replaykit.examples.oracle"
-
-
-def _coach() -> tuple[dict[str, Any], Any]:
-    sc = load_scenario("stop_sign")
-    backend = make_backend("policy", rule=policy_rule(sc), latency="llama3-8b", seed=3)
-    return config(sc, "beginner"), backend
-
-
-def _run(
-    program_id: str,
-    cfg: dict[str, Any],
-    live: Any,
-    path: Path,
-    manifest: Manifest,
-    background: bool,
-    sign: Signer | None = None,
-) -> Recorder:
-    """What ``record`` does, with the manifest and the way of writing given."""
-    spec = programs.get(program_id)
-    built = spec.build(cfg, live)
-    rec = Recorder(
-        str(path),
-        manifest,
-        log_ports=spec.log_ports,
-        attachments=spec.attachments(),
-        sign=sign,
-        background=background,
-    )
-    env = Environment(
-        built.main,
-        timeout=built.timeout,
-        keepalive=built.keepalive,
-        clock=SimulatedClock(),
-        boundary=JournalBoundary(LiveSource(1), sink=rec.entry),
-        observer=rec,
-    )
-    env.run()
-    rec.finish()
-    return rec
-
-
-def _key(tmp_path: Path) -> signing.SigningKey:
-    signing.generate_key(str(tmp_path / "k"))
-    return signing.load_signing_key(str(tmp_path / "k"))
-
-
-@pytest.mark.parametrize("signed", [False, True])
-def test_coach_run_written_on_the_reaction_thread_is_the_threaded_file(
-    tmp_path: Path, signed: bool
-) -> None:
-    # The coach run has calls, clock reads, deadline misses, mode changes, log messages
-    # and typed ports: every kind of record and every channel registration.
-    cfg, _ = _coach()
-    manifest = make_manifest(PROGRAM_ID, cfg, fast=False)
-    sign = _key(tmp_path).sign if signed else None
-    files = []
-    for background in (True, False):
-        _, backend = _coach()
-        path = tmp_path / f"{background}.mcap"
-        rec = _run(PROGRAM_ID, cfg, backend, path, manifest, background, sign)
-        assert rec.summary is not None and rec.summary.complete
-        files.append(path.read_bytes())
-    assert files[0] == files[1]
-    trace = read_trace(str(tmp_path / "False.mcap"))
-    topics = set(trace.counts)
-    assert {"/journal/call", "/events/deadline", "/events/mode", "/foxglove/log"} <= topics
-    assert len(trace.signatures) == (16 if signed else 0)
-
-
-def test_a_fast_recording_writes_on_the_reaction_thread_and_verifies(tmp_path: Path) -> None:
-    cfg, backend = _coach()
-    path = tmp_path / "fast.mcap"
-    result = record(PROGRAM_ID, cfg, str(path), live=backend)
-    rep = verify(str(path))
-    assert rep.identical, rep.divergence
-    assert rep.final_digest == result.summary.final_digest
 
 
 class _Failing:
@@ -121,18 +37,15 @@ class _Failing:
         return None
 
 
-@pytest.mark.parametrize("background", [True, False])
-def test_a_failed_write_is_reported_at_the_end_in_either_mode(
-    tmp_path: Path, background: bool
+def test_a_failed_write_is_reported_at_the_end_and_keeps_what_reached_the_disk(
+    tmp_path: Path,
 ) -> None:
     cfg = {"ticks": 30, "deadline_ms": 150, "seed": 1}
     manifest = make_manifest(ORACLE, cfg)
     path = tmp_path / "t.mcap"
     spec = programs.get(ORACLE)
     built = spec.build(cfg, True)
-    rec = Recorder(
-        str(path), manifest, sign=_Failing(3, OSError("disk full")), background=background
-    )
+    rec = Recorder(str(path), manifest, sign=_Failing(3, OSError("disk full")))
     env = Environment(
         built.main,
         clock=SimulatedClock(),
@@ -146,19 +59,6 @@ def test_a_failed_write_is_reported_at_the_end_in_either_mode(
     # What reached the disk before the failure is recoverable and verifies.
     kept = recover(str(path), str(tmp_path / "r.mcap"))
     assert kept.end_tag.time == 1_000_000_000
-    assert verify(str(tmp_path / "r.mcap")).identical
-
-
-def test_ctrl_c_during_a_write_on_the_reaction_thread_leaves_a_recoverable_cut(
-    tmp_path: Path,
-) -> None:
-    cfg = {"ticks": 30, "deadline_ms": 150, "seed": 1}
-    path = tmp_path / "t.mcap"
-    with pytest.raises(KeyboardInterrupt):
-        record(ORACLE, cfg, str(path), sign=_Failing(3, KeyboardInterrupt()))
-    assert read_trace(str(path), tolerate_truncation=True).truncated is not None
-    kept = recover(str(path), str(tmp_path / "r.mcap"))
-    assert kept.end_tag.time == 1_000_000_000  # the last checkpoint before the interrupt
     assert verify(str(tmp_path / "r.mcap")).identical
 
 
