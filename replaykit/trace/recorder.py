@@ -79,14 +79,23 @@ class TagRecords(NamedTuple):
     messages: list[Message]
 
 
+def tally_index(topic: str) -> int:
+    """Where a message on ``topic`` counts in ``[outputs, entries, deadline misses]`` (the
+    summary's), or -1 if it counts in none."""
+    if topic.startswith(PORT_PREFIX):
+        return 0
+    if topic.startswith("/journal/"):
+        return 1
+    if topic == "/events/deadline":
+        return 2
+    return -1
+
+
 def tally(topic: str, counts: list[int]) -> None:
     """Count one message into ``[outputs, entries, deadline misses]`` (the summary's)."""
-    if topic.startswith(PORT_PREFIX):
-        counts[0] += 1
-    elif topic.startswith("/journal/"):
-        counts[1] += 1
-    elif topic == "/events/deadline":
-        counts[2] += 1
+    i = tally_index(topic)
+    if i >= 0:
+        counts[i] += 1
 
 
 def summary_of(
@@ -124,6 +133,8 @@ class TagEncoder:
         self.last_end: Tag | None = None
         self.counts = [0, 0, 0]
         self._literals: dict[str, str] = {}
+        #: Topic -> its tally_index (a run has few topics; each is classified once).
+        self._tally: dict[str, int] = {}
         #: Port topic -> the schema of its channel, from the port's declared value type.
         self.schemas: dict[str, SchemaText] = {}
 
@@ -197,8 +208,13 @@ class TagEncoder:
         out = self.physical.pop((tag.time, tag.microstep), [])
         out.extend(self.pending)
         digest = self.digester.end(tag.time, tag.microstep, [(t, d) for t, _, d in out])
+        counts, where = self.counts, self._tally
         for topic, _, _ in out:
-            tally(topic, self.counts)
+            i = where.get(topic)
+            if i is None:
+                i = where[topic] = tally_index(topic)
+            if i >= 0:
+                counts[i] += 1
         out.append((DIGEST, tag.time, digest_record(tag.time, tag.microstep, digest, len(out))))
         self.pending = []
         self.seq = 0
