@@ -79,14 +79,23 @@ class TagRecords(NamedTuple):
     messages: list[Message]
 
 
+def tally_index(topic: str) -> int:
+    """Where a message on ``topic`` counts in ``[outputs, entries, deadline misses]`` (the
+    summary's), or -1 if it counts in none."""
+    if topic.startswith(PORT_PREFIX):
+        return 0
+    if topic.startswith("/journal/"):
+        return 1
+    if topic == "/events/deadline":
+        return 2
+    return -1
+
+
 def tally(topic: str, counts: list[int]) -> None:
     """Count one message into ``[outputs, entries, deadline misses]`` (the summary's)."""
-    if topic.startswith(PORT_PREFIX):
-        counts[0] += 1
-    elif topic.startswith("/journal/"):
-        counts[1] += 1
-    elif topic == "/events/deadline":
-        counts[2] += 1
+    i = tally_index(topic)
+    if i >= 0:
+        counts[i] += 1
 
 
 def summary_of(
@@ -124,6 +133,8 @@ class TagEncoder:
         self.last_end: Tag | None = None
         self.counts = [0, 0, 0]
         self._literals: dict[str, str] = {}
+        #: Topic -> its tally_index (a run has few topics; each is classified once).
+        self._tally: dict[str, int] = {}
         #: Port topic -> the schema of its channel, from the port's declared value type.
         self.schemas: dict[str, SchemaText] = {}
 
@@ -160,48 +171,50 @@ class TagEncoder:
             self.pending.append((topic, time, data))
 
     def deadline(self, tag: Tag, reaction: str, deadline: int | None, lag: int, where: str) -> None:
-        self.pending.append(
-            (
-                "/events/deadline",
-                tag.time,
-                encode(
-                    {
-                        "time": tag.time,
-                        "microstep": tag.microstep,
-                        "reaction": reaction,
-                        "deadline_ns": deadline,
-                        "lag_ns": lag,
-                        "where": where,
-                    }
-                ),
+        # Spliced in sorted key order: the canonical encoding of the DeadlineEvent's dict
+        # (a test checks), without building and encoding the dict.
+        if type(lag) is not int or not (deadline is None or type(deadline) is int):
+            data = encode(
+                {
+                    "time": tag.time,
+                    "microstep": tag.microstep,
+                    "reaction": reaction,
+                    "deadline_ns": deadline,
+                    "lag_ns": lag,
+                    "where": where,
+                }
             )
-        )
+            self.pending.append(("/events/deadline", tag.time, data))
+            return
+        bound = "null" if deadline is None else int.__repr__(deadline)
+        data = (
+            f'{{"deadline_ns":{bound},"lag_ns":{int.__repr__(lag)},'
+            f'"microstep":{tag.microstep},"reaction":{self._literal(reaction)},'
+            f'"time":{tag.time},"where":{self._literal(where)}}}'
+        ).encode()
+        self.pending.append(("/events/deadline", tag.time, data))
 
     def mode(self, tag: Tag, reactor: str, old: str, new: str, history: bool) -> None:
-        self.pending.append(
-            (
-                "/events/mode",
-                tag.time,
-                encode(
-                    {
-                        "time": tag.time,
-                        "microstep": tag.microstep,
-                        "reactor": reactor,
-                        "previous": old,
-                        "mode": new,
-                        "history": history,
-                    }
-                ),
-            )
-        )
+        # Spliced as deadline() is (the canonical encoding of the ModeEvent's dict).
+        data = (
+            f'{{"history":{"true" if history else "false"},"microstep":{tag.microstep},'
+            f'"mode":{self._literal(new)},"previous":{self._literal(old)},'
+            f'"reactor":{self._literal(reactor)},"time":{tag.time}}}'
+        ).encode()
+        self.pending.append(("/events/mode", tag.time, data))
 
     def end(self, tag: Tag) -> TagRecords:
         """Close ``tag``: its messages, ending with its digest record."""
         out = self.physical.pop((tag.time, tag.microstep), [])
         out.extend(self.pending)
         digest = self.digester.end(tag.time, tag.microstep, [(t, d) for t, _, d in out])
+        counts, where = self.counts, self._tally
         for topic, _, _ in out:
-            tally(topic, self.counts)
+            i = where.get(topic)
+            if i is None:
+                i = where[topic] = tally_index(topic)
+            if i >= 0:
+                counts[i] += 1
         out.append((DIGEST, tag.time, digest_record(tag.time, tag.microstep, digest, len(out))))
         self.pending = []
         self.seq = 0
@@ -331,12 +344,14 @@ class TraceWriter:
         """Write one ended tag; return whether it was a flush checkpoint."""
         add = self.w.add_message
         channels = self.channels
+        seq = self.seq
         for topic, time, data in records.messages:
             ch = channels.get(topic)
             if ch is None:
                 ch = channels[topic] = self._port_channel(topic)
-            add(ch, time, data, time, self.seq)
-            self.seq += 1
+            add(ch, time, data, time, seq)
+            seq += 1
+        self.seq = seq
         self.last = records
         self.checkpointed = False
         if records.tag.time >= self.next_checkpoint:
