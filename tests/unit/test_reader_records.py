@@ -924,3 +924,28 @@ def test_a_file_ending_after_a_record(head: bytes, tmp_path: Path) -> None:
         refused(write(tmp_path, head + tail), problem + HINT)
         t = read_trace(write(tmp_path, head + tail), tolerate_truncation=True)
         assert t.truncated == problem and t.path == str(tmp_path / "t.mcap")
+
+
+def test_the_record_count_bound_inside_a_chunk(head: bytes, tmp_path: Path) -> None:
+    limit = reader.MAX_RECORDS
+    tiny = schema(1, "", b"")
+    # A chunk's last record is the limit-th: read (the file is cut after it).
+    t = read_trace(write(tmp_path, head + chunk(tiny * (limit - 3))), tolerate_truncation=True)
+    assert t.truncated == "trace is cut short (no footer)"
+    refused(
+        write(tmp_path, head + chunk(tiny * (limit - 2))),
+        f"more than {limit} records (the limit a trace may have)",
+        tolerate=True,
+    )
+
+
+def test_a_chunk_of_definitions_after_a_format_2_summary(
+    tmp_path: Path, manifest: dict[str, object]
+) -> None:
+    summary = metadata("replaykit.summary", {"summary": json.dumps(SUMMARY)})
+    m = manifest_record({**manifest, "format_version": 2})
+    path = write(tmp_path, MAGIC + header() + m + summary + chunk(schema()) + FOOTER)
+    refused(path, "records after the summary", version=reader.OLDER)
+    m = manifest_record({**manifest, "format_version": 1})
+    path = write(tmp_path, MAGIC + header() + m + summary + chunk(schema()) + FOOTER)
+    assert read_trace(path, version=1).summary is not None
