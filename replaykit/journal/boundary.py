@@ -46,6 +46,11 @@ class JournalDivergence(ReplayKitError):
         super().__init__(f"{what}{where}{who}: expected {expected}, got {actual}")
 
 
+def _diverge(what: str, key: Key, expected: Any, actual: Any) -> JournalDivergence:
+    """A divergence at journal key ``key``: its tag and its reaction."""
+    return JournalDivergence(what, Tag(key[0], key[1]), key[2], expected, actual)
+
+
 def describe_key(key: Key) -> str:
     """Human form of a journal key."""
     return f"({format_time(key[0])}, {key[1]}) {key[2] or '<outside reactions>'} #{key[3]}"
@@ -171,10 +176,9 @@ class ReplaySource(Source):
                 continue
             key = (d["time"], d["microstep"], d["reaction"], d["index"])
             if key in self._by_key:
-                raise JournalDivergence(
+                raise _diverge(
                     f"the journal has two entries for {describe_key(key)}",
-                    Tag(key[0], key[1]),
-                    key[2],
+                    key,
                     _describe(self._by_key[key]),
                     _describe(d),
                 )
@@ -186,18 +190,16 @@ class ReplaySource(Source):
     def _take(self, key: Key, kind: str, what: str, detail: str, label: str) -> Plain:
         entry = self._by_key.get(key)
         if entry is None:
-            raise JournalDivergence(
+            raise _diverge(
                 f"extra {label}: the journal has no entry {describe_key(key)}",
-                Tag(key[0], key[1]),
-                key[2],
+                key,
                 "nothing",
                 label,
             )
         if entry["kind"] != kind or entry[what] != detail:
-            raise JournalDivergence(
+            raise _diverge(
                 "different question",
-                Tag(key[0], key[1]),
-                key[2],
+                key,
                 _describe(entry),
                 label,
             )
@@ -210,18 +212,16 @@ class ReplaySource(Source):
         if self._clock == "simulated":
             now = self.boundary.env.clock.now()
             if value != now:
-                raise JournalDivergence(
+                raise _diverge(
                     f"clock read ({reason}) is not the simulated clock's reading",
-                    Tag(key[0], key[1]),
-                    key[2],
+                    key,
                     f"{now} ns (the simulated clock after the recorded call durations)",
                     f"{value} ns in the journal",
                 )
         elif self._clock == "real" and value < self._last_reading:
-            raise JournalDivergence(
+            raise _diverge(
                 f"clock read ({reason}) goes back in physical time",
-                Tag(key[0], key[1]),
-                key[2],
+                key,
                 f"at least {self._last_reading} ns (the previous reading)",
                 f"{value} ns",
             )
@@ -238,10 +238,9 @@ class ReplaySource(Source):
     ) -> tuple[Any, int, str]:
         entry = self._take(key, "call", "name", name, f"call {name}")
         if entry["request_digest"] != request_digest:
-            raise JournalDivergence(
+            raise _diverge(
                 f"call {name} with a different request",
-                Tag(key[0], key[1]),
-                key[2],
+                key,
                 f"digest {entry['request_digest'][:12]}",
                 f"digest {request_digest[:12]}",
             )
@@ -249,10 +248,9 @@ class ReplaySource(Source):
         # request edited under its old digest is not), compared as data, not re-hashed.
         if entry["request"] != request or type(entry["request"]) is not type(request):
             recorded = hashlib.sha256(encode(entry["request"])).hexdigest()
-            raise JournalDivergence(
+            raise _diverge(
                 f"call {name}: the recorded request is not the one its request_digest names",
-                Tag(key[0], key[1]),
-                key[2],
+                key,
                 f"digest {request_digest[:12]}",
                 f"digest {recorded[:12]} of the recorded request",
             )
