@@ -304,13 +304,16 @@ def _describe(entry: Plain) -> str:
 class JournalBoundary(Boundary):
     """The executor's boundary, keyed and journaled. ``sink`` receives every entry."""
 
+    #: The crossings counted so far at ``_prefix`` (tag and reaction), and that reaction's
+    #: name as a JSON literal: :meth:`_key` sets both at each new prefix.
+    _count: int
+    _reaction_json: str
+
     def __init__(self, source: Source, sink: Sink | None = None) -> None:
         super().__init__()
         self.source = source
         self.sink = sink
         self._prefix: tuple[int, int, str] | None = None
-        self._reaction_json = string("")
-        self._count = 0
         source.bind(self)
 
     @property

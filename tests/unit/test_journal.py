@@ -19,13 +19,14 @@ from typing import Any
 import pytest
 
 from replaykit.journal.boundary import (
+    JournalBoundary,
     JournalDivergence,
     LiveSource,
     ModelSource,
     ReplaySource,
 )
 from replaykit.journal.canonical import encode
-from replaykit.reactor import Tag
+from replaykit.reactor import Environment, Reactor, SimulatedClock, Tag, msec
 from replaykit.trace.reader import read_trace
 from replaykit.trace.recording import RunResult, record
 
@@ -356,3 +357,113 @@ def test_journal_records_are_logged_at_their_tag(tmp_path: Path) -> None:
 def test_a_live_call_is_journaled_as_live(oracle_trace: RunResult) -> None:
     calls = [e for e in read_trace(oracle_trace.path).entries if e.kind == "call"]
     assert len(calls) == 30 and {c.source for c in calls} == {"live"}
+
+
+# ----------------------------------------------------------- the keys and the sink
+
+
+class _Asker(Reactor):
+    """Two reactions at each of two tags cross the boundary: keys count per reaction."""
+
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.t = self.timer("t", 0, msec(100))
+        self.reaction(self.ask, triggers=[self.t])
+        self.reaction(self.read, triggers=[self.t])
+
+    def ask(self) -> None:
+        self.physical_time()
+        self.random("r")
+        self.call("ask", (1, "two"), lambda: ((3, [4]), msec(5)))
+        if self.tag.time:
+            self.request_stop()
+
+    def read(self) -> None:
+        self.physical_time()
+
+
+def test_the_boundary_keys_and_journals_each_crossing() -> None:
+    sunk: list[tuple[str, int, dict[str, Any]]] = []
+    boundary = JournalBoundary(
+        LiveSource(5), lambda t, time, data: sunk.append((t, time, json.loads(data)))
+    )
+    env = Environment(_Asker(), clock=SimulatedClock(), boundary=boundary)
+    env.run()
+    end = env.tag
+    assert boundary.read_clock("read") == msec(105)
+    rng = random.Random(5)
+    ask = hashlib.sha256(b'[1,"two"]').hexdigest()
+
+    def crossings(t: int) -> list[tuple[str, int, dict[str, Any]]]:
+        tag = {"time": t, "microstep": 0}
+        a, r = {**tag, "reaction": "main.ask"}, {**tag, "reaction": "main.read"}
+        return [
+            (
+                "/journal/clock",
+                t,
+                {**a, "index": 0, "kind": "clock", "reason": "read", "value": t, "lag_ns": 0},
+            ),
+            (
+                "/journal/random",
+                t,
+                {**a, "index": 1, "kind": "random", "name": "r", "value": rng.random()},
+            ),
+            (
+                "/journal/call",
+                t,
+                {
+                    **a,
+                    "index": 2,
+                    "kind": "call",
+                    "name": "ask",
+                    "request": [1, "two"],
+                    "request_digest": ask,
+                    "reply": [3, [4]],
+                    "duration_ns": msec(5),
+                    "source": "live",
+                },
+            ),
+            (
+                "/journal/clock",
+                t,
+                {
+                    **r,
+                    "index": 0,
+                    "kind": "clock",
+                    "reason": "read",
+                    "value": t + msec(5),
+                    "lag_ns": msec(5),
+                },
+            ),
+        ]
+
+    # Read after the run, outside any reaction: at the last tag, reaction "", index 0.
+    outside = {"time": end.time, "microstep": end.microstep, "reaction": "", "index": 0}
+    read = {"kind": "clock", "reason": "read", "value": msec(105)}
+    assert sunk == [
+        *crossings(0),
+        *crossings(msec(100)),
+        ("/journal/clock", end.time, {**outside, **read, "lag_ns": msec(105) - end.time}),
+    ]
+
+
+class _Waiter(Reactor):
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.seen: list[tuple[int, int, Any]] = []
+        self.pa = self.physical_action("pa")
+        self.reaction(self.react, triggers=[self.pa])
+
+    def react(self) -> None:
+        self.seen.append((self.tag.time, self.tag.microstep, self.pa.value))
+
+
+def test_a_replayed_physical_action_comes_at_its_recorded_tag() -> None:
+    sunk: list[tuple[str, int, bytes]] = []
+    entry = {**physical(msec(5), 1), "value": {"n": [1]}}
+    boundary = JournalBoundary(ReplaySource([entry]), lambda *s: sunk.append(s))
+    main = _Waiter()
+    env = Environment(main, clock=SimulatedClock(), boundary=boundary)
+    env.run()
+    assert main.seen == [(msec(5), 1, {"n": [1]})]
+    assert sunk == [("/journal/physical", msec(5), encode(entry))]
