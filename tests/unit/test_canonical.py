@@ -113,3 +113,52 @@ def test_a_digester_starts_from_its_genesis() -> None:
     assert (d.genesis, d.digest, d.tags) == ("g" * 64, "g" * 64, 0)
     assert d.end(0, 0, []) == chain("g" * 64, 0, 0, []) == d.digest and d.tags == 1
     assert Digester().genesis == GENESIS
+
+
+class _Reading:
+    """A plain object, as an LF program's values are."""
+
+    def __init__(self) -> None:
+        self.value = (1, b"\x01")
+        self.unit = "m"
+
+
+class _Jsonable:
+    def to_json(self) -> dict:
+        return {"z": (1,), "a": None}
+
+
+class _Opaque:
+    __slots__ = ()
+
+    def __repr__(self) -> str:
+        return "<" + "o" * 80 + ">"
+
+
+def test_containers_objects_and_their_encodings() -> None:
+    import collections
+
+    assert encode(collections.OrderedDict([("b", 1), ("a", (2,))])) == b'{"a":[2],"b":1}'
+    assert encode(bytearray(b"\x10\x02")) == b'{"$bytes":"1002"}'
+    assert encode(_Jsonable()) == b'{"a":null,"z":[1]}'
+    assert encode(_Reading()) == (
+        f'{{"$object":"{__name__}._Reading",'.encode()
+        + b'"fields":{"unit":"m","value":[1,{"$bytes":"01"}]}}'
+    )
+    with pytest.raises(CanonicalError) as e:
+        encode([_Opaque()])
+    assert str(e.value) == f"_Opaque value has no canonical encoding: <{'o' * 59}"
+    with pytest.raises(CanonicalError) as e:
+        encode({"k": int})  # a class has a __dict__, but it is no value
+    assert str(e.value) == "type value has no canonical encoding: <class 'int'>"
+    with pytest.raises(CanonicalError) as e:
+        encode({"ok": {(1, 2): 3}})
+    assert str(e.value) == "dict key (1, 2) is not a string"
+
+
+def test_a_string_literal_as_the_encoding_writes_it() -> None:
+    from replaykit.journal.canonical import string
+
+    assert string('Stop "✋"') == '"Stop \\"✋\\""'
+    assert string("") == '""'
+    assert roundtrip("✋") == ("✋", '"✋"'.encode())
