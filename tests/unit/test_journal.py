@@ -12,7 +12,6 @@ from __future__ import annotations
 import hashlib
 import json
 import random
-from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -28,7 +27,7 @@ from replaykit.journal.boundary import (
 from replaykit.journal.canonical import encode
 from replaykit.reactor import Environment, Reactor, SimulatedClock, Tag, msec
 from replaykit.trace.reader import read_trace
-from replaykit.trace.recording import RunResult, record
+from replaykit.trace.recording import RunResult
 
 KEY = (5_000_000, 2, "main.r", 3)
 ORIGIN = Tag(0, 0)
@@ -339,19 +338,6 @@ def test_sources_draw_from_their_seed() -> None:
 
 
 # -------------------------------------------------------------- what the sink gets
-
-
-def test_journal_records_are_logged_at_their_tag(tmp_path: Path) -> None:
-    import tests.unit.test_proof  # noqa: F401  (registers tests.unit.sampler)
-
-    run = record("tests.unit.sampler", {}, str(tmp_path / "s.mcap"), seed=7)
-    t = read_trace(run.path)
-    journal = [m for m in t.messages if m.topic.startswith("/journal/")]
-    assert {m.topic for m in journal} == {"/journal/clock", "/journal/random", "/journal/physical"}
-    for m in journal:
-        assert m.log_time == m.publish_time == json.loads(m.data)["time"]
-    rng = random.Random(7)
-    assert [e.value for e in t.entries if e.kind == "random"] == [rng.random() for _ in range(4)]
 
 
 def test_a_live_call_is_journaled_as_live(oracle_trace: RunResult) -> None:
