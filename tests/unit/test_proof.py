@@ -935,3 +935,96 @@ def test_journal_divergence_text() -> None:
     )
     assert str(JournalDivergence("w", None, "", 1, 2)) == "w: expected 1, got 2"
     assert JournalDivergence("w", None, "", 1, 2).exit_code == 1
+
+
+def test_proven_without_a_tag_and_for_this_command(oracle_trace: RunResult, tmp_path: Path) -> None:
+    from replaykit.replay.verify import Unverified, proven
+
+    def edit(layout: retrace.Layout) -> None:
+        item = next(
+            it for it in layout.items if it.metadata and it.metadata.name.endswith("summary")
+        )
+        s = json.loads(item.metadata.metadata["summary"])  # type: ignore[union-attr]
+        s["stopped_by"] = "crashed"
+        item.metadata = Metadata(name=item.metadata.name, metadata={"summary": canon(s).decode()})  # type: ignore[union-attr]
+
+    path = forge(oracle_trace.path, tmp_path / "s.mcap", edit)
+    with pytest.raises(Unverified) as e:
+        proven(read_trace(path))
+    assert str(e.value) == (
+        f"{path}: does not verify (diverges: summary.stopped_by 'crashed' is not how a "
+        "recording stops); this command reports only on traces that verify (`replay verify` "
+        "shows the divergence)"
+    )
+
+
+# ------------------------------------------- a record that differs before the replay stops
+
+
+def test_a_record_before_a_journal_divergence_is_the_one_named(
+    oracle_trace: RunResult, tmp_path: Path
+) -> None:
+    # At (500 ms, 0) the sensor's reading comes before the call: forge both, and the
+    # reading (the first record that differs) is what verify names, not the call.
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/port/main.sensor.reading", 5, lambda b: {**b, "value": 99})
+        replace(layout, "/journal/call", 5, lambda b: {**b, "request": {"reading": 99}})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "two.mcap", edit, rechained=True)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.port, d.expected, d.actual) == (
+        "output",
+        (500_000_000, 0),
+        "main.sensor.reading differs",
+        "main.sensor.reading",
+        99,
+        6,
+    )
+
+
+class _Prober(Reactor):
+    """A timer schedules a physical action; its reaction sets an output, then reads the
+    physical clock (so a forged reading stops the replay after the tag's first records)."""
+
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.n = 0
+        self.t = self.timer("t", 0, msec(100))
+        self.pa = self.physical_action("pa", min_delay=msec(2))
+        self.out = self.output("out")
+        self.reaction(self.tick, triggers=[self.t], effects=[self.pa])
+        self.reaction(self.react, triggers=[self.pa], effects=[self.out])
+
+    def tick(self) -> None:
+        self.n += 1
+        self.pa.schedule(0, self.n)
+        if self.n >= 3:
+            self.request_stop()
+
+    def react(self) -> None:
+        self.out.set(self.pa.value)
+        self.physical_time()
+
+
+register(ProgramSpec("tests.unit.prober", lambda c, live: Built(_Prober()), modules=(__name__,)))
+
+
+def test_records_before_a_stop_include_the_physical_action(tmp_path: Path) -> None:
+    run = record("tests.unit.prober", {}, str(tmp_path / "p.mcap"))
+    assert verify(run.path).identical
+
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/clock", 0, lambda b: {**b, "value": b["value"] + 1, "lag_ns": 1})
+
+    d = verify(forge(run.path, tmp_path / "c.mcap", edit, rechained=True)).divergence
+    # The tag's physical action and output were re-recorded as the trace has them: the
+    # forged reading is what differs.
+    assert d is not None
+    assert (d.kind, d.tag, d.reaction, d.expected, d.actual) == (
+        "journal",
+        (2_000_000, 0),
+        "main.react",
+        "2000000 ns (the simulated clock after the recorded call durations)",
+        "2000001 ns in the journal",
+    )
+    assert [e["kind"] for e in d.inputs] == ["physical", "clock"]
