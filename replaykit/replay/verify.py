@@ -221,47 +221,42 @@ class _Rerecorder(MemoryRecorder):
                 message=f"replay processed tag {tag} where the trace has {Tag(*want.tag)}",
             )
             raise _Stop
-        self.compare(tag, records.messages, want.messages, whole=True)
+        self.compare(tag, records.messages, want.messages)
         self.tags.append(records)
 
-    def compare(self, tag: Tag, got: list[Message], want: list[Message], whole: bool) -> None:
-        """First difference between the replay's records at ``tag`` and the trace's."""
+    def compare(self, tag: Tag, got: list[Message], want: list[Message]) -> None:
+        """First difference between the replay's records at ``tag`` and the trace's.
+
+        Pairwise is enough: a tag's records end with its one digest record on both sides
+        (``split_tags``, ``enc.end``), so if every pair matches, so do the lengths; a tag
+        cut short by a divergence (:func:`_partial`) has no digest yet and is a prefix.
+        """
         for k, (g, w) in enumerate(zip(got, want, strict=False)):
             if g != w:
                 self.divergence = self._differ(tag, got, want, k)
                 raise _Stop
-        if len(got) > len(want):
-            self.divergence = self._differ(tag, got, want, len(want))
-            raise _Stop
-        if whole and len(want) > len(got):
-            self.divergence = self._differ(tag, got, want, len(got))
-            raise _Stop
 
     def _differ(self, tag: Tag, got: list[Message], want: list[Message], k: int) -> Divergence:
         key = (tag.time, tag.microstep)
-        g = got[k] if k < len(got) else None
-        w = want[k] if k < len(want) else None
+        g, w = got[k], want[k]
         exp_ports = [json.loads(m[2]) for m in want if m[0].startswith("/port/")]
         act_ports = [json.loads(m[2]) for m in got[: k + 1] if m[0].startswith("/port/")]
-        if w is not None and (g is None or want[k + 1 : k + 2] == [g]):
+        exp, act = json.loads(w[2]), json.loads(g[2])
+        if want[k + 1 : k + 2] == [g]:
             # The trace has a record here that the replay does not produce.
-            rec = json.loads(w[2])
             return Divergence(
                 kind=_kind(w[0]),
                 tag=key,
                 message=f"the trace has {_a(_what(w[0]))} the replay does not produce",
-                reaction=rec.get("reaction", ""),
-                port=rec.get("port", "") if w[0].startswith("/port/") else "",
-                expected=rec,
+                reaction=exp.get("reaction", ""),
+                port=exp.get("port", "") if w[0].startswith("/port/") else "",
+                expected=exp,
                 actual="<nothing>",
                 expected_records=exp_ports,
                 actual_records=act_ports,
             )
-        assert g is not None
-        exp = json.loads(w[2]) if w is not None else None
-        act = json.loads(g[2])
         reaction = act.get("reaction", "")
-        if w is not None and w[0] == g[0] and w[1] != g[1]:
+        if w[0] == g[0] and w[1] != g[1]:
             message = f"{_what(g[0])} logged at {w[1]} ns, not at its tag's time {g[1]} ns"
             return Divergence(
                 kind=_kind(g[0]),
@@ -271,7 +266,7 @@ class _Rerecorder(MemoryRecorder):
                 expected=w[1],
                 actual=g[1],
             )
-        if w is not None and w[0] == g[0] and (dup := _duplicate_key(w[2])) is not None:
+        if w[0] == g[0] and (dup := _duplicate_key(w[2])) is not None:
             # Which copy a JSON parser keeps differs between parsers (and releases): say what
             # the bytes are, not what one parser made of them.
             return Divergence(
@@ -282,13 +277,11 @@ class _Rerecorder(MemoryRecorder):
                 expected=exp,
                 actual=act,
             )
-        if g[0].startswith("/port/") and (w is None or w[0].startswith("/port/")):
+        if g[0].startswith("/port/") and w[0].startswith("/port/"):
             port = act["port"]
-            if exp is None:
-                message = f"replay wrote an extra value to {port} (from {reaction})"
-            elif exp["port"] != port:
+            if exp["port"] != port:
                 message = f"replay wrote {port} where the trace has {exp['port']}"
-            elif w is not None and w[0] != g[0]:
+            elif w[0] != g[0]:
                 message = f"the trace's record of {port} is on channel {w[0]}"
             elif exp["value"] != act["value"]:
                 message = f"{port} differs"
@@ -300,14 +293,12 @@ class _Rerecorder(MemoryRecorder):
                 message=message,
                 reaction=reaction,
                 port=port,
-                expected=None if exp is None else exp["value"],
+                expected=exp["value"],
                 actual=act["value"],
                 expected_records=exp_ports,
                 actual_records=act_ports,
             )
-        if w is None:
-            message = f"replay produces {_a(_what(g[0]))} the trace lacks"
-        elif w[0] != g[0]:
+        if w[0] != g[0]:
             message = f"replay produces {_a(_what(g[0]))} where the trace has {_a(_what(w[0]))}"
         elif g[0] == "/digest" and _fields(exp, act) == "digest":
             message = (
@@ -340,7 +331,7 @@ def _partial(rec: _Rerecorder, env: Environment | None) -> None:
         return
     got = rec.enc.physical.get((tag.time, tag.microstep), []) + rec.enc.pending
     try:
-        rec.compare(tag, got, want.messages, whole=False)
+        rec.compare(tag, got, want.messages)
     except _Stop:
         pass
 

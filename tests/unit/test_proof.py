@@ -992,8 +992,9 @@ class _Prober(Reactor):
         self.t = self.timer("t", 0, msec(100))
         self.pa = self.physical_action("pa", min_delay=msec(2))
         self.out = self.output("out")
+        self.echo = self.output("echo")
         self.reaction(self.tick, triggers=[self.t], effects=[self.pa])
-        self.reaction(self.react, triggers=[self.pa], effects=[self.out])
+        self.reaction(self.react, triggers=[self.pa], effects=[self.out, self.echo])
 
     def tick(self) -> None:
         self.n += 1
@@ -1003,6 +1004,7 @@ class _Prober(Reactor):
 
     def react(self) -> None:
         self.out.set(self.pa.value)
+        self.echo.set(-self.pa.value)
         self.physical_time()
 
 
@@ -1028,3 +1030,51 @@ def test_records_before_a_stop_include_the_physical_action(tmp_path: Path) -> No
         "2000001 ns in the journal",
     )
     assert [e["kind"] for e in d.inputs] == ["physical", "clock"]
+
+
+def test_the_records_a_divergence_shows(tmp_path: Path) -> None:
+    # The trace's output records of the tag, and the replay's up to the one that differs.
+    run = record("tests.unit.prober", {}, str(tmp_path / "p.mcap"))
+
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/port/main.out", 1, lambda b: {**b, "value": 7})
+
+    d = verify(forge(run.path, tmp_path / "o.mcap", edit)).divergence
+    tag = {"time": 102_000_000, "microstep": 0, "reaction": "main.react"}
+    out = {**tag, "port": "main.out", "seq": 0, "value": 2}
+    echo = {**tag, "port": "main.echo", "seq": 1, "value": -2}
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.expected, d.actual) == (
+        "output",
+        (102_000_000, 0),
+        "main.out differs",
+        7,
+        2,
+    )
+    assert (d.expected_records, d.actual_records) == ([{**out, "value": 7}, echo], [out])
+
+
+def test_a_record_logged_at_another_time_in_full(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/journal/call")[4]
+        it.records[k] = dataclasses.replace(m, log_time=m.log_time - 1)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "log.mcap", edit)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.reaction, d.port, d.expected, d.actual) == (
+        "journal",
+        (400_000_000, 0),
+        "call logged at 399999999 ns, not at its tag's time 400000000 ns",
+        "main.controller.decide",
+        "",
+        399_999_999,
+        400_000_000,
+    )
+
+
+def test_the_key_a_record_has_twice() -> None:
+    from replaykit.replay.verify import _duplicate_key
+
+    assert _duplicate_key(b'{"a":1,"b":2,"c":3,"b":4}') == "b"
+    assert _duplicate_key(b'[{"a":1},{"x":{"y":1,"y":1}},{"z":1,"z":2}]') == "y"
+    assert _duplicate_key(b'{"a":1,"b":{"a":2}}') is None
