@@ -732,10 +732,14 @@ def test_a_record_that_is_not_canonical_is_named(
 
         src = record_coach(tmp_path / "coach.mcap").path
     first: list[str] = []
+    bodies: list[dict] = []
+    logged: list[int] = []
 
     def edit(layout: retrace.Layout) -> None:
         it, k, m = messages(layout, topic)[1]
-        first.append(sorted(json.loads(m.data))[0])
+        bodies.append(json.loads(m.data))
+        first.append(sorted(bodies[0])[0])
+        logged.append(m.log_time)
         data = _dup_key(m.data) if mangle == "duplicate" else _spaced(m.data)
         it.records[k] = dataclasses.replace(m, data=data)
 
@@ -755,6 +759,12 @@ def test_a_record_that_is_not_canonical_is_named(
     if mangle == "duplicate":
         # Named from the bytes, whichever copy a JSON parser keeps.
         assert d.message == f"{what} is not canonical JSON (key {first[0]!r} twice)"
+        assert d.tag is not None and d.tag[0] == logged[0]
+        assert (d.reaction, d.expected, d.actual) == (
+            bodies[0].get("reaction", ""),
+            bodies[0],
+            bodies[0],
+        )
         return
     tail = "(same content, other bytes: not canonical JSON)"
     if topic.startswith("/port/"):
