@@ -414,7 +414,15 @@ def test_signature_records_have_a_place(oracle_trace: RunResult, tmp_path: Path)
         (2_000_000_000, 0),
         (2_900_000_000, 1),
     ]
-    assert verify(path).identical
+    report = verify(path)
+    assert report.identical and report.signature is not None
+    assert report.to_json()["signature"] == report.signature.to_json()
+    assert report.signature.to_json()["checkpoints"] == [
+        [0, 0],
+        [1_000_000_000, 0],
+        [2_000_000_000, 0],
+        [2_900_000_000, 1],
+    ]
     assert t.final_digest == oracle_trace.summary.final_digest
 
     d = verify(_signed(oracle_trace, tmp_path / "bad.mcap", lambda t: True, bad=True)).divergence

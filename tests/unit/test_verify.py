@@ -63,3 +63,49 @@ def test_the_first_record_at_which_files_differ() -> None:
         "the file differs from what the recorder writes for this run, in its data end record "
         "at byte 29",
     )
+
+
+def test_the_attachments_must_be_the_programs_files() -> None:
+    from types import SimpleNamespace
+
+    from replaykit.replay.verify import _attachments
+    from replaykit.trace.reader import TraceAttachment
+
+    files = [("Main.lf", "text/x-lf", b"main"), ("lib/A.lf", "text/x-lf", b"a")]
+
+    def check(*got: tuple[str, str, bytes]) -> str | None:
+        trace = SimpleNamespace(attachments=[TraceAttachment(*a) for a in got])
+        d = _attachments(trace, files)  # type: ignore[arg-type]
+        assert d is None or (d.kind, d.tag) == ("attachment", None)
+        return None if d is None else d.message
+
+    assert check(*files) is None
+    assert check(files[0]) == "the trace lacks the program's file 'lib/A.lf' as an attachment"
+    assert check(*files, ("x.sh", "text/x-sh", b"rm")) == (
+        "the trace has an attachment 'x.sh', which is no file of the program"
+    )
+    assert check(files[0], ("lib/B.lf", "text/x-lf", b"a")) == (
+        "the trace's attachment 'lib/B.lf' (text/x-lf) is not the program's file 'lib/A.lf' "
+        "(text/x-lf)"
+    )
+    assert check(files[0], ("lib/A.lf", "text/plain", b"a")) == (
+        "the trace's attachment 'lib/A.lf' (text/plain) is not the program's file 'lib/A.lf' "
+        "(text/x-lf)"
+    )
+    assert check(files[0], ("lib/A.lf", "text/x-lf", b"b")) == (
+        "the trace's attachment 'lib/A.lf' is not the program's file of that name"
+    )
+    long = "d/" * 60
+    assert check(*files, (long, "t" * 50, b"")) == (
+        f"the trace has an attachment {long[:80]!r}, which is no file of the program"
+    )
+    assert check(files[0], (long, "t" * 50, b"")) == (
+        f"the trace's attachment {long[:80]!r} ({'t' * 40}) is not the program's file "
+        "'lib/A.lf' (text/x-lf)"
+    )
+    assert (
+        _attachments(SimpleNamespace(attachments=[]), [(long, "t", b"")]).message
+        == (  # type: ignore[arg-type,union-attr]
+            f"the trace lacks the program's file {long[:80]!r} as an attachment"
+        )
+    )
