@@ -84,6 +84,9 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
     "time.perf_counter": (lambda: time.perf_counter(), "clock", "time.perf_counter"),
     "time.perf_counter_ns": (lambda: time.perf_counter_ns(), "clock", "time.perf_counter_ns"),
     "time.localtime": (lambda: time.localtime(), "clock", "time.localtime"),
+    "time.gmtime": (lambda: time.gmtime(None), "clock", "time.gmtime"),
+    "time.ctime": (lambda: time.ctime(), "clock", "time.ctime"),
+    "time.strftime": (lambda: time.strftime("%H"), "clock", "time.strftime"),
     "from time import time": (lambda: imported_time(), "clock", "time.time"),
     "datetime.datetime.now": (lambda: datetime.datetime.now(), "clock", "datetime.now"),
     "from datetime import datetime": (
@@ -92,11 +95,26 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
         "datetime.now",
     ),
     "datetime.date.today": (lambda: datetime.date.today(), "clock", "date.today"),
+    "datetime.datetime.utcnow": (lambda: datetime.datetime.utcnow(), "clock", "datetime.utcnow"),
+    "datetime.datetime.today": (lambda: datetime.datetime.today(), "clock", "datetime.today"),
+    "random.getrandbits": (lambda: random.getrandbits(8), "random", "random.getrandbits"),
+    "Random.seed()": (
+        lambda: random.Random(1).seed(),
+        "seed",
+        "random.Random() without a seed",
+    ),
     "random.random": (lambda: random.random(), "random", "random.random"),
     "random.randint": (lambda: random.randint(1, 6), "random", "random.randint"),
     "random.Random()": (lambda: random.Random(), "seed", "random.Random() without a seed"),
     "os.urandom": (lambda: os.urandom(8), "entropy", "os.urandom"),
     "secrets.token_hex": (lambda: secrets.token_hex(), "entropy", "secrets.token_hex"),
+    "secrets.choice": (lambda: secrets.choice("ab"), "entropy", "secrets.choice"),
+    "os.getrandom": (lambda: os.getrandom(4), "entropy", "os.getrandom"),
+    "random.SystemRandom.getrandbits": (
+        lambda: random.SystemRandom().getrandbits(8),
+        "entropy",
+        "random.SystemRandom.getrandbits",
+    ),
     "random.SystemRandom": (
         lambda: random.SystemRandom().random(),
         "entropy",
@@ -106,6 +124,10 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
     "os.environ.get": (lambda: os.environ.get("HOME"), "environment", "os.environ"),
     "in os.environ": (lambda: "HOME" in os.environ, "environment", "os.environ"),
     "os.getenv": (lambda: os.getenv("HOME"), "environment", "os.getenv"),
+    "os.getenvb": (lambda: os.getenvb(b"HOME"), "environment", "os.getenvb"),
+    "iter(os.environ)": (lambda: list(os.environ), "environment", "os.environ"),
+    "len(os.environ)": (lambda: len(os.environ), "environment", "os.environ"),
+    "os.environ.copy": (lambda: os.environ.copy(), "environment", "os.environ"),
     "socket.socket": (_socket, "socket", "socket.socket"),
     "socket.create_connection": (
         _connect,
@@ -117,6 +139,11 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
         "socket",
         "socket.getaddrinfo",
     ),
+    "socket.gethostbyname": (
+        lambda: socket.gethostbyname("localhost"),
+        "socket",
+        "socket.gethostbyname",
+    ),
     "swallowed": (_swallowed, "clock", "time.time"),
 }
 
@@ -125,6 +152,8 @@ CLEAN: dict[str, Callable[[], Any]] = {
     "nothing": lambda: None,
     "seeded random.Random": lambda: random.Random(42).random(),
     "time.localtime(0)": lambda: time.localtime(0),
+    "time.strftime of a time": lambda: time.strftime("%H", time.gmtime(0)),
+    "datetime(2020, 1, 1)": lambda: imported_datetime(2020, 1, 1),
     "datetime.fromtimestamp(0)": lambda: imported_datetime.fromtimestamp(0, datetime.UTC),
     "logging": _logs,
     "another thread": _thread,
