@@ -145,6 +145,8 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
         "socket.gethostbyname",
     ),
     "swallowed": (_swallowed, "clock", "time.time"),
+    # Code run by exec has globals without a __name__: still the program's.
+    "exec": (lambda: exec("import time; time.time()", {}), "clock", "time.time"),
 }
 
 #: Reactions that look like leaks but are not: deterministic, journaled or allowed.
