@@ -1096,3 +1096,59 @@ def test_the_key_a_record_has_twice() -> None:
     assert _duplicate_key(b'{"a":1,"b":2,"c":3,"b":4}') == "b"
     assert _duplicate_key(b'[{"a":1},{"x":{"y":1,"y":1}},{"z":1,"z":2}]') == "y"
     assert _duplicate_key(b'{"a":1,"b":{"a":2}}') is None
+
+
+def test_records_past_the_replays_end(oracle_trace: RunResult, tmp_path: Path) -> None:
+    late = (3_000_000_000, 0)
+
+    def extra_tag(layout: retrace.Layout) -> None:  # a whole tag after the last one
+        _, _, port = messages(layout, "/port/main.sensor.reading")[-1]
+        it, k, digest = messages(layout, "/digest")[-1]
+        for n, m in enumerate((port, digest)):
+            body = {**json.loads(m.data), "time": late[0], "microstep": late[1]}
+            it.records.insert(k + 1 + n, dataclasses.replace(m, data=canon(body), log_time=late[0]))
+
+    d = verify(
+        forge(oracle_trace.path, tmp_path / "tag.mcap", extra_tag, rechained=True)
+    ).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message) == (
+        "length",
+        late,
+        "replay ended before the trace's tag (3 s, 0)",
+    )
+
+    def after_digest(layout: retrace.Layout) -> None:  # a record of the last tag, after it
+        _, _, m = messages(layout, "/port/main.sensor.reading")[-1]
+        it, k, _ = messages(layout, "/digest")[-1]
+        body = {**json.loads(m.data), "time": 2_900_000_000, "microstep": 1}
+        it.records.insert(k + 1, dataclasses.replace(m, data=canon(body), log_time=2_900_000_000))
+
+    d = verify(forge(oracle_trace.path, tmp_path / "after.mcap", after_digest)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.reaction, d.port) == ("output", (2_900_000_000, 1), "", "")
+    assert d.message == "the trace has an output main.sensor.reading after its last tag's digest"
+    assert d.actual == "<nothing>" and d.expected["microstep"] == 1
+
+
+def test_an_extra_record_without_a_reaction(tmp_path: Path) -> None:
+    from tests.forensics.conftest import record_coach
+
+    run = record_coach(tmp_path / "coach.mcap")
+
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/events/mode")[0]
+        it.records.insert(k, m)
+
+    first = json.loads(messages(retrace.load(run.path), "/events/mode")[0][2].data)
+    # Not re-chained: the tag's digest, the record after the copy, matches the replay's.
+    d = verify(forge(run.path, tmp_path / "mode.mcap", edit)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.reaction, d.port, d.expected) == (
+        "event",
+        (first["time"], first["microstep"]),
+        "the trace has a mode event the replay does not produce",
+        "",
+        "",
+        first,
+    )
