@@ -1152,3 +1152,18 @@ def test_an_extra_record_without_a_reaction(tmp_path: Path) -> None:
         "",
         first,
     )
+
+    def log_after(layout: retrace.Layout) -> None:  # a log message has no microstep field
+        _, _, m = messages(layout, "/foxglove/log")[0]
+        it, k, _ = messages(layout, "/digest")[-1]
+        it.records.insert(k + 1, m)
+        logged.append(m.log_time)
+
+    logged: list[int] = []
+    d = verify(forge(run.path, tmp_path / "log.mcap", log_after)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message) == (
+        "event",
+        (logged[0], 0),
+        "the trace has a log message after its last tag's digest",
+    )
