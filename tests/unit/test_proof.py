@@ -1167,3 +1167,18 @@ def test_an_extra_record_without_a_reaction(tmp_path: Path) -> None:
         (logged[0], 0),
         "the trace has a log message after its last tag's digest",
     )
+
+
+def test_a_replay_past_the_traces_last_tag(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:  # the stop tag (2.9 s, 1) has only its digest
+        it, k, m = messages(layout, "/digest")[-1]
+        assert json.loads(m.data)["microstep"] == 1
+        del it.records[k]
+
+    d = verify(forge(oracle_trace.path, tmp_path / "cut.mcap", edit)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message) == (
+        "length",
+        (2_900_000_000, 1),
+        "replay continues past the trace's last tag to (2.9 s, 1)",
+    )
