@@ -1182,3 +1182,19 @@ def test_a_replay_past_the_traces_last_tag(oracle_trace: RunResult, tmp_path: Pa
         (2_900_000_000, 1),
         "replay continues past the trace's last tag to (2.9 s, 1)",
     )
+
+
+def test_a_trusted_key_requires_a_signed_trace(oracle_trace: RunResult, tmp_path: Path) -> None:
+    from replaykit.replay.verify import Unsigned
+    from replaykit.trace import signing
+
+    path = _signed(oracle_trace, tmp_path / "signed.mcap", lambda tag: True)
+    ring = signing.load_trusted([path + ".key.pub"])
+    report = verify(path, trusted=ring)
+    assert report.identical and report.signature is not None
+    assert report.signature.trusted is not None
+    with pytest.raises(Unsigned) as e:
+        verify(oracle_trace.path, trusted=ring)
+    assert str(e.value) == (
+        f"{oracle_trace.path}: the trace is not signed, and a trusted key was required"
+    )
