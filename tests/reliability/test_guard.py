@@ -366,3 +366,18 @@ def test_guard_refuses_a_thread_guarded_twice() -> None:
     with DeterminismGuard(env), pytest.raises(RuntimeError, match="already guarded"):
         DeterminismGuard(Environment(Main(CLEAN["nothing"]))).__enter__()
     assert time.time is REAL["time"]  # the failed enter left nothing installed
+
+
+def test_a_guard_on_another_thread_leaves_the_patches_in_place() -> None:
+    def guard_and_leave() -> None:
+        with DeterminismGuard(Environment(Main(CLEAN["nothing"]))):
+            pass
+
+    with DeterminismGuard(Environment(Main(CLEAN["nothing"]))):
+        patched = time.time
+        assert patched is not REAL["time"]
+        worker = threading.Thread(target=guard_and_leave)
+        worker.start()
+        worker.join()
+        assert time.time is patched  # the last guard out uninstalls, not the first
+    assert time.time is REAL["time"]
