@@ -341,6 +341,7 @@ def test_guard_uninstalls_cleanly() -> None:
         assert type(imported_datetime(2020, 1, 1)) is REAL["datetime"]
         # Outside a reaction (env.current_reaction is None) nothing is a leak.
         assert time.time() > 0 and os.getenv("PATH") is not None
+        assert type(imported_datetime.now(datetime.UTC)) is REAL["datetime"]
     assert guard.leak is None
     assert imported_time is originals["time.time"]
     assert imported_datetime is REAL["datetime"] and datetime.datetime is REAL["datetime"]
@@ -381,3 +382,16 @@ def test_a_guard_on_another_thread_leaves_the_patches_in_place() -> None:
         worker.join()
         assert time.time is patched  # the last guard out uninstalls, not the first
     assert time.time is REAL["time"]
+
+
+def test_a_method_the_environment_had_set_is_restored() -> None:
+    env = Environment(Main(CLEAN["nothing"]))
+
+    def read_clock(reason: str) -> int:
+        return 7
+
+    env.boundary.read_clock = read_clock  # type: ignore[method-assign]
+    with DeterminismGuard(env):
+        assert env.boundary.read_clock is not read_clock  # wrapped as allowed code
+        assert env.boundary.read_clock("read") == 7
+    assert env.boundary.read_clock is read_clock
