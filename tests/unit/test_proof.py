@@ -1198,3 +1198,8 @@ def test_a_trusted_key_requires_a_signed_trace(oracle_trace: RunResult, tmp_path
     assert str(e.value) == (
         f"{oracle_trace.path}: the trace is not signed, and a trusted key was required"
     )
+
+
+def test_strict_verify_of_an_unchanged_program(oracle_trace: RunResult) -> None:
+    report = verify(oracle_trace.path, strict=True)
+    assert report.identical and not report.source_changed and report.path == oracle_trace.path
