@@ -84,6 +84,9 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
     "time.perf_counter": (lambda: time.perf_counter(), "clock", "time.perf_counter"),
     "time.perf_counter_ns": (lambda: time.perf_counter_ns(), "clock", "time.perf_counter_ns"),
     "time.localtime": (lambda: time.localtime(), "clock", "time.localtime"),
+    "time.gmtime": (lambda: time.gmtime(None), "clock", "time.gmtime"),
+    "time.ctime": (lambda: time.ctime(), "clock", "time.ctime"),
+    "time.strftime": (lambda: time.strftime("%H"), "clock", "time.strftime"),
     "from time import time": (lambda: imported_time(), "clock", "time.time"),
     "datetime.datetime.now": (lambda: datetime.datetime.now(), "clock", "datetime.now"),
     "from datetime import datetime": (
@@ -92,11 +95,26 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
         "datetime.now",
     ),
     "datetime.date.today": (lambda: datetime.date.today(), "clock", "date.today"),
+    "datetime.datetime.utcnow": (lambda: datetime.datetime.utcnow(), "clock", "datetime.utcnow"),
+    "datetime.datetime.today": (lambda: datetime.datetime.today(), "clock", "datetime.today"),
+    "random.getrandbits": (lambda: random.getrandbits(8), "random", "random.getrandbits"),
+    "Random.seed()": (
+        lambda: random.Random(1).seed(),
+        "seed",
+        "random.Random() without a seed",
+    ),
     "random.random": (lambda: random.random(), "random", "random.random"),
     "random.randint": (lambda: random.randint(1, 6), "random", "random.randint"),
     "random.Random()": (lambda: random.Random(), "seed", "random.Random() without a seed"),
     "os.urandom": (lambda: os.urandom(8), "entropy", "os.urandom"),
     "secrets.token_hex": (lambda: secrets.token_hex(), "entropy", "secrets.token_hex"),
+    "secrets.choice": (lambda: secrets.choice("ab"), "entropy", "secrets.choice"),
+    "os.getrandom": (lambda: os.getrandom(4), "entropy", "os.getrandom"),
+    "random.SystemRandom.getrandbits": (
+        lambda: random.SystemRandom().getrandbits(8),
+        "entropy",
+        "random.SystemRandom.getrandbits",
+    ),
     "random.SystemRandom": (
         lambda: random.SystemRandom().random(),
         "entropy",
@@ -106,6 +124,10 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
     "os.environ.get": (lambda: os.environ.get("HOME"), "environment", "os.environ"),
     "in os.environ": (lambda: "HOME" in os.environ, "environment", "os.environ"),
     "os.getenv": (lambda: os.getenv("HOME"), "environment", "os.getenv"),
+    "os.getenvb": (lambda: os.getenvb(b"HOME"), "environment", "os.getenvb"),
+    "iter(os.environ)": (lambda: list(os.environ), "environment", "os.environ"),
+    "len(os.environ)": (lambda: len(os.environ), "environment", "os.environ"),
+    "os.environ.copy": (lambda: os.environ.copy(), "environment", "os.environ"),
     "socket.socket": (_socket, "socket", "socket.socket"),
     "socket.create_connection": (
         _connect,
@@ -117,7 +139,14 @@ LEAKS: dict[str, tuple[Callable[[], Any], str, str]] = {
         "socket",
         "socket.getaddrinfo",
     ),
+    "socket.gethostbyname": (
+        lambda: socket.gethostbyname("localhost"),
+        "socket",
+        "socket.gethostbyname",
+    ),
     "swallowed": (_swallowed, "clock", "time.time"),
+    # Code run by exec has globals without a __name__: still the program's.
+    "exec": (lambda: exec("import time; time.time()", {}), "clock", "time.time"),
 }
 
 #: Reactions that look like leaks but are not: deterministic, journaled or allowed.
@@ -125,6 +154,8 @@ CLEAN: dict[str, Callable[[], Any]] = {
     "nothing": lambda: None,
     "seeded random.Random": lambda: random.Random(42).random(),
     "time.localtime(0)": lambda: time.localtime(0),
+    "time.strftime of a time": lambda: time.strftime("%H", time.gmtime(0)),
+    "datetime(2020, 1, 1)": lambda: imported_datetime(2020, 1, 1),
     "datetime.fromtimestamp(0)": lambda: imported_datetime.fromtimestamp(0, datetime.UTC),
     "logging": _logs,
     "another thread": _thread,
@@ -310,6 +341,7 @@ def test_guard_uninstalls_cleanly() -> None:
         assert type(imported_datetime(2020, 1, 1)) is REAL["datetime"]
         # Outside a reaction (env.current_reaction is None) nothing is a leak.
         assert time.time() > 0 and os.getenv("PATH") is not None
+        assert type(imported_datetime.now(datetime.UTC)) is REAL["datetime"]
     assert guard.leak is None
     assert imported_time is originals["time.time"]
     assert imported_datetime is REAL["datetime"] and datetime.datetime is REAL["datetime"]
@@ -335,3 +367,31 @@ def test_guard_refuses_a_thread_guarded_twice() -> None:
     with DeterminismGuard(env), pytest.raises(RuntimeError, match="already guarded"):
         DeterminismGuard(Environment(Main(CLEAN["nothing"]))).__enter__()
     assert time.time is REAL["time"]  # the failed enter left nothing installed
+
+
+def test_a_guard_on_another_thread_leaves_the_patches_in_place() -> None:
+    def guard_and_leave() -> None:
+        with DeterminismGuard(Environment(Main(CLEAN["nothing"]))):
+            pass
+
+    with DeterminismGuard(Environment(Main(CLEAN["nothing"]))):
+        patched = time.time
+        assert patched is not REAL["time"]
+        worker = threading.Thread(target=guard_and_leave)
+        worker.start()
+        worker.join()
+        assert time.time is patched  # the last guard out uninstalls, not the first
+    assert time.time is REAL["time"]
+
+
+def test_a_method_the_environment_had_set_is_restored() -> None:
+    env = Environment(Main(CLEAN["nothing"]))
+
+    def read_clock(reason: str) -> int:
+        return 7
+
+    env.boundary.read_clock = read_clock  # type: ignore[method-assign]
+    with DeterminismGuard(env):
+        assert env.boundary.read_clock is not read_clock  # wrapped as allowed code
+        assert env.boundary.read_clock("read") == 7
+    assert env.boundary.read_clock is read_clock

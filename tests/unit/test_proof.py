@@ -414,7 +414,15 @@ def test_signature_records_have_a_place(oracle_trace: RunResult, tmp_path: Path)
         (2_000_000_000, 0),
         (2_900_000_000, 1),
     ]
-    assert verify(path).identical
+    report = verify(path)
+    assert report.identical and report.signature is not None
+    assert report.to_json()["signature"] == report.signature.to_json()
+    assert report.signature.to_json()["checkpoints"] == [
+        [0, 0],
+        [1_000_000_000, 0],
+        [2_000_000_000, 0],
+        [2_900_000_000, 1],
+    ]
     assert t.final_digest == oracle_trace.summary.final_digest
 
     d = verify(_signed(oracle_trace, tmp_path / "bad.mcap", lambda t: True, bad=True)).divergence
@@ -732,10 +740,14 @@ def test_a_record_that_is_not_canonical_is_named(
 
         src = record_coach(tmp_path / "coach.mcap").path
     first: list[str] = []
+    bodies: list[dict] = []
+    logged: list[int] = []
 
     def edit(layout: retrace.Layout) -> None:
         it, k, m = messages(layout, topic)[1]
-        first.append(sorted(json.loads(m.data))[0])
+        bodies.append(json.loads(m.data))
+        first.append(sorted(bodies[0])[0])
+        logged.append(m.log_time)
         data = _dup_key(m.data) if mangle == "duplicate" else _spaced(m.data)
         it.records[k] = dataclasses.replace(m, data=data)
 
@@ -755,6 +767,12 @@ def test_a_record_that_is_not_canonical_is_named(
     if mangle == "duplicate":
         # Named from the bytes, whichever copy a JSON parser keeps.
         assert d.message == f"{what} is not canonical JSON (key {first[0]!r} twice)"
+        assert d.tag is not None and d.tag[0] == logged[0]
+        assert (d.reaction, d.expected, d.actual) == (
+            bodies[0].get("reaction", ""),
+            bodies[0],
+            bodies[0],
+        )
         return
     tail = "(same content, other bytes: not canonical JSON)"
     if topic.startswith("/port/"):
@@ -935,3 +953,253 @@ def test_journal_divergence_text() -> None:
     )
     assert str(JournalDivergence("w", None, "", 1, 2)) == "w: expected 1, got 2"
     assert JournalDivergence("w", None, "", 1, 2).exit_code == 1
+
+
+def test_proven_without_a_tag_and_for_this_command(oracle_trace: RunResult, tmp_path: Path) -> None:
+    from replaykit.replay.verify import Unverified, proven
+
+    def edit(layout: retrace.Layout) -> None:
+        item = next(
+            it for it in layout.items if it.metadata and it.metadata.name.endswith("summary")
+        )
+        s = json.loads(item.metadata.metadata["summary"])  # type: ignore[union-attr]
+        s["stopped_by"] = "crashed"
+        item.metadata = Metadata(name=item.metadata.name, metadata={"summary": canon(s).decode()})  # type: ignore[union-attr]
+
+    path = forge(oracle_trace.path, tmp_path / "s.mcap", edit)
+    with pytest.raises(Unverified) as e:
+        proven(read_trace(path))
+    assert str(e.value) == (
+        f"{path}: does not verify (diverges: summary.stopped_by 'crashed' is not how a "
+        "recording stops); this command reports only on traces that verify (`replay verify` "
+        "shows the divergence)"
+    )
+
+
+# ------------------------------------------- a record that differs before the replay stops
+
+
+def test_a_record_before_a_journal_divergence_is_the_one_named(
+    oracle_trace: RunResult, tmp_path: Path
+) -> None:
+    # At (500 ms, 0) the sensor's reading comes before the call: forge both, and the
+    # reading (the first record that differs) is what verify names, not the call.
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/port/main.sensor.reading", 5, lambda b: {**b, "value": 99})
+        replace(layout, "/journal/call", 5, lambda b: {**b, "request": {"reading": 99}})
+
+    d = verify(forge(oracle_trace.path, tmp_path / "two.mcap", edit, rechained=True)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.port, d.expected, d.actual) == (
+        "output",
+        (500_000_000, 0),
+        "main.sensor.reading differs",
+        "main.sensor.reading",
+        99,
+        6,
+    )
+
+
+class _Prober(Reactor):
+    """A timer schedules a physical action; its reaction sets an output, then reads the
+    physical clock (so a forged reading stops the replay after the tag's first records)."""
+
+    def __init__(self) -> None:
+        super().__init__("main")
+        self.n = 0
+        self.t = self.timer("t", 0, msec(100))
+        self.pa = self.physical_action("pa", min_delay=msec(2))
+        self.out = self.output("out")
+        self.echo = self.output("echo")
+        self.reaction(self.tick, triggers=[self.t], effects=[self.pa])
+        self.reaction(self.react, triggers=[self.pa], effects=[self.out, self.echo])
+
+    def tick(self) -> None:
+        self.n += 1
+        self.pa.schedule(0, self.n)
+        if self.n >= 3:
+            self.request_stop()
+
+    def react(self) -> None:
+        self.out.set(self.pa.value)
+        self.echo.set(-self.pa.value)
+        self.physical_time()
+
+
+register(ProgramSpec("tests.unit.prober", lambda c, live: Built(_Prober()), modules=(__name__,)))
+
+
+def test_records_before_a_stop_include_the_physical_action(tmp_path: Path) -> None:
+    run = record("tests.unit.prober", {}, str(tmp_path / "p.mcap"))
+    assert verify(run.path).identical
+
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/journal/clock", 0, lambda b: {**b, "value": b["value"] + 1, "lag_ns": 1})
+
+    d = verify(forge(run.path, tmp_path / "c.mcap", edit, rechained=True)).divergence
+    # The tag's physical action and output were re-recorded as the trace has them: the
+    # forged reading is what differs.
+    assert d is not None
+    assert (d.kind, d.tag, d.reaction, d.expected, d.actual) == (
+        "journal",
+        (2_000_000, 0),
+        "main.react",
+        "2000000 ns (the simulated clock after the recorded call durations)",
+        "2000001 ns in the journal",
+    )
+    assert [e["kind"] for e in d.inputs] == ["physical", "clock"]
+
+
+def test_the_records_a_divergence_shows(tmp_path: Path) -> None:
+    # The trace's output records of the tag, and the replay's up to the one that differs.
+    run = record("tests.unit.prober", {}, str(tmp_path / "p.mcap"))
+
+    def edit(layout: retrace.Layout) -> None:
+        replace(layout, "/port/main.out", 1, lambda b: {**b, "value": 7})
+
+    d = verify(forge(run.path, tmp_path / "o.mcap", edit)).divergence
+    tag = {"time": 102_000_000, "microstep": 0, "reaction": "main.react"}
+    out = {**tag, "port": "main.out", "seq": 0, "value": 2}
+    echo = {**tag, "port": "main.echo", "seq": 1, "value": -2}
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.expected, d.actual) == (
+        "output",
+        (102_000_000, 0),
+        "main.out differs",
+        7,
+        2,
+    )
+    assert (d.expected_records, d.actual_records) == ([{**out, "value": 7}, echo], [out])
+
+
+def test_a_record_logged_at_another_time_in_full(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/journal/call")[4]
+        it.records[k] = dataclasses.replace(m, log_time=m.log_time - 1)
+
+    d = verify(forge(oracle_trace.path, tmp_path / "log.mcap", edit)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.reaction, d.port, d.expected, d.actual) == (
+        "journal",
+        (400_000_000, 0),
+        "call logged at 399999999 ns, not at its tag's time 400000000 ns",
+        "main.controller.decide",
+        "",
+        399_999_999,
+        400_000_000,
+    )
+
+
+def test_the_key_a_record_has_twice() -> None:
+    from replaykit.replay.verify import _duplicate_key
+
+    assert _duplicate_key(b'{"a":1,"b":2,"c":3,"b":4}') == "b"
+    assert _duplicate_key(b'[{"a":1},{"x":{"y":1,"y":1}},{"z":1,"z":2}]') == "y"
+    assert _duplicate_key(b'{"a":1,"b":{"a":2}}') is None
+
+
+def test_records_past_the_replays_end(oracle_trace: RunResult, tmp_path: Path) -> None:
+    late = (3_000_000_000, 0)
+
+    def extra_tag(layout: retrace.Layout) -> None:  # a whole tag after the last one
+        _, _, port = messages(layout, "/port/main.sensor.reading")[-1]
+        it, k, digest = messages(layout, "/digest")[-1]
+        for n, m in enumerate((port, digest)):
+            body = {**json.loads(m.data), "time": late[0], "microstep": late[1]}
+            it.records.insert(k + 1 + n, dataclasses.replace(m, data=canon(body), log_time=late[0]))
+
+    d = verify(
+        forge(oracle_trace.path, tmp_path / "tag.mcap", extra_tag, rechained=True)
+    ).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message) == (
+        "length",
+        late,
+        "replay ended before the trace's tag (3 s, 0)",
+    )
+
+    def after_digest(layout: retrace.Layout) -> None:  # a record of the last tag, after it
+        _, _, m = messages(layout, "/port/main.sensor.reading")[-1]
+        it, k, _ = messages(layout, "/digest")[-1]
+        body = {**json.loads(m.data), "time": 2_900_000_000, "microstep": 1}
+        it.records.insert(k + 1, dataclasses.replace(m, data=canon(body), log_time=2_900_000_000))
+
+    d = verify(forge(oracle_trace.path, tmp_path / "after.mcap", after_digest)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.reaction, d.port) == ("output", (2_900_000_000, 1), "", "")
+    assert d.message == "the trace has an output main.sensor.reading after its last tag's digest"
+    assert d.actual == "<nothing>" and d.expected["microstep"] == 1
+
+
+def test_an_extra_record_without_a_reaction(tmp_path: Path) -> None:
+    from tests.forensics.conftest import record_coach
+
+    run = record_coach(tmp_path / "coach.mcap")
+
+    def edit(layout: retrace.Layout) -> None:
+        it, k, m = messages(layout, "/events/mode")[0]
+        it.records.insert(k, m)
+
+    first = json.loads(messages(retrace.load(run.path), "/events/mode")[0][2].data)
+    # Not re-chained: the tag's digest, the record after the copy, matches the replay's.
+    d = verify(forge(run.path, tmp_path / "mode.mcap", edit)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message, d.reaction, d.port, d.expected) == (
+        "event",
+        (first["time"], first["microstep"]),
+        "the trace has a mode event the replay does not produce",
+        "",
+        "",
+        first,
+    )
+
+    def log_after(layout: retrace.Layout) -> None:  # a log message has no microstep field
+        _, _, m = messages(layout, "/foxglove/log")[0]
+        it, k, _ = messages(layout, "/digest")[-1]
+        it.records.insert(k + 1, m)
+        logged.append(m.log_time)
+
+    logged: list[int] = []
+    d = verify(forge(run.path, tmp_path / "log.mcap", log_after)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message) == (
+        "event",
+        (logged[0], 0),
+        "the trace has a log message after its last tag's digest",
+    )
+
+
+def test_a_replay_past_the_traces_last_tag(oracle_trace: RunResult, tmp_path: Path) -> None:
+    def edit(layout: retrace.Layout) -> None:  # the stop tag (2.9 s, 1) has only its digest
+        it, k, m = messages(layout, "/digest")[-1]
+        assert json.loads(m.data)["microstep"] == 1
+        del it.records[k]
+
+    d = verify(forge(oracle_trace.path, tmp_path / "cut.mcap", edit)).divergence
+    assert d is not None
+    assert (d.kind, d.tag, d.message) == (
+        "length",
+        (2_900_000_000, 1),
+        "replay continues past the trace's last tag to (2.9 s, 1)",
+    )
+
+
+def test_a_trusted_key_requires_a_signed_trace(oracle_trace: RunResult, tmp_path: Path) -> None:
+    from replaykit.replay.verify import Unsigned
+    from replaykit.trace import signing
+
+    path = _signed(oracle_trace, tmp_path / "signed.mcap", lambda tag: True)
+    ring = signing.load_trusted([path + ".key.pub"])
+    report = verify(path, trusted=ring)
+    assert report.identical and report.signature is not None
+    assert report.signature.trusted is not None
+    with pytest.raises(Unsigned) as e:
+        verify(oracle_trace.path, trusted=ring)
+    assert str(e.value) == (
+        f"{oracle_trace.path}: the trace is not signed, and a trusted key was required"
+    )
+
+
+def test_strict_verify_of_an_unchanged_program(oracle_trace: RunResult) -> None:
+    report = verify(oracle_trace.path, strict=True)
+    assert report.identical and not report.source_changed and report.path == oracle_trace.path
