@@ -119,7 +119,10 @@ def test_a_non_string_key_is_refused_before_sorting() -> None:
 
 
 @pytest.mark.parametrize(
-    ("deadline", "lag", "where"), [(None, 0, "start"), (10**12, 3, 'odd "where"\n'), (5, 2.5, "x")]
+    ("deadline", "lag", "where"),
+    [(None, 0, "start"), (10**12, 3, 'odd "where"\n'), (5, 2.5, "x")],
+    # Plain ids: a newline in a test id breaks tools that pass ids on a command line (mutmut).
+    ids=["no-deadline", "quoted-where", "float-lag"],
 )
 def test_spliced_event_records_are_the_canonical_encoding(
     deadline: int | None, lag: Any, where: str
