@@ -9,8 +9,8 @@ onto a tag this action already occupies moves to the next free microstep.
 
 from __future__ import annotations
 
-from heapq import heappush
-from typing import TYPE_CHECKING, Any, ClassVar, Literal
+import heapq
+from typing import TYPE_CHECKING, Any, ClassVar, Final, Literal
 
 from ..errors import PhaseError, UndeclaredEffectError
 from .event import VALUE, push
@@ -24,7 +24,10 @@ if TYPE_CHECKING:
 Policy = Literal["defer", "drop", "replace"]
 POLICIES = ("defer", "drop", "replace")
 
-_new_tag = tuple.__new__
+# Final: the compiled build keeps these in C statics, not module-dict lookups.
+_new_tag: Final = tuple.__new__
+_TAG: Final = Tag
+_heappush: Final = heapq.heappush
 
 
 class Action(Trigger):
@@ -64,9 +67,9 @@ class Action(Trigger):
             tag = Tag(last.time + self.min_spacing, 0)
         pending = self._pending
         while tag in pending:
-            tag = _new_tag(Tag, (tag[0], tag[1] + 1))
+            tag = _new_tag(_TAG, (tag[0], tag[1] + 1))
         self._last = tag
-        pending[tag] = push(env, tag[0], tag[1], self, value)
+        pending[tag] = push(env, tag, self, value)
         return tag
 
     def _fire(self, env: Environment, value: Any) -> None:
@@ -80,13 +83,13 @@ class Action(Trigger):
         if r is not None:
             if not r._queued:
                 r._queued = True
-                heappush(env._queue, r._index)
+                _heappush(env._queue, r._index)
         else:
             queue = env._queue
             for r in self._downstream:
                 if not r._queued and (not r._modes or r._active()):
                     r._queued = True
-                    heappush(queue, r._index)
+                    _heappush(queue, r._index)
 
     def _check_effect(self) -> Environment:
         env = self._env
@@ -115,14 +118,14 @@ class LogicalAction(Action):
         delay = self.min_delay + extra_delay
         time, micro = env.tag
         # Tag.delay without the Python-level NamedTuple __new__ (same values).
-        tag = _new_tag(Tag, (time + delay, 0) if delay > 0 else (time, micro + 1))
+        tag = _new_tag(_TAG, (time + delay, 0) if delay > 0 else (time, micro + 1))
         pending = self._pending
         if self.min_spacing or (pending and tag in pending):
             return self._place(env, tag, value)
         # _place when there is no spacing to honour and the tag is free, inlined: this is
         # the hot path of a program driven by its own actions.
         self._last = tag
-        pending[tag] = push(env, tag[0], tag[1], self, value)
+        pending[tag] = push(env, tag, self, value)
         return tag
 
 

@@ -44,7 +44,9 @@ class Boundary:
 
     def read_clock(self, reason: str) -> int:
         """Physical time now, ns since start. ``reason`` says who asks (e.g. ``deadline``)."""
-        return self.env.clock.now()
+        env = self._env  # not the property: read per deadline and per call
+        assert env is not None, "boundary used before bind()"
+        return env.clock.now()
 
     def call(
         self, name: str, request: Any, perform: Callable[[], tuple[Any, int]]
@@ -56,8 +58,10 @@ class Boundary:
         advances virtual time, so a slow call makes later tags late exactly as it would in
         real time.
         """
+        env = self._env
+        assert env is not None, "boundary used before bind()"
         reply, duration = perform()
-        self.env.clock.advance(duration)
+        env.clock.advance(duration)
         return reply, duration
 
     def random(self, name: str) -> float:

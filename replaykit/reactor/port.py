@@ -12,9 +12,9 @@ instead gives each invocation of its reactor's reactions a private deep copy to 
 
 from __future__ import annotations
 
+import heapq
 from collections.abc import Sequence
-from heapq import heappush
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, Final
 
 from ..errors import PhaseError, UndeclaredEffectError
 from .native import mypyc_attr
@@ -23,6 +23,9 @@ from .trigger import Trigger
 if TYPE_CHECKING:
     from .connection import Connection
     from .scheduler import Environment
+
+# Final: the compiled build keeps it in a C static, not a module-dict lookup.
+_heappush: Final = heapq.heappush
 
 
 @mypyc_attr(allow_interpreted_subclasses=True)
@@ -81,13 +84,13 @@ class Port(Trigger):
         if r is not None:
             if not r._queued:
                 r._queued = True
-                heappush(env._queue, r._index)
+                _heappush(env._queue, r._index)
         elif self._downstream:
             queue = env._queue
             for r in self._downstream:
                 if not r._queued and (not r._modes or r._active()):
                     r._queued = True
-                    heappush(queue, r._index)
+                    _heappush(queue, r._index)
         obs = env.observer
         if obs is not None:
             obs.port_set(env.tag, reaction, self, value)

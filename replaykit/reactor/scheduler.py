@@ -16,17 +16,17 @@ and every reading made on the program's behalf goes through its :class:`Boundary
 from __future__ import annotations
 
 import copy
-import itertools
+import heapq
 import threading
-from heapq import heapify, heappop, heappush
-from typing import Any
+from heapq import heapify
+from typing import Any, Final
 
 from ..errors import PhaseError, ReplayKitError, ValidationError
 from .action import PhysicalAction
 from .assembly import assemble
 from .boundary import Boundary
-from .clock import Clock, RealClock
-from .event import VALUE, push
+from .clock import Clock, RealClock, SimulatedClock
+from .event import TAG, TRIGGER, VALUE, push
 from .mode import Mode
 from .observer import Observer
 from .port import Port
@@ -36,7 +36,11 @@ from .tag import Tag
 from .timer import TimerGroup, start_events
 from .trigger import Shutdown, Startup, Trigger
 
-_new_tag = tuple.__new__
+# Final: the compiled build keeps these in C statics, not module-dict lookups.
+_new_tag: Final = tuple.__new__
+_TAG: Final = Tag
+_heappush: Final = heapq.heappush
+_heappop: Final = heapq.heappop
 
 
 class ReactionError(ReplayKitError):
@@ -97,7 +101,8 @@ class Environment:
         # True while the final tag is processed.
         self._final = False
         self._events: list[list[Any]] = []
-        self._seq = itertools.count()
+        #: The next event's sequence number (event.py).
+        self._seq = 0
         self._queue: list[int] = []
         self._touched: list[Trigger] = []
         self._current: Reaction | None = None
@@ -249,18 +254,23 @@ class Environment:
         reactions = self._reactions
         delayed = self._assembly.delayed
         skip_waits = self.skip_waits
+        # A SimulatedClock (not a subclass, which may wait otherwise) never blocks: waiting
+        # for a tag is moving its time forward, which needs neither the lock nor a wake-up.
+        clock = self.clock
+        instant = skip_waits or type(clock) is SimulatedClock
         next_tag = self._next_tag
         while True:
-            # 1. The next tag. In fast mode with no physical action to tag, it is the head
-            # event's, or the stop tag if that comes first; anything else asks _next_tag.
-            if skip_waits and events and not self._inbox:
-                head = events[0]
-                # Tag.__new__ without the Python-level NamedTuple constructor (same value).
-                tag = _new_tag(Tag, (head[0], head[1]))
+            # 1. The next tag. In fast mode or on a simulated clock, with no physical action
+            # to tag, it is the head event's, or the stop tag if that comes first; anything
+            # else asks _next_tag.
+            if instant and events and not self._inbox:
+                tag: Tag = events[0][TAG]
                 stop = self._stop_tag
                 final = stop is not None and tag >= stop
                 if final:
                     tag = stop  # type: ignore[assignment]
+                if not skip_waits:
+                    clock.wait_until(tag[0], self._cond, _never)
             else:
                 tag, final = next_tag()
             if until is not None and tag > until:
@@ -271,15 +281,16 @@ class Environment:
             # 2. Fire every event at this tag, in the order it was queued.
             while events:
                 event = events[0]
-                if event[0] != time or event[1] != micro:
+                at = event[TAG]
+                if at is not tag and at != tag:
                     break
-                heappop(events)
-                trigger = event[3]
+                _heappop(events)
+                trigger = event[TRIGGER]
                 if trigger._modes and not _active(trigger):
                     # Scheduled into a mode that is not active: hold it until the mode resumes.
-                    _innermost_inactive(trigger)._suspended.append((0, trigger, event[4]))
+                    _innermost_inactive(trigger)._suspended.append((0, trigger, event[VALUE]))
                     continue
-                trigger._fire(self, event[4])
+                trigger._fire(self, event[VALUE])
             if final:
                 self._final = True
                 for s in self._assembly.shutdowns:
@@ -293,7 +304,7 @@ class Environment:
                 reaction: Reaction | None = None
                 try:
                     while queue:
-                        reaction = reactions[heappop(queue)]
+                        reaction = reactions[_heappop(queue)]
                         reaction._queued = False
                         self._current = reaction
                         executed += 1
@@ -333,9 +344,9 @@ class Environment:
                         value = t.value
                         for delay, dest in t._delayed:
                             if delay > 0:
-                                push(self, time + delay, 0, dest, value)
+                                push(self, _new_tag(_TAG, (time + delay, 0)), dest, value)
                             else:
-                                push(self, time, micro + 1, dest, value)
+                                push(self, _new_tag(_TAG, (time, micro + 1)), dest, value)
                     if t._physical:
                         self._send_physical(t)
             else:
@@ -377,8 +388,7 @@ class Environment:
                         nxt = stop
                     final = True
             else:
-                head = events[0]
-                nxt, final = Tag(head[0], head[1]), False
+                nxt, final = events[0][TAG], False
                 if stop is not None and nxt >= stop:
                     nxt, final = stop, True
             if self.skip_waits:
@@ -392,14 +402,15 @@ class Environment:
             if reached:
                 if self._inbox:
                     self._drain_inbox()
-                    if self._events and Tag(self._events[0][0], self._events[0][1]) < nxt:
+                    if self._events and self._events[0][TAG] < nxt:
                         continue
                 return nxt, final
 
     # ----------------------------------------------------- events and ports
 
     def _push(self, tag: Tag, trigger: Trigger | TimerGroup, value: Any) -> list[Any]:
-        return push(self, tag[0], tag[1], trigger, value)
+        # A Tag, whatever tuple the caller gave (the event's tag becomes Environment.tag).
+        return push(self, tag if type(tag) is Tag else Tag(tag[0], tag[1]), trigger, value)
 
     def _send_physical(self, port: Trigger) -> None:
         """``port`` was set at this tag and has physical connections (LF ``~>``): tag its
@@ -412,14 +423,14 @@ class Environment:
             pending = link._pending
             while tag in pending:
                 tag = Tag(tag.time, tag.microstep + 1)
-            pending[tag] = push(self, tag.time, tag.microstep, link, value)
+            pending[tag] = push(self, tag, link, value)
 
     def _enqueue(self, reactions: list[Reaction]) -> None:
         queue = self._queue
         for r in reactions:
             if not r._queued and (not r._modes or r._active()):
                 r._queued = True
-                heappush(queue, r._index)
+                _heappush(queue, r._index)
 
     def _enqueue_in_any_mode(self, reactions: list[Reaction]) -> None:
         """Queue reactions even in inactive modes (shutdown reactions of modes once entered)."""
@@ -427,7 +438,7 @@ class Environment:
         for r in reactions:
             if not r._queued:
                 r._queued = True
-                heappush(queue, r._index)
+                _heappush(queue, r._index)
 
     def _propagate(self, port: Port, value: Any) -> None:
         touched = self._touched
@@ -521,12 +532,12 @@ class Environment:
         mode._active = False
         keep: list[list[Any]] = []
         for event in self._events:
-            trigger = event[3]
+            trigger = event[TRIGGER]
             if mode in trigger._modes:
-                mode._suspended.append((event[0] - tag.time, trigger, event[4]))
+                mode._suspended.append((event[TAG][0] - tag.time, trigger, event[VALUE]))
                 pending = getattr(trigger, "_pending", None)
                 if pending is not None:
-                    pending.pop(Tag(event[0], event[1]), None)
+                    pending.pop(event[TAG], None)
             else:
                 keep.append(event)
         if len(keep) != len(self._events):
@@ -552,7 +563,7 @@ class Environment:
         # Cancel events still queued for this mode's timers (a reset restarts them).
         timers = set(mode._timers)
         if timers:
-            keep = [e for e in self._events if e[3] not in timers]
+            keep = [e for e in self._events if e[TRIGGER] not in timers]
             if len(keep) != len(self._events):
                 heapify(keep)
                 self._events[:] = keep
@@ -582,6 +593,11 @@ class Environment:
     def __repr__(self) -> str:
         state = "finished" if self._finished else "running" if self._started else "assembled"
         return f"<Environment {self.main.fqn} {state} at {self.tag}>"
+
+
+def _never() -> bool:
+    """A wait on a SimulatedClock is never interrupted (it does not wait)."""
+    return False
 
 
 def _active(element: Trigger | TimerGroup) -> bool:

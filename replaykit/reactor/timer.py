@@ -2,15 +2,21 @@
 
 from __future__ import annotations
 
-from heapq import heappush
-from typing import TYPE_CHECKING, Any, ClassVar
+import heapq
+from typing import TYPE_CHECKING, Any, ClassVar, Final
 
 from .event import push
+from .tag import Tag
 from .trigger import Trigger
 
 if TYPE_CHECKING:
     from .reactor import Reactor
     from .scheduler import Environment
+
+# Final: the compiled build keeps these in C statics, not module-dict lookups.
+_heappush: Final = heapq.heappush
+_new_tag: Final = tuple.__new__
+_TAG: Final = Tag
 
 
 class Timer(Trigger):
@@ -35,15 +41,15 @@ class Timer(Trigger):
         if r is not None:
             if not r._queued:
                 r._queued = True
-                heappush(env._queue, r._index)
+                _heappush(env._queue, r._index)
         else:
             queue = env._queue
             for r in self._downstream:
                 if not r._queued and (not r._modes or r._active()):
                     r._queued = True
-                    heappush(queue, r._index)
+                    _heappush(queue, r._index)
         if self.period:
-            push(env, env.tag[0] + self.period, 0, self, None)
+            push(env, _new_tag(_TAG, (env.tag[0] + self.period, 0)), self, None)
 
 
 class TimerGroup:
@@ -78,14 +84,14 @@ class TimerGroup:
             if r is not None:
                 if not r._queued:
                     r._queued = True
-                    heappush(queue, r._index)
+                    _heappush(queue, r._index)
             else:
                 for r in t._downstream:
                     if not r._queued and (not r._modes or r._active()):
                         r._queued = True
-                        heappush(queue, r._index)
+                        _heappush(queue, r._index)
         if self.period:
-            push(env, env.tag[0] + self.period, 0, self, None)
+            push(env, _new_tag(_TAG, (env.tag[0] + self.period, 0)), self, None)
 
     def __repr__(self) -> str:
         return f"<timer group of {len(self.timers)}, first {self.timers[0].fqn}>"
