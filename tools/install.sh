@@ -34,4 +34,10 @@ if [[ "${1:-}" == "--dev" ]]; then
     echo "npm not found: the Foxglove parser test will skip"
   fi
 fi
-echo "replaykit installed: $(command -v replay) ($(python3 -c 'from replaykit.reactor.native import build_name; print(build_name())') executor)"
+build="$(python3 -c 'from replaykit.reactor.native import build_name; print(build_name())')"
+echo "replaykit installed: $(command -v replay) ($build executor)"
+# pip hides setup.py's own warning (a build's output is shown only with -v): say it here.
+if [[ "$build" != "mypyc-compiled" && "${REPLAYKIT_PURE:-}" != "1" ]]; then
+  echo "warning: the compiled executor could not be built (no C compiler, or offline without" \
+    "mypy); replaykit runs the pure-Python executor, the same code, slower" >&2
+fi

@@ -8,7 +8,7 @@ the planner's actuation mode picks its command with :func:`actuation_command`.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from .plant import DEFAULT_HEAD, DEFAULT_STEER
 from .scenario import ActuationRule, FallbackRule
@@ -28,15 +28,35 @@ def fallback_policy(
     """
     steer = DEFAULT_STEER if steer is None else steer
     head = DEFAULT_HEAD if head is None else head
-    for rule in rules:
-        if (
-            rule.rd.holds(rd)
-            and rule.v.holds(v)
-            and steer not in rule.steer_not
-            and head not in rule.head_not
-        ):
-            return rule.token, rule.message
+    for token, message, rd_holds, v_holds, steer_not, head_not in _plan(rules):
+        if rd_holds(rd) and v_holds(v) and steer not in steer_not and head not in head_not:
+            return token, message
     return "NONE", ""
+
+
+#: A rule as :func:`fallback_policy` evaluates it: token, message, the two bounds as
+#: predicates (Bounds.predicate), steer_not, head_not.
+_Row = tuple[
+    str, str, Callable[[float], bool], Callable[[float], bool], tuple[str, ...], tuple[str, ...]
+]
+#: The rows of each rule table seen, by identity (the table is kept, so its id stays its
+#: own): the deadline handler and the policy backend evaluate one table per reaction.
+_PLANS: dict[int, tuple[Sequence[FallbackRule], tuple[_Row, ...]]] = {}
+
+
+def _plan(rules: Sequence[FallbackRule]) -> tuple[_Row, ...]:
+    entry = _PLANS.get(id(rules))
+    if entry is not None and entry[0] is rules:
+        return entry[1]
+    rows = tuple(
+        (r.token, r.message, r.rd.predicate(), r.v.predicate(), r.steer_not, r.head_not)
+        for r in rules
+    )
+    if type(rules) is tuple:  # immutable (a Scenario's): worth keeping
+        if len(_PLANS) >= 64:
+            _PLANS.clear()
+        _PLANS[id(rules)] = (rules, rows)
+    return rows
 
 
 def actuation_command(rules: Sequence[ActuationRule], rd: float, v: float) -> ActuationRule | None:

@@ -55,6 +55,8 @@ PROGRAM_ID = "replaykit.coach.program:build_program"
 LLM_CALL = "llm"
 #: Name of the boundary crossing through which the Driver's actions enter the program.
 DRIVER_CALL = "driver"
+#: How many distinct replies LLMInference keeps parsed (a real model rarely repeats one).
+_PARSED_KEPT = 64
 
 
 class Driver(Reactor):
@@ -206,6 +208,8 @@ class LLMInference(Reactor):
         self.last_fallback: tuple[str, str] = ("", "")
         #: (tag, error) of every call whose reply was an error (the run summary counts them).
         self.failed: list[tuple[Tag, str]] = []
+        # Replies parsed so far (see _parse).
+        self._parsed: dict[str, tuple[str, str]] = {}
         self.reaction(
             self.infer,
             triggers=[self.s, self.v, self.st, self.h],
@@ -246,9 +250,19 @@ class LLMInference(Reactor):
                 # A failed call is a missed reply: the safe rules answer instead.
                 self.fallback()
             return
-        token, message = parse_reply(reply.text, self.scenario.parsing)
+        token, message = self._parse(reply.text)
         self.control.set(token)
         self.instruction.set(message)
+
+    def _parse(self, text: str) -> tuple[str, str]:
+        # parse_reply is a function of the text alone, and a model repeats itself: the
+        # policy backend has a handful of answers a run.
+        parsed = self._parsed.get(text)
+        if parsed is None:
+            parsed = parse_reply(text, self.scenario.parsing)
+            if len(self._parsed) < _PARSED_KEPT:
+                self._parsed[text] = parsed
+        return parsed
 
     def _perform(self, request: ChatRequest) -> Any:
         backend = self.backend

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import string
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from functools import cached_property
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -123,6 +123,36 @@ class Bounds(_Model):
         if self.outside is not None and not (x < self.outside[0] or x > self.outside[1]):
             return False
         return not (self.not_equal is not None and x == self.not_equal)
+
+    def predicate(self) -> Callable[[float], bool]:
+        """A function equal to :meth:`holds`, cheaper to call where at most one bound is
+        set (every rule of the built-in scenarios): the fallback policy asks per reaction."""
+        given = [(name, getattr(self, name)) for name in _BOUNDS if getattr(self, name) is not None]
+        if not given:
+            return _always
+        if len(given) > 1:
+            return self.holds
+        name, a = given[0]
+        if name == "above":
+            return lambda x: x > a
+        if name == "at_least":
+            return lambda x: x >= a
+        if name == "below":
+            return lambda x: x < a
+        if name == "at_most":
+            return lambda x: x <= a
+        if name == "outside":
+            lo, hi = a
+            return lambda x: x < lo or x > hi
+        return lambda x: x != a  # not_equal (for floats, NaN included, as holds)
+
+
+#: Every bound of a :class:`Bounds`, in the order :meth:`Bounds.holds` checks them.
+_BOUNDS = ("above", "at_least", "below", "at_most", "outside", "not_equal")
+
+
+def _always(x: float) -> bool:
+    return True
 
 
 _ANY = Bounds()

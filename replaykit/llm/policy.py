@@ -68,6 +68,7 @@ class PolicyBackend:
         self.cold_start = cold_start
         self._rng = random.Random(seed)
         self._calls = 0
+        self._pieces: dict[str, list[str]] = {}
 
     def describe(self) -> dict[str, Any]:
         """Identity for the manifest; says plainly that this is a model, not an LLM."""
@@ -111,7 +112,12 @@ class PolicyBackend:
                 latency_ns,
                 failure(FailureKind.BACKEND, f"rule returned {type(text).__name__}"),
             )
-        return Reply(text, spread_tokens(split_tokens(text), latency_ns), latency_ns)
+        pieces = self._pieces.get(text)
+        if pieces is None:  # a rule has few answers: split each once
+            pieces = split_tokens(text)
+            if len(self._pieces) < 64:
+                self._pieces[text] = pieces
+        return Reply(text, spread_tokens(pieces, latency_ns), latency_ns)
 
     def close(self) -> None:
         """Nothing to release."""

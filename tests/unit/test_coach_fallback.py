@@ -2,10 +2,14 @@
 
 from __future__ import annotations
 
+import math
+from typing import Any
+
 import pytest
 
 from replaykit.coach import load_scenario
 from replaykit.coach.fallback import actuation_command, fallback_policy
+from replaykit.coach.scenario import Bounds
 
 STOP = load_scenario("stop_sign")
 SPEED = load_scenario("speed_change")
@@ -137,3 +141,37 @@ def test_actuation_tables() -> None:
     assert _command(LANE, 0.0, 18) is None
     assert SPEED.planner.actuation_tokens == ("ACTUATE", "WARNING")
     assert STOP.planner.actuation_tokens == LANE.planner.actuation_tokens == ("ACTUATE",)
+
+
+_EDGES = (-math.inf, -1.0, 0.0, 2.5, 8.0, 10.0, 12.0, 18.0, 25.0, 99.0, math.inf, math.nan)
+
+
+@pytest.mark.parametrize(
+    "bounds",
+    [
+        {},
+        {"above": 2.5},
+        {"at_least": 99.0},
+        {"below": 10.0},
+        {"at_most": 0.0},
+        {"outside": (8.0, 12.0)},
+        {"not_equal": 18.0},
+        {"above": 50.0, "at_most": 60.0},
+        {"at_least": 0.0, "outside": (8.0, 10.0), "not_equal": 18.0},
+    ],
+)
+def test_a_bounds_predicate_agrees_with_holds(bounds: dict[str, Any]) -> None:
+    b = Bounds(**bounds)
+    predicate = b.predicate()
+    assert [predicate(x) for x in _EDGES] == [b.holds(x) for x in _EDGES]
+    assert (predicate == b.holds) == (len(bounds) > 1)
+
+
+def test_fallback_policy_answers_alike_from_a_list_and_from_a_scenarios_tuple() -> None:
+    # The tuple's rows are kept between calls (by identity); a list is read afresh.
+    rules = list(STOP.fallback)
+    for rd, v in [(0.0, 5.0), (20.0, 9.0), (55.0, 11.0), (100.0, 5.0), (70.0, 9.0)]:
+        assert fallback_policy(rules, rd, v) == fallback_policy(STOP.fallback, rd, v)
+    rules.reverse()
+    assert fallback_policy(rules, 55.0, 11.0) == (W, "Adjust speed and prepare to stop.")
+    assert fallback_policy(rules, 0.0, 5.0) == (A, "Brake now.")  # NONE came first
