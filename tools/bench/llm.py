@@ -1,20 +1,27 @@
 """Measure the embedded backend's latency per reply: ``python tools/bench/llm.py``.
 
-Prints each call's latency and the median, for the embedded model called directly and
-through the Ollama-compatible server with the official client (streamed), on a stop-sign
-coach prompt. A benchmark prints figures; it asserts nothing.
+The embedded model (SmolLM2-135M through llama.cpp) called directly, and through the
+Ollama-compatible server with the official client (streamed), on a stop-sign coach prompt,
+alternating round by round (``_harness.py``: CPU and wall, median and min of >= 5 rounds,
+load average). CPU time is this process's, the model's threads and the server's included.
+Loading the model is one sample by nature. A benchmark prints figures; it asserts nothing.
+
+    python tools/bench/llm.py [--calls N] [--threads T] [--num-predict K] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
+
+from _harness import MIN_ROUNDS, Figure, Load, Sample, Stopwatch, alternate, paired_ratio, report
 
 from replaykit.llm.embedded import EmbeddedBackend
 from replaykit.llm.ollama import OllamaBackend
 from replaykit.llm.protocol import Backend, ChatRequest
 from replaykit.testing.ollama_server import DEFAULT_MODEL, OllamaServer
+
+#: The coach's deadline for a reply (REFERENCE.md), for the note beside each figure.
+DEADLINE_MS = 250
 
 #: A stop-sign prompt in the shape of REFERENCE.md section 4.
 SYSTEM = (
@@ -27,29 +34,29 @@ SYSTEM = (
 )
 
 
-def measure(backend: Backend, request: ChatRequest, calls: int) -> list[float]:
-    """Latency of ``calls`` identical requests, in ms (failed calls are reported)."""
-    out = []
-    for _ in range(calls):
+def call(backend: Backend, request: ChatRequest, failed: list[str]) -> Sample:
+    """One reply, timed by both clocks; a failed call is kept (and marks the figure)."""
+    with Stopwatch() as sw:
         reply = backend.complete(request)
-        if reply.error:
-            print(f"  error: {reply.error}")
-        out.append(reply.latency_ns / 1e6)
-    return out
+    if reply.error:
+        failed.append(reply.error)
+    return Sample(1, sw.wall, sw.cpu, not reply.error)
 
 
-def _report(label: str, latencies: list[float]) -> None:
-    figures = " ".join(f"{v:.0f}" for v in latencies)
-    print(f"{label:<28} median {statistics.median(latencies):7.0f} ms   calls: {figures}")
+def _against_deadline(seconds: float) -> str:
+    verdict = "met" if seconds * 1e3 <= DEADLINE_MS else "missed"
+    return f"{seconds * 1e3:.0f} ms a reply (wall), the {DEADLINE_MS} ms deadline {verdict}"
 
 
 def main(argv: list[str] | None = None) -> None:
     """Run the measurement and print it."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--calls", type=int, default=5)
+    parser.add_argument("--calls", type=int, default=MIN_ROUNDS, help="calls per path (>= 5)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--num-predict", type=int, default=30)
+    parser.add_argument("--json", action="store_true")
     args = parser.parse_args(argv)
+    load = Load()
     request = ChatRequest(
         DEFAULT_MODEL,
         SYSTEM,
@@ -57,16 +64,36 @@ def main(argv: list[str] | None = None) -> None:
         num_predict=args.num_predict,
     )
     embedded = EmbeddedBackend(n_threads=args.threads)
-    start = time.perf_counter()
-    embedded.load()
-    print(f"model load                   {1000 * (time.perf_counter() - start):7.0f} ms")
-    print(f"reply: {embedded.complete(request).text!r}")
-    _report("embedded (direct)", measure(embedded, request, args.calls))
+    with Stopwatch() as loading:
+        embedded.load()
+    text = embedded.complete(request).text  # also the warm-up call
+    failed: list[str] = []
     with OllamaServer(embedded) as url:
         client = OllamaBackend(host=url)
-        _report("ollama client -> server", measure(client, request, args.calls))
+        rows = alternate(
+            {
+                "embedded (direct)": lambda: call(embedded, request, failed),
+                "ollama client -> server": lambda: call(client, request, failed),
+            },
+            max(args.calls, MIN_ROUNDS),
+        )
         client.close()
     embedded.close()
+    direct, served = rows["embedded (direct)"], rows["ollama client -> server"]
+    notes = {name: _against_deadline(f.seconds("wall", "median")) for name, f in rows.items()}
+    notes["ollama client -> server"] += f"; {paired_ratio(served, direct):.2f}x direct (CPU)"
+    model = Figure("load", [Sample(1, loading.wall, loading.cpu)])
+    notes["model load"] = "1 sample (once per process)"
+    if failed:
+        notes["embedded (direct)"] += f"; {len(failed)} failed calls: {failed[0][:60]}"
+    report(
+        f"embedded LLM benchmark ({DEFAULT_MODEL}, {args.threads} threads, "
+        f"num_predict {args.num_predict}); reply {text[:60]!r}",
+        load.end(),
+        {"model load": model, **rows},
+        notes,
+        args.json,
+    )
 
 
 if __name__ == "__main__":
