@@ -37,6 +37,10 @@ def test_replay_verify_all_from_the_shell() -> None:
     assert r.returncode == 0, r.stdout + r.stderr
     reports = json.loads(r.stdout)
     assert len(reports) == 12 and all(rep["identical"] for rep in reports)
+    # Recorded by this source: no "the program's source differs" warning. A change to the
+    # coach's code regenerates them (tools/make_golden.py), so they stay its proof.
+    assert [rep["path"] for rep in reports if rep["source_changed"]] == []
+    assert r.stderr == ""
 
 
 @pytest.mark.parametrize("path", GOLDEN, ids=[p.stem for p in GOLDEN])
