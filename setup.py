@@ -124,7 +124,9 @@ def _extensions() -> list[object]:
                 group_name=GROUP,
             )
         )
-    except Exception as e:  # mypyc refused the sources: still an installable package
+    # mypyc refused the sources: still an installable package. A type error exits
+    # (SystemExit), as when the build environment lacks the runtime dependencies.
+    except (Exception, SystemExit) as e:
         _warn(f"mypyc could not compile the executor ({type(e).__name__}: {e})")
         return []
 
