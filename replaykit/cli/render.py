@@ -10,11 +10,12 @@ Consoles print no emoji codes and highlight nothing.
 from __future__ import annotations
 
 import contextlib
+import io
 import json
 import re
 import sys
 from collections.abc import Iterator
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO, cast
 
 from ..reactor.tag import Tag, format_time
 
@@ -104,7 +105,7 @@ def console(stderr: bool = False) -> Console:
     if stream.isatty():
         return Console(stderr=stderr, highlight=False, soft_wrap=False, emoji=False)
     return Console(
-        stderr=stderr,
+        file=cast("TextIO", _Unpadded(stream)),
         highlight=False,
         soft_wrap=True,
         width=PIPE_WIDTH,
@@ -112,6 +113,33 @@ def console(stderr: bool = False) -> Console:
         color_system=None,
         emoji=False,
     )
+
+
+class _Unpadded(io.TextIOBase):
+    """Writes each line to ``stream`` without trailing spaces.
+
+    rich pads every cell of a table to its column's width, and unwrapped (on a pipe) one
+    long value widens its column for every row: thousands of spaces a line in a file.
+    """
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+        self._line = ""
+
+    def write(self, s: str) -> int:
+        *lines, self._line = (self._line + s).split("\n")
+        for line in lines:
+            self._stream.write(line.rstrip(" ") + "\n")
+        return len(s)
+
+    def flush(self) -> None:
+        if self._line:
+            self._stream.write(self._line)
+            self._line = ""
+        self._stream.flush()
+
+    def isatty(self) -> bool:
+        return False
 
 
 def mark_line(symbol: str, style: str, message: str) -> None:

@@ -57,3 +57,17 @@ def test_long_rows_are_not_cut_to_a_screen() -> None:
     backend = next(line for line in r.stdout.splitlines() if line.lstrip().startswith("backend"))
     # the whole backend identity, on one line
     assert "rule_module=replaykit.coach.policy, seed=1" in backend
+
+
+def test_piped_tables_carry_no_padding() -> None:
+    """rich pads every cell to its column; on a pipe, where nothing wraps, one long value
+    (a fuzzed trace's campaign and case) would pad every line of the table to its width."""
+    fuzzed = ROOT / "traces" / "regressions" / "stop_sign-safety-seed0-run26.mcap"
+    r = _piped("info", str(fuzzed))
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert [n for n, line in enumerate(lines) if line != line.rstrip(" ")] == []
+    # The one long value is printed whole, on its own line; the other lines stay short.
+    (fuzz,) = [line for line in lines if line.startswith(" fuzz ")]
+    assert "seed=0" in fuzz and "property=safety" in fuzz and len(fuzz) > 2000
+    assert max(len(line) for line in lines if not line.startswith(" fuzz ")) < 300
