@@ -94,7 +94,9 @@ VALUES: list[Any] = [
 ]
 
 
-@pytest.mark.parametrize("value", VALUES, ids=repr)
+# Ids by type (pytest numbers repeats): a repr carries quotes, backslashes and non-ASCII
+# text, which tools that pass test ids on a command line (mutmut) cannot select.
+@pytest.mark.parametrize("value", VALUES, ids=lambda v: type(v).__name__)
 def test_encode_and_roundtrip_agree_with_the_general_encoder(value: Any) -> None:
     plain, data = roundtrip(value)
     assert data == _GENERAL(to_plain(value)).encode() == encode(value)
